@@ -1,0 +1,178 @@
+"""Command line: ``python -m solver modes|table2 ...`` (``python -m solver -h`` for help).
+
+Bad input exits with status 2 and one line naming the parameter and the rule it breaks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from .modes import find_modes
+from .params import CASES, VESSELS, ParameterError, Parameters, names, preset
+from .reference import TABLE2, TABLE2_MISPRINTS, TABLE2_TOLERANCE
+
+
+class UsageError(Exception):
+    """Bad command-line input (exit status 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, status 2, no usage dump
+        raise UsageError(message)
+
+
+def parse_n(text: str) -> list[int]:
+    """'2', '0-10' or '1,3,5' -> list of n."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part[1:]:
+                lo, hi = part.split("-", 1) if not part.startswith("-") else (part, "")
+                lo_i, hi_i = int(lo), int(hi)
+                if hi_i < lo_i:
+                    raise UsageError(f"n range must be increasing (got --n {text})")
+                out.extend(range(lo_i, hi_i + 1))
+            else:
+                out.append(int(part))
+    except ValueError:
+        raise UsageError(f"n must be a non-negative integer, a range a-b or a list a,b,c (got --n {text})") \
+            from None
+    if any(n < 0 for n in out):
+        raise UsageError(f"n must be a non-negative integer (got --n {text})")
+    if any(n > 200 for n in out):
+        raise UsageError(f"n must be at most 200 (got --n {text})")
+    return sorted(set(out))
+
+
+def parse_sets(preset_name: str, sets: list[str]) -> Parameters:
+    p = preset(preset_name)
+    changes: dict[str, float] = {}
+    for item in sets:
+        if "=" not in item:
+            raise UsageError(f"--set takes NAME=VALUE (got {item!r})")
+        key, value = item.split("=", 1)
+        key = key.strip()
+        if key not in names():
+            raise UsageError(f"unknown parameter {key!r} in --set; known: {', '.join(names())}")
+        try:
+            changes[key] = float(value)
+        except ValueError:
+            raise UsageError(f"{key} must be a number (got {value!r})") from None
+    return p.replace(**changes)
+
+
+def _common(sub: argparse.ArgumentParser) -> None:
+    sub.add_argument("--preset", default="paper", help="parameter preset (paper, water, glycerol, ...)")
+    sub.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                     help="override one SI parameter, e.g. --set eta2=0.002 (repeatable)")
+    sub.add_argument("--json", action="store_true", help="machine-readable output")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m solver", description=__doc__.splitlines()[0])
+    subs = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    m = subs.add_parser("modes", help="eigenfrequencies of one configuration")
+    m.add_argument("--case", default="both", choices=CASES)
+    m.add_argument("--vessel", default="rigid", choices=VESSELS)
+    m.add_argument("--n", default="0-10", help="2, 0-10 or 1,3,5")
+    m.add_argument("--count", type=int, default=1, help="roots per n (lowest |omega| first)")
+    m.add_argument("--precision", type=int, default=None,
+                   help="polish every root with an mpmath determinant at this many digits")
+    _common(m)
+    t = subs.add_parser("table2", help="the paper's Table 2 beside the computed values")
+    t.add_argument("--json", action="store_true")
+    return parser
+
+
+def cmd_modes(args) -> int:
+    p = parse_sets(args.preset, args.set)
+    ns = parse_n(args.n)
+    if args.count < 1 or args.count > 50:
+        raise UsageError(f"count must be between 1 and 50 (got --count {args.count})")
+    if args.precision is not None and not 17 <= args.precision <= 200:
+        raise UsageError(f"precision must be between 17 and 200 digits (got --precision {args.precision})")
+    t0 = time.perf_counter()
+    sets = [find_modes(p, args.case, args.vessel, n, args.count,
+                       high_precision=True if args.precision else None, digits=args.precision)
+            for n in ns]
+    elapsed = time.perf_counter() - t0
+    modes = [m for s in sets for m in s.modes]
+    if args.json:
+        out = {"parameters": p.as_dict(), "case": args.case, "vessel": args.vessel,
+               "preset": args.preset, "timing_s": elapsed,
+               "certified": all(s.certified for s in sets),
+               "notes": [f"n={s.n}: {note}" for s in sets for note in s.notes],
+               "modes": [m.as_dict() for m in modes]}
+        print(json.dumps(out, indent=1))
+        return 0
+    print(f"case={args.case} vessel={args.vessel} preset={args.preset}  "
+          f"(Omega = omega a1^2/nu, nu = eta2/rho_f2 = {p.nu2:.4g} m^2/s)")
+    print(f"{'n':>3} {'#':>2} {'Re Omega':>14} {'Im Omega':>14} {'|Omega|':>12} {'f (Hz)':>11} "
+          f"{'zeta':>8} {'kind':>11} {'cert':>4} {'err':>7}")
+    for m in modes:
+        print(f"{m.n:3d} {m.index:2d} {m.Omega.real:14.8g} {m.Omega.imag:14.8g} {m.abs_nd:12.7g} "
+              f"{m.frequency_hz:11.4g} {m.damping_ratio:8.4f} {m.kind:>11} "
+              f"{'yes' if m.certified else 'NO':>4} {m.error_estimate:7.1e}")
+    for s in sets:
+        for note in s.notes:
+            print(f"note n={s.n}: {note}")
+    print(f"{len(modes)} roots in {elapsed:.3f} s")
+    return 0
+
+
+def table2_rows() -> list[dict]:
+    p = preset("paper")
+    rows = []
+    for case, entries in TABLE2.items():
+        for n, printed in entries.items():
+            ms = find_modes(p, case, "rigid", n, 1)
+            m = ms.modes[0]
+            dev = m.abs_nd - printed
+            note = TABLE2_MISPRINTS.get((case, n), "")
+            rows.append({"case": case, "n": n, "printed": printed, "computed": m.abs_nd,
+                         "omega_nd_re": m.Omega.real, "omega_nd_im": m.Omega.imag,
+                         "kind": m.kind, "deviation": dev, "certified": ms.certified,
+                         "within_tolerance": abs(dev) <= TABLE2_TOLERANCE, "note": note})
+    return rows
+
+
+def cmd_table2(args) -> int:
+    t0 = time.perf_counter()
+    rows = table2_rows()
+    elapsed = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps({"tolerance": TABLE2_TOLERANCE, "timing_s": elapsed, "rows": rows}, indent=1))
+        return 0
+    print("Table 2 (rigid vessel, paper preset: E1 = 2 MPa, c = 1500 m/s): |omega| a1^2/nu")
+    print(f"{'case':>7} {'n':>3} {'printed':>9} {'computed':>12} {'deviation':>10} {'kind':>11}  note")
+    for r in rows:
+        flag = "" if r["within_tolerance"] else "  <-- "
+        print(f"{r['case']:>7} {r['n']:3d} {r['printed']:9.3f} {r['computed']:12.6f} {r['deviation']:10.2e} "
+              f"{r['kind']:>11}{flag}{r['note']}")
+    bad = [r for r in rows if not r["within_tolerance"] and not r["note"]]
+    print(f"{len(rows)} entries, {len(rows) - len(bad)} within {TABLE2_TOLERANCE:g} or explained; "
+          f"all certified: {all(r['certified'] for r in rows)}; {elapsed:.2f} s")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command == "modes":
+            return cmd_modes(args)
+        return cmd_table2(args)
+    except (UsageError, ParameterError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

@@ -1,0 +1,324 @@
+"""The radial basis of one homogeneous layer: (u_r, u_theta, sigma_rr, sigma_rtheta) columns.
+
+Potentials (paper Eqs. 9, 15): u = grad phi + curl(psi e_z) with phi = f(r) cos(n theta),
+psi = g(r) sin(n theta), f and g cylinder functions of kp r and ks r.  Then u_r = U cos(n theta),
+u_theta = V sin(n theta), sigma_rr = S cos(n theta), sigma_rtheta = T sin(n theta), with
+
+    phi:  U = f',  V = -n f/r,  S = lam lap f + 2 mu f'',  T = 2 mu n (f/r^2 - f'/r)
+    psi:  U = n g/r,  V = -g',  S = 2 mu n (g'/r - g/r^2),  T = mu (g'/r - g'' - n^2 g/r^2)
+
+and lam lap f = -lam kp^2 f.  The basis functions are normalised to be entire in k^2:
+
+    Jt_n(k; r) = J_n(k r) 2^n n! / k^n              = r^n (1 + O(k^2 r^2)),
+    Yt_n(k; r) = -pi k^n/(2^n (n-1)!) [Y_n(k r) - (2/pi) ln(k r_c) J_n(k r)]
+                                                    = r^-n (1 + O(k^2 r^2))     (n >= 1),
+    Yt_0(k; r) = (pi/2) [Y_0(k r) - (2/pi) ln(k r_c) J_0(k r)] = ln(r/(2 r_c)) + O(k^2 r^2).
+
+At low frequency the phi and psi columns of the same kind coincide to leading order (both are
+the potential flow grad(r^n cos n theta)); the layer basis therefore uses the differences
+
+    D_J = (psi[Jt(ks)] - phi[Jt(kp)]) / ks^2,   D_Y = (psi[Yt(ks)] + phi[Yt(kp)]) / ks^2,
+
+summed term by term from the power series with the cancelling leading terms removed, which
+tend to the Stokes / elastostatic solutions as omega -> 0.  For n = 0 the regular columns are
+phi[Jt_0(kp)]/(rho omega^2) and psi[Jt_0(ks)]/ks^2 instead.  The determinant built from this
+basis is an analytic, single-valued function of omega (no branch cut, finite at omega = 0).
+
+Three equivalent evaluations, chosen per layer and frequency, with the exact factors between
+them carried in a complex log-scale per column:
+
+* series: |ks r_out|^2 <= 4(n+1): all four columns from the power series (no cancellation);
+* direct: SciPy's exponentially scaled Bessel functions, columns phi[Jt(kp)], psi[Jt(ks)],
+  phi[Yt(kp)], psi[Yt(ks)]; det_series = det_direct / ks^4 (n >= 1);
+* hankel: for a wavenumber with |Im k| r_in > 1 in an annulus, (Jt, Yt) -> (H1, H2) with
+  det(Jt, Yt) = (alpha gamma / (-2j)) det(H1, H2), so the decaying solution is kept.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from scipy import special
+
+from .media import MediumState
+
+SERIES_TERMS = 30
+HANKEL_LIMIT = 1.0  # |Im k| r_in above which an annulus uses Hankel functions
+
+
+def series_limit(n: int) -> float:
+    """|k r|^2 below which a layer is summed from the power series."""
+    return 4.0 * (n + 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# power series of Jt_n and Yt_n: f, f', f'' at radii r for squared wavenumbers x = k^2
+# ---------------------------------------------------------------------------------------------
+
+def _monomial_tables(powers: np.ndarray, r: np.ndarray, log_r: np.ndarray | None):
+    """r^p (times log_r if given) and its first two r-derivatives; shapes (M, R)."""
+    p = powers[:, None]
+    rr = r[None, :]
+    t0 = rr**p
+    t1 = p * rr ** (p - 1)
+    t2 = p * (p - 1) * rr ** (p - 2)
+    if log_r is not None:
+        L = log_r[None, :]
+        t0, t1, t2 = t0 * L, t1 * L + rr ** (p - 1), t2 * L + (2 * p - 1) * rr ** (p - 2)
+    return t0, t1, t2
+
+
+@lru_cache(maxsize=512)
+def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: float):
+    """Coefficients c_m, powers of x = k^2 and monomial tables of the series of Jt_n or Yt_n:
+    f(r) = sum_m c_m x^e_m T0[m, r] (T1, T2: first and second r-derivatives)."""
+    r = np.array(radii)
+    terms = SERIES_TERMS
+    shift = 1 if rest else 0
+    if kind == "J":
+        e = np.empty(terms)
+        e[0] = 1.0
+        for i in range(1, terms):
+            e[i] = e[i - 1] * (-0.25) / (i * (n + i))
+        m = np.arange(shift, terms)
+        tables = _monomial_tables((n + 2 * m).astype(float), r, None)
+        return e[shift:], (m - shift).astype(float), np.stack(tables)
+    mm = np.arange(terms)
+    b = np.empty(terms)
+    b[0] = 1.0 if n == 0 else -2.0 * math.exp(-math.lgamma(n) - math.lgamma(n + 1) - n * math.log(4.0))
+    for i in range(1, terms):
+        b[i] = b[i - 1] * (-0.25) / (i * (n + i))
+    if n:
+        d = -0.5 * b * (special.digamma(mm + 1) + special.digamma(n + mm + 1))
+    else:
+        d = -special.digamma(mm + 1) * b
+    powers = (2 * mm + n).astype(float)
+    t_log = np.stack(_monomial_tables(powers, r, np.log(r / (2 * r_c))))
+    t_pow = np.stack(_monomial_tables(powers, r, None))
+    coef = [b, d]
+    expo = [mm + n - shift, mm + n - shift]
+    tabs = [t_log, t_pow]
+    if n >= 1:
+        c = np.empty(n)
+        c[0] = 1.0
+        for i in range(1, n):
+            c[i] = c[i - 1] * 0.25 / (i * (n - i))
+        m1 = np.arange(shift, n)
+        if len(m1):
+            coef.append(c[shift:])
+            expo.append(m1 - shift)
+            tabs.append(np.stack(_monomial_tables((2 * m1 - n).astype(float), r, None)))
+    return (np.concatenate(coef), np.concatenate(expo).astype(float), np.concatenate(tabs, axis=1))
+
+
+def _series(n: int, kind: str, x: np.ndarray, r: np.ndarray, rest: bool, r_c: float = 1.0):
+    coef, expo, tab = _series_table(n, kind, rest, tuple(float(v) for v in r), float(r_c))
+    with np.errstate(invalid="ignore"):
+        xp = np.where(expo[None, :] == 0, 1.0, x[:, None] ** expo[None, :])
+    weights = coef[None, :] * xp
+    return weights @ tab[0], weights @ tab[1], weights @ tab[2]
+
+
+def series_J(n: int, x: np.ndarray, r: np.ndarray, rest: bool = False):
+    """Jt_n (or, with ``rest``, (Jt_n - r^n)/x) and two r-derivatives; shapes (P, R)."""
+    return _series(n, "J", x, r, rest)
+
+
+def series_Y(n: int, x: np.ndarray, r: np.ndarray, r_c: float, rest: bool = False):
+    """Yt_n (or (Yt_n - r^-n)/x, n >= 1) and two r-derivatives; shapes (P, R)."""
+    return _series(n, "Y", x, r, rest, r_c)
+
+
+# ---------------------------------------------------------------------------------------------
+# direct evaluation with SciPy's exponentially scaled functions
+# ---------------------------------------------------------------------------------------------
+
+def _cylinder(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_ref: np.ndarray):
+    """Z_n(k r) and Z_n'(k r) (d/dr) times exp(-s(k) r_ref) for Z = J, Y, H1, H2, where
+    s = |Im k| (J, Y), jk (H1), -jk (H2); returns values (P, R) and the exponent s*r_ref (P,)."""
+    kk = k[:, None]
+    z = kk * r[None, :]
+    if kind in ("J", "Y"):
+        fn = special.jve if kind == "J" else special.yve
+        expo = np.abs(kk.imag)
+        scale = np.exp(expo * (r[None, :] - r_ref[:, None]))
+    elif kind == "H1":
+        fn = special.hankel1e
+        expo = 1j * kk
+        scale = np.exp(expo * (r[None, :] - r_ref[:, None]))
+    else:
+        fn = special.hankel2e
+        expo = -1j * kk
+        scale = np.exp(expo * (r[None, :] - r_ref[:, None]))
+    zn = fn(n, z)
+    zn1 = fn(n + 1, z)
+    val = zn * scale
+    der = kk * (n / z * zn - zn1) * scale
+    return val, der, (expo[:, 0] * r_ref)
+
+
+def direct_potential(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_c: float, r_ref: np.ndarray):
+    """f, f', f'' of Jt_n (kind 'J'), Yt_n ('Y'), H1 or H2 ('H1', 'H2', unnormalised) at k r,
+    scaled by exp(-logscale); returns (f, f1, f2, logscale)."""
+    if kind == "Y":
+        yv, yd, lg = _cylinder(n, "Y", k, r, r_ref)
+        jv, jd, _ = _cylinder(n, "J", k, r, r_ref)
+        shift = (2 / np.pi) * np.log(k * r_c)[:, None]
+        f, f1 = yv - shift * jv, yd - shift * jd
+        if n == 0:
+            lg = lg + math.log(np.pi / 2)
+        else:
+            lg = lg + math.log(np.pi) + 1j * np.pi + n * np.log(k) - n * math.log(2) - math.lgamma(n)
+    else:
+        f, f1, lg = _cylinder(n, kind, k, r, r_ref)
+        if kind == "J":
+            lg = lg + n * math.log(2) + math.lgamma(n + 1) - n * np.log(k)
+    rr = r[None, :]
+    f2 = -f1 / rr + (n**2 / rr**2 - (k**2)[:, None]) * f
+    return f, f1, f2, lg
+
+
+# ---------------------------------------------------------------------------------------------
+# rows of a column from a potential
+# ---------------------------------------------------------------------------------------------
+
+def phi_rows(n: int, f, f1, f2, lam_lap, mu, r):
+    """(U, V, S, T) of phi = f cos(n theta); ``lam_lap`` = lam * lap f; shape (P, R, 4)."""
+    rr = r[None, :]
+    mu = mu[:, None]
+    return np.stack([f1, -n * f / rr, lam_lap + 2 * mu * f2, 2 * mu * n * (f / rr**2 - f1 / rr)], axis=-1)
+
+
+def psi_rows(n: int, g, g1, g2, mu, r):
+    """(U, V, S, T) of psi = g sin(n theta); shape (P, R, 4)."""
+    rr = r[None, :]
+    mu = mu[:, None]
+    return np.stack([n * g / rr, -g1, 2 * mu * n * (g1 / rr - g / rr**2),
+                     mu * (g1 / rr - g2 - n**2 * g / rr**2)], axis=-1)
+
+
+# ---------------------------------------------------------------------------------------------
+# the layer block
+# ---------------------------------------------------------------------------------------------
+
+def _series_block(n, st: MediumState, r, r_c, regular):
+    kp2, ks2, mu = st.kp2, st.ks2, st.mu
+    cols = []
+    fJ = series_J(n, kp2, r)
+    if n >= 1:
+        cols.append(phi_rows(n, *fJ, -st.lam_kp2[:, None] * fJ[0], mu, r))
+        g = series_J(n, ks2, r, rest=True)
+        fr = series_J(n, kp2, r, rest=True)
+        q = st.q[:, None]
+        cols.append(psi_rows(n, *g, mu, r)
+                    - phi_rows(n, *(q * a for a in fr), -st.lam_q[:, None] * fJ[0], mu, r))
+    else:
+        fr = series_J(0, kp2, r, rest=True)
+        inv_M = st.inv_M[:, None]
+        cols.append(phi_rows(0, *(inv_M * a for a in fr), -st.lam_over_M[:, None] * fJ[0], mu, r))
+        cols.append(psi_rows(0, *series_J(0, ks2, r, rest=True), mu, r))
+    if not regular:
+        fY = series_Y(n, kp2, r, r_c)
+        cols.append(phi_rows(n, *fY, -st.lam_kp2[:, None] * fY[0], mu, r))
+        if n >= 1:
+            g = series_Y(n, ks2, r, r_c, rest=True)
+            fr = series_Y(n, kp2, r, r_c, rest=True)
+            q = st.q[:, None]
+            cols.append(psi_rows(n, *g, mu, r)
+                        + phi_rows(n, *(q * a for a in fr), -st.lam_q[:, None] * fY[0], mu, r))
+        else:
+            cols.append(psi_rows(0, *series_Y(0, ks2, r, r_c), mu, r))
+    vals = np.stack(cols, axis=-1)
+    return vals, np.zeros(vals.shape[0::3], dtype=complex)
+
+
+def _potential_pair(n, k2, r, r_c, r_in, r_out, regular):
+    """Regular and singular potentials for one wavenumber: list of (f, f1, f2, logscale)."""
+    P = k2.shape[0]
+    k = np.sqrt(k2)
+    small = np.abs(k2) * r_out**2 <= series_limit(n)
+    hankel = (~small) & (not regular) & (np.abs(k.imag) * r_in > HANKEL_LIMIT)
+    out = []
+    names = ("J",) if regular else ("J", "Y")
+    for idx, name in enumerate(names):
+        f = np.zeros((P, len(r)), complex)
+        f1, f2 = f.copy(), f.copy()
+        lg = np.zeros(P, complex)
+        if small.any():
+            s = series_J(n, k2[small], r) if name == "J" else series_Y(n, k2[small], r, r_c)
+            f[small], f1[small], f2[small] = s
+        direct = ~small & ~hankel
+        if direct.any():
+            ref = np.full(direct.sum(), r_out)
+            a, b, c, d = direct_potential(n, name, k[direct], r, r_c, ref)
+            f[direct], f1[direct], f2[direct], lg[direct] = a, b, c, d
+        if hankel.any():
+            kh = k[hankel]
+            hname = "H1" if idx == 0 else "H2"
+            grows_out = (kh.imag < 0) if hname == "H1" else (kh.imag > 0)
+            ref = np.where(grows_out, r_out, r_in)
+            a, b, c, d = direct_potential(n, hname, kh, r, r_c, ref)
+            f[hankel], f1[hankel], f2[hankel], lg[hankel] = a, b, c, d
+        out.append((f, f1, f2, lg))
+    return out, hankel
+
+
+def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
+    """Columns phi[Jt(kp)], psi[Jt(ks)] (, phi[Yt(kp)], psi[Yt(ks)]) with log-scales that make the
+    determinant equal to that of the series basis."""
+    mu = st.mu
+    P_pot, hank_p = _potential_pair(n, st.kp2, r, r_c, r_in, r_out, regular)
+    S_pot, hank_s = _potential_pair(n, st.ks2, r, r_c, r_in, r_out, regular)
+    cols, logs = [], []
+    for j in range(len(P_pot)):
+        f, f1, f2, lg = P_pot[j]
+        cols.append(phi_rows(n, f, f1, f2, -st.lam_kp2[:, None] * f, mu, r))
+        logs.append(lg)
+        g, g1, g2, lg = S_pot[j]
+        cols.append(psi_rows(n, g, g1, g2, mu, r))
+        logs.append(lg)
+    vals = np.stack(cols, axis=-1)
+    logs = np.stack(logs, axis=-1)
+    # normalisation to the series basis
+    if n >= 1:
+        logs[:, 1] -= np.log(st.ks2)
+        if not regular:
+            logs[:, 3] -= np.log(st.ks2)
+    else:
+        logs[:, 0] -= np.log(st.rho_om2)
+        logs[:, 1] -= np.log(st.ks2)
+    # (Jt, Yt) -> (H1, H2): det(Jt, Yt) = alpha gamma / (-2j) det(H1, H2); for n = 0 alpha is
+    # the column scale applied above and gamma = pi/2, for n >= 1 alpha gamma = -pi n.
+    if not regular:
+        factor = np.log((-np.pi * n if n >= 1 else np.pi / 2) / (-2j))
+        logs[hank_p, 0] += factor
+        logs[hank_s, 1] += factor
+    return vals, logs
+
+
+def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: float, regular: bool):
+    """Basis columns of one layer at radii ``r`` (nondimensional).
+
+    Returns ``vals`` of shape (P, R, 4, C) (rows U, V, S, T at each radius; C = 2 regular core,
+    4 annulus) and ``logscale`` (P, C): column c is exp(logscale[:, c]) * vals[..., c].
+    """
+    r = np.asarray(r, dtype=float)
+    P = st.ks2.shape[0]
+    C = 2 if regular else 4
+    r_c = 0.5 * (r_in if r_in > 0 else r_out)
+    vals = np.zeros((P, len(r), 4, C), complex)
+    logs = np.zeros((P, C), complex)
+    small = np.abs(st.ks2) * r_out**2 <= series_limit(n)
+    if small.any():
+        sub = _sub_state(st, small)
+        vals[small], logs[small] = _series_block(n, sub, r, r_c, regular)
+    if (~small).any():
+        sub = _sub_state(st, ~small)
+        vals[~small], logs[~small] = _direct_block(n, sub, r, r_c, r_in, r_out, regular)
+    return vals, logs
+
+
+def _sub_state(st: MediumState, mask: np.ndarray) -> MediumState:
+    return MediumState(**{k: getattr(st, k)[mask] for k in st.__dataclass_fields__})

@@ -1,0 +1,318 @@
+"""Eigenfrequencies of one configuration and circumferential number n: the public solver API.
+
+``find_modes(params, case, vessel, n, count)`` returns the ``count`` lowest-|omega| physical
+roots of det M(omega) = 0 (Im omega >= 0, zero-frequency roots excluded, each pair omega,
+-conj(omega) once, with Re omega >= 0), each certified by the argument principle: the number of
+zeros of the analytic determinant D (:mod:`solver.system`) in the disk searched equals the
+number of roots found there.  Roots on the imaginary axis (overdamped) are refined on the axis,
+where D is real, so their real part is exactly zero; in vacuum roots are real likewise.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import roots as rootfind
+from . import system
+from .params import Parameters, check_case, check_n
+
+EPS = np.finfo(float).eps
+#: relative error above which a double-precision root is polished in high precision
+HIGH_PRECISION_THRESHOLD = 1e-11
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One eigenfrequency.  ``Omega`` = omega a1^2/nu (nu = eta2/rho_f2), ``omega`` in rad/s
+    (time factor exp(j omega t): Im omega > 0 decays)."""
+
+    n: int
+    index: int
+    Omega: complex
+    omega: complex
+    kind: str                 # 'oscillatory' | 'overdamped' | 'undamped'
+    damping_ratio: float      # Im omega / |omega|
+    residual: float           # smallest / largest singular value of the equilibrated M
+    certified: bool
+    error_estimate: float     # estimated relative error of omega
+    precision: str            # 'double' or 'mp<digits>'
+
+    @property
+    def abs_nd(self) -> float:
+        """|omega| a1^2 / nu, the quantity of the paper's Table 2."""
+        return abs(self.Omega)
+
+    @property
+    def frequency_hz(self) -> float:
+        """Re omega / 2 pi (Hz); 0 for an overdamped mode."""
+        return self.omega.real / (2 * math.pi)
+
+    @property
+    def decay_time(self) -> float:
+        """1 / Im omega (s); inf for an undamped mode."""
+        return math.inf if self.omega.imag <= 0 else 1.0 / self.omega.imag
+
+    @property
+    def quality_factor(self) -> float:
+        """Re omega / (2 Im omega); 0 for an overdamped mode, inf undamped."""
+        if self.omega.imag <= 0:
+            return math.inf
+        return self.omega.real / (2 * self.omega.imag)
+
+    def as_dict(self) -> dict:
+        return {"n": self.n, "index": self.index,
+                "omega_re": self.omega.real, "omega_im": self.omega.imag,
+                "omega_nd_re": self.Omega.real, "omega_nd_im": self.Omega.imag,
+                "abs_nd": self.abs_nd, "frequency_hz": self.frequency_hz,
+                "kind": self.kind, "damping_ratio": self.damping_ratio,
+                "residual": self.residual, "certified": self.certified,
+                "error_estimate": self.error_estimate, "precision": self.precision}
+
+
+@dataclass
+class ModeSet:
+    """The roots of one (case, vessel, n) with the certificate of completeness."""
+
+    n: int
+    case: str
+    vessel: str
+    modes: list[Mode]
+    search_radius: float          # nondimensional radius of the disk searched
+    roots_in_disk: int            # argument-principle count (both members of each pair)
+    certified: bool
+    evaluations: int
+    seconds: float
+    notes: list[str] = field(default_factory=list)
+    roots: list[complex] = field(default_factory=list)   # every root (Re >= 0) in the disk
+
+    def guesses(self) -> list[complex]:
+        """Starting values for a nearby parameter set (``find_modes(..., guesses=...)``)."""
+        return list(self.roots)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["modes"] = [m.as_dict() for m in self.modes]
+        d["roots"] = [[z.real, z.imag] for z in self.roots]
+        return d
+
+
+def _omega_scale(p: Parameters) -> float:
+    """A nondimensional frequency scale: the ring's shear-wave frequency sqrt(mu/rho)/a1."""
+    mu = p.E1 / (2 * (1 + p.poisson1))
+    return math.sqrt(mu / p.rho_s1) / p.a1 * p.time_scale
+
+
+def _snap_to_axes(logf, zs: list[complex], real_axis: bool) -> list[complex]:
+    """Put roots that lie on the imaginary axis (or, in vacuum, the real axis) exactly on it.
+
+    D is real on these axes, so a sign change of D across +-1e-9 relative on the axis proves
+    the root is there; the Newton-polished ordinate is kept."""
+    cands = [i for i, z in enumerate(zs) if abs(z.real) < 1e-6 * abs(z)
+             or (real_axis and abs(z.imag) < 1e-6 * abs(z))]
+    if not cands:
+        return list(zs)
+    pts = []
+    for i in cands:
+        z = zs[i]
+        on_imag = abs(z.real) < 1e-6 * abs(z)
+        t = z.imag if on_imag else z.real
+        axis = 1j if on_imag else 1.0
+        pts += [t * (1 - 1e-9) * axis, t * (1 + 1e-9) * axis]
+    L = logf(np.array(pts, dtype=complex))
+    out = list(zs)
+    for j, i in enumerate(cands):
+        la, lb = L[2 * j], L[2 * j + 1]
+        # D real on the axis: compare the phases (0 or pi) of the two samples
+        pa, pb = np.cos(la.imag), np.cos(lb.imag)
+        if np.isfinite(la.real) and np.isfinite(lb.real) and pa * pb < 0:
+            z = zs[i]
+            out[i] = complex(0.0, z.imag) if abs(z.real) < 1e-6 * abs(z) else complex(z.real, 0.0)
+    return out
+
+
+def _root_quality(stack: system.Stack, n: int, zs: list[complex]) -> list[tuple[float, float]]:
+    """(residual, estimated relative error) of each root from the SVD of M and dM/dOmega:
+    err ~ 2 sqrt(N) eps / |y^H M' x| / |Omega| for the singular vectors x, y."""
+    if not zs:
+        return []
+    z = np.array(zs, dtype=complex)
+    h = 1e-7 * np.abs(z)
+    M, _ = system.assemble(stack, n, np.concatenate([z, z + h, z - h]))
+    k = len(zs)
+    out = []
+    for i in range(k):
+        u, s, vh = np.linalg.svd(M[i])
+        x, y = vh[-1].conj(), u[:, -1]
+        sens = abs(y.conj() @ ((M[k + i] - M[2 * k + i]) / (2 * h[i])) @ x)
+        err = 2 * math.sqrt(M.shape[1]) * EPS / max(sens, 1e-300) / abs(z[i])
+        out.append((float(s[-1] / s[0]), float(min(err, 1.0))))
+    return out
+
+
+#: zeros of D at Omega = 0 per (case, vessel, n): a structural property (rigid-body modes)
+_ORIGIN_ZEROS: dict[tuple[str, str, int], int] = {}
+
+
+def _origin_circle(logf, scale: float):
+    """The circle around Omega = 0 holding only the zero-frequency zeros: the smallest circle
+    that resolves, checked against one 4x larger (same count: no genuine root in between)."""
+    evals = 0
+    c2 = None
+    for eps_r in scale * np.array([1e-7, 1e-6, 1e-5, 1e-4, 1e-3]):
+        c1, ev1 = rootfind.sample_circle(logf, eps_r, points=16, max_points=128)
+        c2, ev2 = rootfind.sample_circle(logf, 4 * eps_r, points=16, max_points=128)
+        evals += ev1 + ev2
+        if c1.resolved and c2.resolved and c1.winding == c2.winding:
+            c2.moments[1:] = 0.0   # zeros at the origin contribute nothing to s_p, p >= 1
+            return c2, True, evals
+    return c2, False, evals
+
+
+def _mirror_ok(found: list[complex]) -> tuple[list[complex], list[str]]:
+    """Roots with Re >= 0, sorted by |Omega|; notes for roots whose mirror -conj is missing."""
+    positive = sorted([z for z in found if z.real >= 0], key=abs)
+    notes = []
+    for z in found:
+        if z.real < 0:
+            mirror = -z.conjugate()
+            if not any(abs(mirror - w) <= 1e-7 * abs(w) for w in positive):
+                notes.append(f"root {z:.6g} has no mirror -conj at {mirror:.6g}")
+    return positive, notes
+
+
+def _count_with_mirrors(zs: list[complex]) -> int:
+    return sum(1 if z.real == 0 else 2 for z in zs)
+
+
+def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 3,
+               *, guesses: list[complex] | None = None, high_precision: bool | None = None,
+               digits: int | None = None) -> ModeSet:
+    """The ``count`` lowest-|omega| physical eigenfrequencies of configuration (case, vessel, n).
+
+    ``guesses`` (nondimensional roots with Re >= 0, e.g. ``previous.guesses()`` from a nearby
+    parameter set) warm-start the search: they are polished and certified by one circle; if the
+    count disagrees the cold search (expanding circles from the origin) runs.
+    ``high_precision`` forces (True) or forbids (False) the mpmath polish; by default it runs
+    when the double-precision error estimate exceeds 1e-11, at ``digits`` (default 34).
+    """
+    t_start = time.perf_counter()
+    check_case(case, vessel)
+    n = check_n(n)
+    if not isinstance(count, int) or count < 1:
+        raise ValueError(f"count must be a positive integer (got {count!r})")
+    stack = system.build_stack(params, case, vessel)
+
+    def logf(z):
+        return system.log_det(stack, n, z)
+
+    scale = _omega_scale(params)
+    key = (case, vessel, n)
+    notes: list[str] = []
+    result = None
+    if guesses and key in _ORIGIN_ZEROS:
+        result = _warm(logf, guesses, count, _ORIGIN_ZEROS[key], case == "vacuum")
+    if result is None:
+        result = _cold(logf, scale, count, case == "vacuum", key)
+    positive, certified, radius, in_disk, evals, more = result
+    notes += more
+    lower = [z for z in positive if z.imag < -1e-9 * abs(z)]
+    if lower:
+        notes.append(f"{len(lower)} root(s) with Im omega < 0 (growing): check the parameters")
+    chosen = positive[:count]
+    quality = _root_quality(stack, n, chosen)
+    modes = []
+    for i, (z, (residual, err)) in enumerate(zip(chosen, quality)):
+        precision = "double"
+        want_hp = high_precision if high_precision is not None else err > HIGH_PRECISION_THRESHOLD
+        if want_hp:
+            from .mp import polish_root_mp
+            z_hp, agree = polish_root_mp(stack, n, z, digits)
+            if z_hp is not None and abs(z_hp - z) <= 1e-6 * abs(z):
+                err = 10.0 ** (-agree)
+                z = complex(0.0, z_hp.imag) if z.real == 0 else z_hp
+                precision = f"mp{agree}"
+            else:
+                notes.append(f"high-precision polish of root {i} did not confirm it; kept double")
+        if z.real == 0 and z.imag > 0:
+            kind = "overdamped"
+        elif z.imag == 0:
+            kind = "undamped"
+        else:
+            kind = "oscillatory"
+        omega = complex(stack.omega(z))
+        modes.append(Mode(n=n, index=i, Omega=z, omega=omega, kind=kind,
+                          damping_ratio=omega.imag / abs(omega), residual=residual,
+                          certified=certified, error_estimate=err, precision=precision))
+    if len(modes) < count:
+        certified = False
+        notes.append(f"only {len(modes)} of {count} roots found")
+    return ModeSet(n=n, case=case, vessel=vessel, modes=modes, search_radius=radius,
+                   roots_in_disk=in_disk, certified=certified, evaluations=evals,
+                   seconds=time.perf_counter() - t_start, notes=notes, roots=positive)
+
+
+def _finish(logf, found: list[complex], vacuum: bool):
+    found = _snap_to_axes(logf, found, vacuum)
+    return _mirror_ok(found)
+
+
+def _cold(logf, scale: float, count: int, vacuum: bool, key):
+    """Expanding circles from the origin until ``count`` roots (Re >= 0) are found."""
+    notes: list[str] = []
+    origin, certified, evals = _origin_circle(logf, scale)
+    if not certified:
+        notes.append("zero-frequency multiplicity could not be established")
+    else:
+        _ORIGIN_ZEROS[key] = origin.winding
+    found: list[complex] = []
+    inner = origin
+    R = 4 * inner.radius
+    for _ in range(60):
+        outer, ev = rootfind.resolved_circle(logf, R)
+        evals += ev
+        if not outer.resolved:
+            certified = False
+            notes.append(f"circle |Omega| = {R:.3g} could not be resolved")
+            break
+        new, cert, ev = rootfind.roots_in_annulus(logf, inner, outer)
+        evals += ev
+        if not cert:
+            certified = False
+            notes.append(f"roots in {inner.radius:.3g} <= |Omega| < {R:.3g} not all located")
+        found.extend(new)
+        inner = outer
+        if sum(1 for z in found if z.real >= -1e-9 * abs(z)) >= count:
+            break
+        R *= 4.0
+    positive, more = _finish(logf, found, vacuum)
+    in_disk = inner.winding - origin.winding
+    certified &= not more and _count_with_mirrors(positive) == in_disk
+    return positive, certified, inner.radius, in_disk, evals, notes + more
+
+
+def _warm(logf, guesses: list[complex], count: int, origin_zeros: int, vacuum: bool):
+    """Polish ``guesses`` and certify them with one circle; None if the count disagrees."""
+    g = np.array(sorted(guesses, key=abs), dtype=complex)
+    z, conv, evals = rootfind.polish(logf, g)
+    if not conv.all():
+        return None
+    found = rootfind._distinct([complex(v) for v in z], 1e-8)
+    if len(found) != len(g):
+        return None
+    found = [w if w.real >= 0 else -w.conjugate() for w in found]
+    positive, more = _finish(logf, found, vacuum)
+    if more or len(positive) < count:
+        return None
+    mags = sorted(abs(w) for w in positive)
+    R = 1.25 * mags[-1] if len(mags) == count else math.sqrt(mags[count - 1] * mags[count])
+    keep = [w for w in positive if abs(w) < R]
+    circle, ev = rootfind.resolved_circle(logf, R)
+    evals += ev
+    in_disk = circle.winding - origin_zeros
+    if not circle.resolved or in_disk != _count_with_mirrors(keep):
+        return None
+    return keep, True, circle.radius, in_disk, evals, []

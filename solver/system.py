@@ -1,0 +1,155 @@
+"""A stack of concentric layers and its boundary rows -> the matrix M(omega, n) and log det M.
+
+The paper's configurations (Eqs. 18-22) are stacks between a centre condition and an outer one:
+
+* ``vacuum``: ring [a1, a2], traction-free at a1 and a2;
+* ``outer``: ring, then fluid 2 in [a2, a3]; traction-free at a1 (vacuum inside);
+* ``both``: fluid 1 in [0, a1] (regular at r = 0), ring, fluid 2;
+* vessel ``rigid``: no slip at a3; ``elastic``: vessel [a3, a4], traction-free at a4.
+
+At every interface (u_r, u_theta, sigma_rr, sigma_rtheta) are continuous: with the fluid in
+displacement, the kinematic condition v = j omega u (Eq. 18) and the stress condition (Eq. 19)
+are both plain continuity.  Lengths are scaled by a1, stresses by the ring's shear modulus.
+
+Every column and row is equilibrated by a positive factor that is tracked exactly, so the
+returned log-determinant is that of one fixed analytic function D(omega) of the layer basis in
+:mod:`solver.layers` (finite at omega = 0, no branch cut): its zeros are the eigenfrequencies and
+its winding number counts them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import media
+from .layers import layer_block
+from .params import Parameters, check_case
+
+
+@dataclass(frozen=True)
+class Layer:
+    """One homogeneous layer; radii nondimensional (over a1), r_in = 0 for a fluid core."""
+
+    name: str
+    medium: media.Medium
+    r_in: float
+    r_out: float
+
+    @property
+    def regular(self) -> bool:
+        return self.r_in == 0.0
+
+    @property
+    def ncols(self) -> int:
+        return 2 if self.regular else 4
+
+
+@dataclass(frozen=True)
+class Stack:
+    """Layers from the centre outwards with the inner (``centre``/``free``) and outer
+    (``free``/``rigid``) conditions, and the scales: length (m), stress (Pa), time (s)."""
+
+    layers: tuple[Layer, ...]
+    inner: str
+    outer: str
+    length: float
+    stress: float
+    time_scale: float
+
+    @property
+    def size(self) -> int:
+        return sum(layer.ncols for layer in self.layers)
+
+    def omega(self, Omega):
+        """Physical angular frequency (rad/s) of the nondimensional Omega = omega a1^2 / nu."""
+        return np.asarray(Omega) / self.time_scale
+
+
+def build_stack(p: Parameters, case: str, vessel: str) -> Stack:
+    """The layer stack of configuration (case, vessel) for parameters ``p``."""
+    check_case(case, vessel)
+    L = p.a1
+    ring = media.Solid(p.rho_s1, p.E1, p.poisson1)
+    layers = []
+    if case == "both":
+        layers.append(Layer("inner fluid", media.Fluid(p.rho_f1, p.eta1, p.c1), 0.0, 1.0))
+    layers.append(Layer("ring", ring, 1.0, p.a2 / L))
+    outer = "free"
+    if case != "vacuum":
+        layers.append(Layer("outer fluid", media.Fluid(p.rho_f2, p.eta2, p.c2), p.a2 / L, p.a3 / L))
+        if vessel == "elastic":
+            layers.append(Layer("vessel", media.Solid(p.rho_s2, p.E2, p.poisson2), p.a3 / L, p.a4 / L))
+        else:
+            outer = "rigid"
+    inner = "centre" if case == "both" else "free"
+    stress = ring.lame[1]
+    return Stack(tuple(layers), inner, outer, L, stress, p.time_scale)
+
+
+_U, _V, _S, _T = range(4)
+
+
+def placements(stack: Stack) -> list[tuple[int, int, int, int, slice, float]]:
+    """Where each layer's rows go in M: (row, col, layer, radius position 0/-1, quantities, sign).
+
+    Rows: traction-free inner surface (2), continuity at each interface (4), the outer
+    condition (2: no slip or traction-free).  Columns: each layer's basis in order."""
+    out = []
+    row = col = 0
+    if stack.inner == "free":
+        out.append((row, 0, 0, 0, slice(_S, _T + 1), 1.0))
+        row += 2
+    for i in range(len(stack.layers) - 1):
+        ci = stack.layers[i].ncols
+        out.append((row, col, i, -1, slice(_U, _T + 1), 1.0))
+        out.append((row, col + ci, i + 1, 0, slice(_U, _T + 1), -1.0))
+        row += 4
+        col += ci
+    last = len(stack.layers) - 1
+    rows = slice(_U, _V + 1) if stack.outer == "rigid" else slice(_S, _T + 1)
+    out.append((row, col, last, -1, rows, 1.0))
+    assert row + 2 == stack.size == col + stack.layers[last].ncols
+    return out
+
+
+def layer_radii(layer: Layer) -> np.ndarray:
+    """The radii at which a layer meets its neighbours (nondimensional)."""
+    return np.array([layer.r_out]) if layer.regular else np.array([layer.r_in, layer.r_out])
+
+
+def assemble(stack: Stack, n: int, Omega) -> tuple[np.ndarray, np.ndarray]:
+    """M for each Omega (array, nondimensional frequency): returns (M, logscale) with
+    D(Omega) = det(M) * exp(logscale); M has shape (P, N, N), equilibrated."""
+    Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
+    omega = stack.omega(Omega)
+    P, N = Omega.shape[0], stack.size
+    M = np.zeros((P, N, N), complex)
+    logscale = np.zeros(P, complex)
+    blocks = []
+    for layer in stack.layers:
+        st = media.state(layer.medium, omega, stack.length, stack.stress)
+        vals, logs = layer_block(n, st, layer_radii(layer), layer.r_in, layer.r_out, layer.regular)
+        blocks.append(vals)
+        logscale += logs.sum(axis=1)
+    for row, col, i, pos, quantities, sign in placements(stack):
+        block = blocks[i][:, pos, quantities, :]
+        M[:, row:row + block.shape[1], col:col + block.shape[2]] = sign * block
+    # exact positive equilibration: columns, then rows
+    cs = np.abs(M).max(axis=1)
+    cs[cs == 0] = 1.0
+    M /= cs[:, None, :]
+    rs = np.abs(M).max(axis=2)
+    rs[rs == 0] = 1.0
+    M /= rs[:, :, None]
+    logscale += np.log(cs).sum(axis=1) + np.log(rs).sum(axis=1)
+    return M, logscale
+
+
+def log_det(stack: Stack, n: int, Omega) -> np.ndarray:
+    """log D(Omega) (complex, defined up to 2 pi j); -inf real part where M is exactly singular."""
+    M, logscale = assemble(stack, n, Omega)
+    sign, logabs = np.linalg.slogdet(M)
+    with np.errstate(divide="ignore"):
+        return logabs + np.log(sign + 0j) + logscale
