@@ -30,8 +30,9 @@ them carried in a complex log-scale per column:
 * series: |ks r_out|^2 <= 4(n+1): all four columns from the power series (no cancellation);
 * direct: SciPy's exponentially scaled Bessel functions, columns phi[Jt(kp)], psi[Jt(ks)],
   phi[Yt(kp)], psi[Yt(ks)]; det_series = det_direct / ks^4 (n >= 1);
-* hankel: for a wavenumber with |Im k| r_in > 1 in an annulus, (Jt, Yt) -> (H1, H2) with
-  det(Jt, Yt) = (alpha gamma / (-2j)) det(H1, H2), so the decaying solution is kept.
+* hankel: for a wavenumber with |Im k| r_out > 1 in an annulus, (Jt, Yt) -> (Jt, H) with H
+  the Hankel function decaying outwards and det(Jt, Yt) = gamma (-+j) det(Jt, H), so the
+  decaying solution is kept (Jt and H stay independent at small and at large |k r|).
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from scipy import special
 from .media import MediumState
 
 SERIES_TERMS = 30
-HANKEL_LIMIT = 1.0  # |Im k| r_in above which an annulus uses Hankel functions
+HANKEL_LIMIT = 1.0  # |Im k| r_out above which an annulus uses a Hankel function
 
 
 def series_limit(n: int) -> float:
@@ -114,11 +115,17 @@ def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: 
 
 
 def _series(n: int, kind: str, x: np.ndarray, r: np.ndarray, rest: bool, r_c: float = 1.0):
-    coef, expo, tab = _series_table(n, kind, rest, tuple(float(v) for v in r), float(r_c))
+    """Sum the series in rho = r / r_max and y = x r_max^2 (no overflow of r^p for large r)."""
+    r_max = float(np.max(r))
+    rho = tuple(float(v) for v in r / r_max)
+    coef, expo, tab = _series_table(n, kind, rest, rho, float(r_c / r_max))
+    y = x * r_max**2
     with np.errstate(invalid="ignore"):
-        xp = np.where(expo[None, :] == 0, 1.0, x[:, None] ** expo[None, :])
-    weights = coef[None, :] * xp
-    return weights @ tab[0], weights @ tab[1], weights @ tab[2]
+        yp = np.where(expo[None, :] == 0, 1.0, y[:, None] ** expo[None, :])
+    weights = coef[None, :] * yp
+    lead = (n if kind == "J" else -n) + (2 if rest else 0)
+    f0 = r_max**lead
+    return weights @ tab[0] * f0, weights @ tab[1] * (f0 / r_max), weights @ tab[2] * (f0 / r_max**2)
 
 
 def series_J(n: int, x: np.ndarray, r: np.ndarray, rest: bool = False):
@@ -167,10 +174,7 @@ def direct_potential(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_c: float
         jv, jd, _ = _cylinder(n, "J", k, r, r_ref)
         shift = (2 / np.pi) * np.log(k * r_c)[:, None]
         f, f1 = yv - shift * jv, yd - shift * jd
-        if n == 0:
-            lg = lg + math.log(np.pi / 2)
-        else:
-            lg = lg + math.log(np.pi) + 1j * np.pi + n * np.log(k) - n * math.log(2) - math.lgamma(n)
+        lg = lg + _log_gamma(n, k)
     else:
         f, f1, lg = _cylinder(n, kind, k, r, r_ref)
         if kind == "J":
@@ -234,43 +238,54 @@ def _series_block(n, st: MediumState, r, r_c, regular):
     return vals, np.zeros(vals.shape[0::3], dtype=complex)
 
 
+def _log_gamma(n: int, k: np.ndarray) -> np.ndarray:
+    """log of the normalisation gamma of Yt_n = gamma (Y_n - (2/pi) ln(k r_c) J_n)."""
+    if n == 0:
+        return np.full(k.shape, math.log(np.pi / 2), complex)
+    return math.log(np.pi) + 1j * np.pi + n * np.log(k) - n * math.log(2) - math.lgamma(n)
+
+
 def _potential_pair(n, k2, r, r_c, r_in, r_out, regular):
-    """Regular and singular potentials for one wavenumber: list of (f, f1, f2, logscale)."""
+    """Regular and (annulus) singular potentials for one wavenumber: [(f, f1, f2, logscale)].
+
+    Regular: Jt_n from the series or SciPy.  Singular: Yt_n from the series or SciPy, or, when
+    |Im k| r_out > HANKEL_LIMIT (J and Y both grow outwards), the Hankel function that decays
+    outwards, H = H1 (Im k > 0) or H2, with det(Jt, Yt) = gamma (-+j) det(Jt, H)."""
     P = k2.shape[0]
     k = np.sqrt(k2)
     small = np.abs(k2) * r_out**2 <= series_limit(n)
-    hankel = (~small) & (not regular) & (np.abs(k.imag) * r_in > HANKEL_LIMIT)
+    hankel = (~small) & (np.abs(k.imag) * r_out > HANKEL_LIMIT)
     out = []
-    names = ("J",) if regular else ("J", "Y")
-    for idx, name in enumerate(names):
+    for name in ("J",) if regular else ("J", "Y"):
         f = np.zeros((P, len(r)), complex)
         f1, f2 = f.copy(), f.copy()
         lg = np.zeros(P, complex)
         if small.any():
             s = series_J(n, k2[small], r) if name == "J" else series_Y(n, k2[small], r, r_c)
             f[small], f1[small], f2[small] = s
-        direct = ~small & ~hankel
+        direct = ~small if name == "J" else ~small & ~hankel
         if direct.any():
             ref = np.full(direct.sum(), r_out)
-            a, b, c, d = direct_potential(n, name, k[direct], r, r_c, ref)
-            f[direct], f1[direct], f2[direct], lg[direct] = a, b, c, d
-        if hankel.any():
+            f[direct], f1[direct], f2[direct], lg[direct] = direct_potential(n, name, k[direct], r, r_c, ref)
+        if name == "Y" and hankel.any():
             kh = k[hankel]
-            hname = "H1" if idx == 0 else "H2"
-            grows_out = (kh.imag < 0) if hname == "H1" else (kh.imag > 0)
-            ref = np.where(grows_out, r_out, r_in)
-            a, b, c, d = direct_potential(n, hname, kh, r, r_c, ref)
-            f[hankel], f1[hankel], f2[hankel], lg[hankel] = a, b, c, d
+            up = kh.imag > 0
+            for hname, sel, sign in (("H1", up, -1j), ("H2", ~up, 1j)):
+                if sel.any():
+                    idx = np.flatnonzero(hankel)[sel]
+                    a, b, c, d = direct_potential(n, hname, kh[sel], r, r_c, np.full(sel.sum(), r_in))
+                    f[idx], f1[idx], f2[idx] = a, b, c
+                    lg[idx] = d + _log_gamma(n, kh[sel]) + np.log(sign)
         out.append((f, f1, f2, lg))
-    return out, hankel
+    return out
 
 
 def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
     """Columns phi[Jt(kp)], psi[Jt(ks)] (, phi[Yt(kp)], psi[Yt(ks)]) with log-scales that make the
     determinant equal to that of the series basis."""
     mu = st.mu
-    P_pot, hank_p = _potential_pair(n, st.kp2, r, r_c, r_in, r_out, regular)
-    S_pot, hank_s = _potential_pair(n, st.ks2, r, r_c, r_in, r_out, regular)
+    P_pot = _potential_pair(n, st.kp2, r, r_c, r_in, r_out, regular)
+    S_pot = _potential_pair(n, st.ks2, r, r_c, r_in, r_out, regular)
     cols, logs = [], []
     for j in range(len(P_pot)):
         f, f1, f2, lg = P_pot[j]
@@ -289,12 +304,6 @@ def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
     else:
         logs[:, 0] -= np.log(st.rho_om2)
         logs[:, 1] -= np.log(st.ks2)
-    # (Jt, Yt) -> (H1, H2): det(Jt, Yt) = alpha gamma / (-2j) det(H1, H2); for n = 0 alpha is
-    # the column scale applied above and gamma = pi/2, for n >= 1 alpha gamma = -pi n.
-    if not regular:
-        factor = np.log((-np.pi * n if n >= 1 else np.pi / 2) / (-2j))
-        logs[hank_p, 0] += factor
-        logs[hank_s, 1] += factor
     return vals, logs
 
 

@@ -53,6 +53,7 @@ Known limitations:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -62,7 +63,10 @@ import scipy.linalg
 from .params import Parameters, check_case, check_n
 
 #: Relative agreement between the two resolutions for an eigenvalue to count as converged.
-RTOL = 1e-6
+RTOL = 1e-5
+_EXTRA = 4          # points added for the second resolution
+_NULL_TOL = 1e-13   # singular values of the row-scaled K below this (relative) are exact nulls
+_INF_TOL = 1e-13    # |beta| / |alpha| below this: infinite eigenvalue
 
 
 @dataclass(frozen=True)
@@ -290,28 +294,121 @@ def _assemble(params: Parameters, case: str, vessel: str, n: int, points: int) -
     return [A / scale[:, None] for A in mats]
 
 
-def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int, points: int) -> np.ndarray:
-    """Finite eigenvalues s T = j Omega of the discretised pencil (nondimensional)."""
+def _deflate_zero(K: np.ndarray, C: np.ndarray, M: np.ndarray) -> tuple[list[np.ndarray], int]:
+    """Remove the s = 0 eigenvalues exactly: T(s) -> T(s) ((I - P) + P/s), P onto null(K).
+
+    K Z = 0 makes T(s) ((I - P) + P/s) = K (I-P) + C P + s (C (I-P) + M P) + s^2 M (I-P) a
+    polynomial again, with det divided by s^dim(Z); repeated while K stays singular (Jordan
+    chains, e.g. the double root of a free rigid-body motion).  Null vectors of the row-scaled K
+    are exact (singular values ~1e-17) and far from the genuine smallest ones (>~1e-11).
+    Returns the deflated [K, C, M] and the number of zero eigenvalues removed.
+    """
+    removed = 0
+    for _ in range(8):
+        _, sv, vh = scipy.linalg.svd(K)
+        null = sv < _NULL_TOL * sv[0]
+        d = int(np.count_nonzero(null))
+        if d == 0:
+            break
+        Z = vh[null].T
+        # The null vectors are supported on a few layers' unknowns; recompute them on that support
+        # so that the deflated M keeps its zero columns (the linearisation stays small).
+        supp = np.flatnonzero(np.abs(Z).max(axis=1) > 1e-8 * np.abs(Z).max())
+        _, sv_s, vh_s = scipy.linalg.svd(K[:, supp], full_matrices=False)
+        if supp.size >= d and np.all(sv_s[-d:] < _NULL_TOL * sv[0]):
+            Z = np.zeros_like(Z)
+            Z[supp] = vh_s[-d:].T
+        P = Z @ Z.T
+        Q = np.eye(K.shape[0]) - P
+        K, C, M = K @ Q + C @ P, C @ Q + M @ P, M @ Q
+        removed += d
+    return [K, C, M], removed
+
+
+@functools.lru_cache(maxsize=64)
+def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
+                   points: int) -> tuple[np.ndarray, int]:
+    """Finite nonzero eigenvalues s T (nondimensional, s = j omega) and the number of zero ones."""
     K, C, M = _assemble(params, case, vessel, n, points)
-    sel = np.flatnonzero(np.abs(M).max(axis=0) > 0)
-    size, k = K.shape[0], sel.size
-    A = np.zeros((size + k, size + k))
+    sel = np.abs(M).max(axis=0) > 0                  # inertia acts on the solid U, V only
+    (K, C, M), zeros = _deflate_zero(K, C, M)
+    # Deflation adds a low-rank part to M on the other columns: M x = M_sel x_sel + F G^T x_rest.
+    rest = np.flatnonzero(~sel)
+    F = np.zeros((K.shape[0], 0))
+    G = np.zeros((rest.size, 0))
+    if zeros and np.abs(M[:, rest]).max() > 0:
+        u, sv, vh = scipy.linalg.svd(M[:, rest], full_matrices=False)
+        rank = int(np.count_nonzero(sv > 1e-14 * max(sv[0], np.abs(M).max())))
+        F, G = u[:, :rank] * sv[:rank], vh[:rank].T
+    sel = np.flatnonzero(sel)
+    size, k, r = K.shape[0], sel.size, F.shape[1]
+    # unknowns [x, y = s x_sel, w = s G^T x_rest]:  K x + s (C x + M_sel y + F w) = 0
+    A = np.zeros((size + k + r, size + k + r))
     B = np.zeros_like(A)
     A[:size, :size] = K
-    A[size:, size:] = np.eye(k)
+    A[size:, size:] = np.eye(k + r)
     B[:size, :size] = -C
-    B[:size, size:] = -M[:, sel]
+    B[:size, size:size + k] = -M[:, sel]
+    B[:size, size + k:] = -F
     B[size + np.arange(k), sel] = 1.0
+    B[size + k:, rest] = G.T
     alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
-    finite = np.abs(beta) > 1e-13 * np.abs(alpha)
-    return alpha[finite] / beta[finite]
+    finite = np.abs(beta) > _INF_TOL * np.abs(alpha)
+    s = alpha[finite] / beta[finite]
+    s.setflags(write=False)
+    return s, zeros
+
+
+def _check(params: Parameters, case: str, vessel: str, n: int, points: int) -> int:
+    if not isinstance(params, Parameters):
+        raise TypeError(f"params must be a Parameters instance (got {type(params).__name__})")
+    check_case(case, vessel)
+    n = check_n(n)
+    if isinstance(points, bool) or not isinstance(points, int) or points < 8:
+        raise ValueError(f"points must be an integer >= 8 (got {points!r})")
+    return n
 
 
 def collocation_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
                             points: int = 24) -> np.ndarray:
-    """All finite eigenvalues omega (rad/s, complex) of the collocation pencil, ``points`` per layer."""
-    n = check_n(n)
-    if points < 6:
-        raise ValueError(f"points must be at least 6 (got {points})")
-    s = _s_eigenvalues(params, case, vessel, n, points)
-    return -1j * s / params.time_scale
+    """All finite eigenvalues omega (rad/s, complex) of the collocation pencil, ``points`` per layer.
+
+    Zero-frequency eigenvalues (rigid-body motions, static states) are returned as exact zeros;
+    no convergence filtering (see :func:`collocation_roots`).
+    """
+    n = _check(params, case, vessel, n, points)
+    s, zeros = _s_eigenvalues(params, case, vessel, n, points)
+    return np.concatenate([np.zeros(zeros, complex), -1j * s / params.time_scale])
+
+
+def _converged(params: Parameters, case: str, vessel: str, n: int, points: int) -> np.ndarray:
+    """Nonzero, non-growing eigenvalues s T at ``points`` that agree (RTOL) with ``points`` + 4."""
+    s1, _ = _s_eigenvalues(params, case, vessel, n, points)
+    s2, _ = _s_eigenvalues(params, case, vessel, n, points + _EXTRA)
+    if s1.size == 0 or s2.size == 0:
+        return s1[:0]
+    dist = np.abs(s1[:, None] - s2[None, :]).min(axis=1)
+    keep = (dist <= RTOL * np.abs(s1)) & (s1.real <= RTOL * np.abs(s1))
+    return s1[keep]
+
+
+def collocation_roots(params: Parameters, case: str, vessel: str, n: int, count: int = 3,
+                      points: int = 24) -> list[complex]:
+    """The ``count`` lowest-|omega| converged physical roots omega (rad/s), sorted by |omega|.
+
+    Of each pair (omega, -conj omega) only the one with Re omega >= 0 is listed; Im omega >= 0
+    up to round-off (decaying modes); zero-frequency and unconverged eigenvalues are excluded.
+    """
+    n = _check(params, case, vessel, n, points)
+    s = _converged(params, case, vessel, n, points)
+    s = s[s.imag >= 0.0]                          # Re omega = Im s; real s come out exactly real
+    s = s[np.argsort(np.abs(s), kind="stable")][:count]
+    return [complex(-1j * x / params.time_scale) for x in s]
+
+
+def count_roots_in_disk(params: Parameters, case: str, vessel: str, n: int, radius_omega: float,
+                        points: int = 24) -> int:
+    """Number of converged physical roots with |omega| < radius_omega (rad/s), both members of pairs."""
+    n = _check(params, case, vessel, n, points)
+    s = _converged(params, case, vessel, n, points)
+    return int(np.count_nonzero(np.abs(s) < radius_omega * params.time_scale))
