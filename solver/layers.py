@@ -85,7 +85,7 @@ def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: 
             e[i] = e[i - 1] * (-0.25) / (i * (n + i))
         m = np.arange(shift, terms)
         tables = _monomial_tables((n + 2 * m).astype(float), r, None)
-        return e[shift:], (m - shift).astype(float), np.stack(tables)
+        return e[shift:], m - shift, np.stack(tables)
     mm = np.arange(terms)
     b = np.empty(terms)
     b[0] = 1.0 if n == 0 else -2.0 * math.exp(-math.lgamma(n) - math.lgamma(n + 1) - n * math.log(4.0))
@@ -111,31 +111,53 @@ def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: 
             coef.append(c[shift:])
             expo.append(m1 - shift)
             tabs.append(np.stack(_monomial_tables((2 * m1 - n).astype(float), r, None)))
-    return (np.concatenate(coef), np.concatenate(expo).astype(float), np.concatenate(tabs, axis=1))
+    return np.concatenate(coef), np.concatenate(expo).astype(int), np.concatenate(tabs, axis=1)
 
 
-def _series(n: int, kind: str, x: np.ndarray, r: np.ndarray, rest: bool, r_c: float = 1.0):
-    """Sum the series in rho = r / r_max and y = x r_max^2 (no overflow of r^p for large r)."""
-    r_max = float(np.max(r))
-    rho = tuple(float(v) for v in r / r_max)
-    coef, expo, tab = _series_table(n, kind, rest, rho, float(r_c / r_max))
+@lru_cache(maxsize=1024)
+def _series_plan(n: int, which: tuple, r: tuple[float, ...], r_c: float):
+    """All tables of ``which`` merged into one block-diagonal matrix, in rho = r / r_max."""
+    r_max = max(r)
+    rho = tuple(v / r_max for v in r)
+    tables = [_series_table(n, kind, rest, rho, r_c / r_max) for kind, rest in which]
+    R = len(r)
+    coef = np.concatenate([t[0] for t in tables])
+    expo = np.concatenate([t[1] for t in tables])
+    big = np.zeros((coef.size, 3 * R * len(which)), complex)
+    row = 0
+    for j, ((kind, rest), (c, _, tab)) in enumerate(zip(which, tables)):
+        f0 = r_max ** ((n if kind == "J" else -n) + (2 if rest else 0))
+        for d in range(3):
+            big[row:row + c.size, (3 * j + d) * R:(3 * j + d + 1) * R] = tab[d] * (f0 / r_max**d)
+        row += c.size
+    return coef, expo, int(expo.max()), r_max, big
+
+
+def _series(n: int, x: np.ndarray, r: tuple[float, ...], which, r_c: float = 1.0):
+    """Sum the series of each (kind, rest) in ``which`` at squared wavenumbers x, radii r.
+
+    Summed in rho = r / r_max and y = x r_max^2 (no overflow of r^p for large r), all tables in
+    one product.  Returns a list of (f, f', f'') of shape (P, R)."""
+    coef, expo, top, r_max, big = _series_plan(n, tuple(which), r, r_c)
     y = x * r_max**2
-    with np.errstate(invalid="ignore"):
-        yp = np.where(expo[None, :] == 0, 1.0, y[:, None] ** expo[None, :])
-    weights = coef[None, :] * yp
-    lead = (n if kind == "J" else -n) + (2 if rest else 0)
-    f0 = r_max**lead
-    return weights @ tab[0] * f0, weights @ tab[1] * (f0 / r_max), weights @ tab[2] * (f0 / r_max**2)
+    powers = np.empty((y.shape[0], top + 1), complex)
+    powers[:, 0] = 1.0
+    if top:
+        powers[:, 1:] = np.cumprod(np.broadcast_to(y[:, None], (y.shape[0], top)), axis=1)
+    res = (coef * powers[:, expo]) @ big
+    R = len(r)
+    res = res.reshape(y.shape[0], len(which), 3, R)
+    return [(res[:, j, 0], res[:, j, 1], res[:, j, 2]) for j in range(len(which))]
 
 
-def series_J(n: int, x: np.ndarray, r: np.ndarray, rest: bool = False):
+def series_J(n: int, x: np.ndarray, r, rest: bool = False):
     """Jt_n (or, with ``rest``, (Jt_n - r^n)/x) and two r-derivatives; shapes (P, R)."""
-    return _series(n, "J", x, r, rest)
+    return _series(n, x, tuple(float(v) for v in r), [("J", rest)])[0]
 
 
-def series_Y(n: int, x: np.ndarray, r: np.ndarray, r_c: float, rest: bool = False):
+def series_Y(n: int, x: np.ndarray, r, r_c: float, rest: bool = False):
     """Yt_n (or (Yt_n - r^-n)/x, n >= 1) and two r-derivatives; shapes (P, R)."""
-    return _series(n, "Y", x, r, rest, r_c)
+    return _series(n, x, tuple(float(v) for v in r), [("Y", rest)], r_c)[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -209,31 +231,34 @@ def psi_rows(n: int, g, g1, g2, mu, r):
 
 def _series_block(n, st: MediumState, r, r_c, regular):
     kp2, ks2, mu = st.kp2, st.ks2, st.mu
+    rt = tuple(float(v) for v in r)
+    # phi: Jt, (Jt - r^n)/x, Yt, (Yt - r^-n)/x;  psi: (Jt - r^n)/x, (Yt - r^-n)/x  (n = 0: Yt)
+    which_p = [("J", False), ("J", True)]
+    which_s = [("J", True)]
+    if not regular:
+        which_p += [("Y", False)] + ([("Y", True)] if n else [])
+        which_s += [("Y", n >= 1)]
+    sp = _series(n, kp2, rt, which_p, r_c)
+    ss = _series(n, ks2, rt, which_s, r_c)
     cols = []
-    fJ = series_J(n, kp2, r)
+    fJ, fJr = sp[0], sp[1]
+    q = st.q[:, None]
     if n >= 1:
         cols.append(phi_rows(n, *fJ, -st.lam_kp2[:, None] * fJ[0], mu, r))
-        g = series_J(n, ks2, r, rest=True)
-        fr = series_J(n, kp2, r, rest=True)
-        q = st.q[:, None]
-        cols.append(psi_rows(n, *g, mu, r)
-                    - phi_rows(n, *(q * a for a in fr), -st.lam_q[:, None] * fJ[0], mu, r))
+        cols.append(psi_rows(n, *ss[0], mu, r)
+                    - phi_rows(n, *(q * a for a in fJr), -st.lam_q[:, None] * fJ[0], mu, r))
     else:
-        fr = series_J(0, kp2, r, rest=True)
         inv_M = st.inv_M[:, None]
-        cols.append(phi_rows(0, *(inv_M * a for a in fr), -st.lam_over_M[:, None] * fJ[0], mu, r))
-        cols.append(psi_rows(0, *series_J(0, ks2, r, rest=True), mu, r))
+        cols.append(phi_rows(0, *(inv_M * a for a in fJr), -st.lam_over_M[:, None] * fJ[0], mu, r))
+        cols.append(psi_rows(0, *ss[0], mu, r))
     if not regular:
-        fY = series_Y(n, kp2, r, r_c)
+        fY = sp[2]
         cols.append(phi_rows(n, *fY, -st.lam_kp2[:, None] * fY[0], mu, r))
         if n >= 1:
-            g = series_Y(n, ks2, r, r_c, rest=True)
-            fr = series_Y(n, kp2, r, r_c, rest=True)
-            q = st.q[:, None]
-            cols.append(psi_rows(n, *g, mu, r)
-                        + phi_rows(n, *(q * a for a in fr), -st.lam_q[:, None] * fY[0], mu, r))
+            cols.append(psi_rows(n, *ss[1], mu, r)
+                        + phi_rows(n, *(q * a for a in sp[3]), -st.lam_q[:, None] * fY[0], mu, r))
         else:
-            cols.append(psi_rows(0, *series_Y(0, ks2, r, r_c), mu, r))
+            cols.append(psi_rows(0, *ss[1], mu, r))
     vals = np.stack(cols, axis=-1)
     return vals, np.zeros(vals.shape[0::3], dtype=complex)
 

@@ -297,22 +297,24 @@ def _cold(logf, scale: float, count: int, vacuum: bool, key):
 def _warm(logf, guesses: list[complex], count: int, origin_zeros: int, vacuum: bool):
     """Polish ``guesses`` and certify them with one circle; None if the count disagrees."""
     g = np.array(sorted(guesses, key=abs), dtype=complex)
-    z, conv, evals = rootfind.polish(logf, g)
+    mags = np.abs(g)
+    R = 2.0 * mags[-1] if len(mags) <= count else math.sqrt(mags[count - 1] * mags[count])
+    batch = rootfind.BatchedLogF(logf)
+    batch.prefetch(np.concatenate([rootfind.circle_points(R), rootfind.newton_points(g)]))
+    z, conv, evals = rootfind.polish(batch, g)
     if not conv.all():
         return None
     found = rootfind._distinct([complex(v) for v in z], 1e-8)
     if len(found) != len(g):
         return None
     found = [w if w.real >= 0 else -w.conjugate() for w in found]
-    positive, more = _finish(logf, found, vacuum)
+    positive, more = _finish(batch, found, vacuum)
     if more or len(positive) < count:
         return None
-    mags = sorted(abs(w) for w in positive)
-    R = 1.25 * mags[-1] if len(mags) == count else math.sqrt(mags[count - 1] * mags[count])
     keep = [w for w in positive if abs(w) < R]
-    circle, ev = rootfind.resolved_circle(logf, R)
+    circle, ev = rootfind.resolved_circle(batch, R, tail_tol=None)   # only the count is needed
     evals += ev
     in_disk = circle.winding - origin_zeros
-    if not circle.resolved or in_disk != _count_with_mirrors(keep):
+    if not circle.resolved or in_disk != _count_with_mirrors(keep) or len(keep) < count:
         return None
     return keep, True, circle.radius, in_disk, evals, []

@@ -125,7 +125,8 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
                 else:
                     def g(w):
                         return mp.det(matrix_mp(stack, n, w))
-                    results.append(mp.findroot(g, mp.mpc(z), solver="muller"))
+                    w0 = mp.mpc(z)
+                    results.append(mp.findroot(g, (w0, w0 * (1 + mp.mpf(10) ** -9)), solver="secant"))
             except (ValueError, ZeroDivisionError):
                 return None, 0
     with mp.workdps(digits + 10):

@@ -18,6 +18,41 @@ import numpy as np
 LogF = Callable[[np.ndarray], np.ndarray]
 
 
+class BatchedLogF:
+    """A log D with a memo, so that independent evaluations can be fetched in one batch:
+    ``prefetch(points)`` evaluates them together, later calls reuse the stored values."""
+
+    def __init__(self, logf: LogF):
+        self.logf = logf
+        self.memo: dict[complex, complex] = {}
+        self.calls = 0
+
+    def prefetch(self, points: np.ndarray) -> None:
+        points = np.asarray(points, dtype=complex)
+        values = self.logf(points)
+        self.calls += 1
+        self.memo.update(zip(points.tolist(), values.tolist()))
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        z = np.asarray(z, dtype=complex)
+        keys = z.tolist()
+        missing = [k for k in keys if k not in self.memo]
+        if missing:
+            self.prefetch(np.array(missing))
+        return np.array([self.memo[k] for k in keys], dtype=complex)
+
+
+def circle_points(radius: float, points: int = 32) -> np.ndarray:
+    """The sample points of :func:`sample_circle` on |z| = radius."""
+    return radius * np.exp(2j * np.pi * np.arange(points) / points)
+
+
+def newton_points(z: np.ndarray) -> np.ndarray:
+    """The points one Newton step of :func:`polish` evaluates at z."""
+    h = 1e-7 * np.maximum(np.abs(z), 1e-300)
+    return np.concatenate([z, z + h, z - h])
+
+
 @dataclass
 class Circle:
     """log D sampled on |z| = R: winding number and contour moments."""
@@ -50,19 +85,20 @@ def _unwrap_phase(logd: np.ndarray) -> np.ndarray:
 
 
 def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int = 32,
-                  max_points: int = 2048, tail_tol: float = 1e-6) -> tuple[Circle, int]:
+                  max_points: int = 2048, tail_tol: float | None = 1e-6) -> tuple[Circle, int]:
     """Winding number and moments of D on |z| = radius, doubling the sampling until resolved.
 
     Resolved means: phase steps below pi/4 between neighbours (so the winding number is exact)
     and a Fourier tail of log D below ``tail_tol`` (the moments are then good starting values;
-    the roots are polished afterwards).  Returns the circle and the number of evaluations."""
+    the roots are polished afterwards; None: only the winding number is wanted).  Returns the
+    circle and the number of evaluations."""
     evals = 0
     theta = None
     logd = None
     while True:
         if logd is None:
             theta = 2 * np.pi * np.arange(points) / points
-            logd = logf(radius * np.exp(1j * theta))
+            logd = logf(circle_points(radius, points))
             evals += points
         steps = _unwrap_phase(logd)
         finite = np.all(np.isfinite(logd))
@@ -75,7 +111,7 @@ def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int =
             c = np.fft.fft(periodic) / points
             tail = np.abs(c[points // 2 - points // 8: points // 2 + points // 8]).max()
             head = np.abs(c[1:]).max() + 1e-300
-            if abs(winding_f - winding) < 1e-6 and tail < tail_tol * max(head, 1.0):
+            if abs(winding_f - winding) < 1e-6 and (tail_tol is None or tail < tail_tol * max(head, 1.0)):
                 p = np.arange(1, max_moment + 1)
                 s = np.empty(max_moment + 1, complex)
                 s[0] = winding
@@ -96,12 +132,13 @@ def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int =
         theta = 2 * np.pi * np.arange(points) / points
 
 
-def resolved_circle(logf: LogF, radius: float, max_moment: int = 12,
-                    max_points: int = 2048) -> tuple[Circle, int]:
+def resolved_circle(logf: LogF, radius: float, max_moment: int = 12, max_points: int = 2048,
+                    tail_tol: float | None = 1e-6) -> tuple[Circle, int]:
     """:func:`sample_circle`, nudging the radius (a root too close) until the circle is resolved."""
     evals = 0
     for factor in (1.0, 1.031, 0.967, 1.093, 0.91):
-        circle, ev = sample_circle(logf, radius * factor, max_moment, max_points=max_points)
+        circle, ev = sample_circle(logf, radius * factor, max_moment, max_points=max_points,
+                                   tail_tol=tail_tol)
         evals += ev
         if circle.resolved:
             break
@@ -140,7 +177,7 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
             break
         za = z[act]
         h = 1e-7 * np.maximum(np.abs(za), 1e-300)
-        pts = np.concatenate([za, za + h, za - h])
+        pts = newton_points(za)
         L = logf(pts)
         evals += pts.size
         k = za.size

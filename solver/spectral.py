@@ -67,6 +67,7 @@ RTOL = 1e-5
 _EXTRA = 4          # points added for the second resolution
 _NULL_TOL = 1e-13   # singular values of the row-scaled K below this (relative) are exact nulls
 _INF_TOL = 1e-13    # |beta| / |alpha| below this: infinite eigenvalue
+_SIGMA = 1.0        # where the deflation moves the zero eigenvalues (s T > 0: unphysical, growing)
 
 
 @dataclass(frozen=True)
@@ -294,16 +295,19 @@ def _assemble(params: Parameters, case: str, vessel: str, n: int, points: int) -
     return [A / scale[:, None] for A in mats]
 
 
-def _deflate_zero(K: np.ndarray, C: np.ndarray, M: np.ndarray) -> tuple[list[np.ndarray], int]:
-    """Remove the s = 0 eigenvalues exactly: T(s) -> T(s) ((I - P) + P/s), P onto null(K).
+def _deflate_zero(K: np.ndarray, C: np.ndarray, M: np.ndarray,
+                  sigma: float) -> tuple[list[np.ndarray], int]:
+    """Move the s = 0 eigenvalues exactly to s = sigma: T(s) -> T(s) ((I - P) + P (s - sigma)/s).
 
-    K Z = 0 makes T(s) ((I - P) + P/s) = K (I-P) + C P + s (C (I-P) + M P) + s^2 M (I-P) a
-    polynomial again, with det divided by s^dim(Z); repeated while K stays singular (Jordan
-    chains, e.g. the double root of a free rigid-body motion).  Null vectors of the row-scaled K
-    are exact (singular values ~1e-17) and far from the genuine smallest ones (>~1e-11).
-    Returns the deflated [K, C, M] and the number of zero eigenvalues removed.
+    P = Z Z^T projects onto null(K).  K Z = 0 makes the product the polynomial
+    (K (I-P) - sigma C P) + s (C - sigma M P) + s^2 M, whose determinant is that of T times
+    ((s - sigma)/s)^dim(Z): the other eigenvalues are untouched and, as |s/(s - sigma)| <= 1 for
+    Re s <= 0 < sigma, their conditioning is not degraded.  Repeated while K stays singular
+    (Jordan chains: the double root of a free rigid-body motion).  Null vectors of the row-scaled
+    K are exact (singular values ~1e-17, far below the genuine smallest ones, >~1e-11).
+    Returns the deflated [K, C, M] and the number of zero eigenvalues moved.
     """
-    removed = 0
+    moved = 0
     for _ in range(8):
         _, sv, vh = scipy.linalg.svd(K)
         null = sv < _NULL_TOL * sv[0]
@@ -311,18 +315,17 @@ def _deflate_zero(K: np.ndarray, C: np.ndarray, M: np.ndarray) -> tuple[list[np.
         if d == 0:
             break
         Z = vh[null].T
-        # The null vectors are supported on a few layers' unknowns; recompute them on that support
-        # so that the deflated M keeps its zero columns (the linearisation stays small).
+        # The null vectors live on a few layers' unknowns: recompute them on that support, so
+        # that round-off does not spread the correction over every column.
         supp = np.flatnonzero(np.abs(Z).max(axis=1) > 1e-8 * np.abs(Z).max())
         _, sv_s, vh_s = scipy.linalg.svd(K[:, supp], full_matrices=False)
         if supp.size >= d and np.all(sv_s[-d:] < _NULL_TOL * sv[0]):
             Z = np.zeros_like(Z)
             Z[supp] = vh_s[-d:].T
         P = Z @ Z.T
-        Q = np.eye(K.shape[0]) - P
-        K, C, M = K @ Q + C @ P, C @ Q + M @ P, M @ Q
-        removed += d
-    return [K, C, M], removed
+        K, C = K - K @ P - sigma * C @ P, C - sigma * M @ P
+        moved += d
+    return [K, C, M], moved
 
 
 @functools.lru_cache(maxsize=64)
@@ -330,31 +333,22 @@ def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
                    points: int) -> tuple[np.ndarray, int]:
     """Finite nonzero eigenvalues s T (nondimensional, s = j omega) and the number of zero ones."""
     K, C, M = _assemble(params, case, vessel, n, points)
-    sel = np.abs(M).max(axis=0) > 0                  # inertia acts on the solid U, V only
-    (K, C, M), zeros = _deflate_zero(K, C, M)
-    # Deflation adds a low-rank part to M on the other columns: M x = M_sel x_sel + F G^T x_rest.
-    rest = np.flatnonzero(~sel)
-    F = np.zeros((K.shape[0], 0))
-    G = np.zeros((rest.size, 0))
-    if zeros and np.abs(M[:, rest]).max() > 0:
-        u, sv, vh = scipy.linalg.svd(M[:, rest], full_matrices=False)
-        rank = int(np.count_nonzero(sv > 1e-14 * max(sv[0], np.abs(M).max())))
-        F, G = u[:, :rank] * sv[:rank], vh[:rank].T
-    sel = np.flatnonzero(sel)
-    size, k, r = K.shape[0], sel.size, F.shape[1]
-    # unknowns [x, y = s x_sel, w = s G^T x_rest]:  K x + s (C x + M_sel y + F w) = 0
-    A = np.zeros((size + k + r, size + k + r))
+    (K, C, M), zeros = _deflate_zero(K, C, M, _SIGMA)
+    sel = np.flatnonzero(np.abs(M).max(axis=0) > 0)      # inertia acts on the solid U, V only
+    size, k = K.shape[0], sel.size
+    # unknowns [x, y = s x_sel]:  K x + s (C x + M_sel y) = 0,  y - s x_sel = 0
+    A = np.zeros((size + k, size + k))
     B = np.zeros_like(A)
     A[:size, :size] = K
-    A[size:, size:] = np.eye(k + r)
+    A[size:, size:] = np.eye(k)
     B[:size, :size] = -C
-    B[:size, size:size + k] = -M[:, sel]
-    B[:size, size + k:] = -F
+    B[:size, size:] = -M[:, sel]
     B[size + np.arange(k), sel] = 1.0
-    B[size + k:, rest] = G.T
     alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
     finite = np.abs(beta) > _INF_TOL * np.abs(alpha)
     s = alpha[finite] / beta[finite]
+    if zeros:                                            # the deflation's copies of sigma
+        s = np.delete(s, np.argsort(np.abs(s - _SIGMA))[:zeros])
     s.setflags(write=False)
     return s, zeros
 

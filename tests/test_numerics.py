@@ -1,0 +1,104 @@
+"""Numerical properties of the determinant and the roots: one analytic function whatever the
+evaluation path, agreement with an independent mpmath determinant, warm starts, certificates."""
+
+import numpy as np
+import pytest
+
+from solver import layers, system
+from solver.modes import find_modes
+from solver.mp import polish_root_mp
+from solver.params import PAPER, preset
+
+CONFIGS = [("vacuum", "rigid"), ("outer", "rigid"), ("both", "rigid"), ("both", "elastic")]
+
+
+def _logdet_forced(stack, n, Omega, series, hankel, monkeypatch):
+    monkeypatch.setattr(layers, "series_limit", (lambda n: 1e12) if series else (lambda n: 0.0))
+    monkeypatch.setattr(layers, "HANKEL_LIMIT", 0.0 if hankel else 1e12)
+    return system.log_det(stack, n, Omega)
+
+
+@pytest.mark.parametrize(("case", "vessel"), CONFIGS)
+@pytest.mark.parametrize("n", [0, 1, 2, 7])
+def test_series_direct_and_hankel_paths_agree(case, vessel, n, monkeypatch):
+    """The three evaluations of the layer basis give the same D(Omega): the exact factors
+    between them are right (relative difference at the level of the direct path's cancellation)."""
+    stack = system.build_stack(PAPER, case, vessel)
+    low = np.array([0.3 + 0.2j, 2.0 + 1j, 5j, 3.0])
+    a = _logdet_forced(stack, n, low, True, False, monkeypatch)
+    b = _logdet_forced(stack, n, low, False, False, monkeypatch)
+    assert np.max(np.abs(np.exp(a - b) - 1)) < 1e-5
+    high = np.array([20 + 5j, 40 + 30j, 60j, 100 + 10j])
+    c = _logdet_forced(stack, n, high, False, False, monkeypatch)
+    d = _logdet_forced(stack, n, high, False, True, monkeypatch)
+    assert np.max(np.abs(np.exp(c - d) - 1)) < 1e-5   # the direct path loses digits here: why Hankel
+
+
+def test_determinant_is_real_on_the_axes():
+    """D is real on the imaginary axis (and in vacuum on the real axis): what proves that the
+    overdamped roots are exactly imaginary."""
+    for case in ("outer", "both"):
+        L = system.log_det(system.build_stack(PAPER, case, "elastic"), 2, 1j * np.linspace(0.01, 30, 50))
+        assert np.allclose(np.sin(L.imag), 0, atol=1e-9)
+    L = system.log_det(system.build_stack(PAPER, "vacuum", "rigid"), 3, np.linspace(0.1, 50, 50))
+    assert np.allclose(np.sin(L.imag), 0, atol=1e-9)
+
+
+HARD = [
+    ("thin gap 0.5 um", "both", "rigid", 2, dict(a3=6e-6, a4=6.5e-6)),
+    ("gap 2% of a1", "both", "elastic", 2, dict(a3=5.6e-6, a4=6.1e-6)),
+    ("thin ring 1%", "both", "rigid", 3, dict(a2=5.05e-6)),
+    ("soft ring 10 kPa", "both", "rigid", 2, dict(E1=1e4)),
+    ("stiff ring 100 GPa", "outer", "elastic", 2, dict(E1=1e11, E2=1e11)),
+    ("eta 10 Pa s", "both", "rigid", 2, dict(eta1=10.0, eta2=10.0)),
+    ("n = 30", "both", "elastic", 30, {}),
+]
+
+
+@pytest.mark.parametrize(("label", "case", "vessel", "n", "changes"), HARD, ids=[h[0] for h in HARD])
+def test_double_precision_against_mpmath_30_digits(label, case, vessel, n, changes):
+    """>= 10 significant digits in double precision across the slider range (mpmath truth)."""
+    p = PAPER.replace(**changes)
+    ms = find_modes(p, case, vessel, n, 2, high_precision=False)
+    assert ms.certified, ms.notes
+    stack = system.build_stack(p, case, vessel)
+    for m in ms.modes:
+        z, digits = polish_root_mp(stack, n, m.Omega, 30)
+        assert digits >= 20
+        assert abs(z - m.Omega) <= 1e-10 * abs(z), (m.Omega, z)
+
+
+def test_water_oscillatory_mode_and_automatic_high_precision():
+    """In water the lowest n = 2 mode is underdamped; with the default settings a root whose
+    error estimate is large is polished in mpmath and says so."""
+    ms = find_modes(preset("water"), "both", "elastic", 2, 1)
+    m = ms.modes[0]
+    assert m.kind == "oscillatory" and 0 < m.damping_ratio < 1 and m.Omega.real > 0
+    thin = find_modes(PAPER.replace(a2=5.05e-6), "both", "rigid", 3, 1)
+    assert thin.modes[0].precision.startswith("mp") and thin.modes[0].error_estimate < 1e-15
+
+
+def test_warm_start_matches_cold():
+    p0 = PAPER
+    p1 = PAPER.replace(a3=14.5e-6, eta2=0.012)
+    base = find_modes(p0, "both", "elastic", 2, 3, high_precision=False)
+    warm = find_modes(p1, "both", "elastic", 2, 3, guesses=base.guesses(), high_precision=False)
+    cold = find_modes(p1, "both", "elastic", 2, 3, high_precision=False)
+    assert warm.certified and cold.certified
+    for a, b in zip(warm.modes, cold.modes, strict=True):
+        assert a.Omega == pytest.approx(b.Omega, rel=1e-11)
+
+
+def test_bad_warm_start_falls_back_to_cold():
+    """Guesses that miss a root fail the count and trigger the full search: never silently wrong."""
+    p = PAPER
+    ms = find_modes(p, "both", "rigid", 2, 2, guesses=[4.47128j], high_precision=False)
+    assert ms.certified
+    assert ms.modes[0].abs_nd == pytest.approx(0.0406665, abs=1e-6)
+
+
+def test_incompressible_limit():
+    """c -> inf is a limit, not a division by zero: it matches c = 1e7 m/s."""
+    a = find_modes(PAPER.replace(c1=np.inf, c2=np.inf), "both", "rigid", 2, 1, high_precision=False)
+    b = find_modes(PAPER.replace(c1=1e7, c2=1e7), "both", "rigid", 2, 1, high_precision=False)
+    assert a.modes[0].Omega == pytest.approx(b.modes[0].Omega, rel=1e-8)
