@@ -106,51 +106,46 @@ def _omega_scale(p: Parameters) -> float:
     return math.sqrt(mu / p.rho_s1) / p.a1 * p.time_scale
 
 
-def _snap_to_axes(logf, zs: list[complex], real_axis: bool) -> list[complex]:
-    """Put roots that lie on the imaginary axis (or, in vacuum, the real axis) exactly on it.
+def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vacuum: bool):
+    """Snap axis roots, keep Re >= 0, and estimate the quality of the ``count`` lowest: one batch.
 
-    D is real on these axes, so a sign change of D across +-1e-9 relative on the axis proves
-    the root is there; the Newton-polished ordinate is kept."""
-    cands = [i for i, z in enumerate(zs) if abs(z.real) < 1e-6 * abs(z)
-             or (real_axis and abs(z.imag) < 1e-6 * abs(z))]
-    if not cands:
-        return list(zs)
-    pts = []
-    for i in cands:
-        z = zs[i]
-        on_imag = abs(z.real) < 1e-6 * abs(z)
-        t = z.imag if on_imag else z.real
-        axis = 1j if on_imag else 1.0
-        pts += [t * (1 - 1e-9) * axis, t * (1 + 1e-9) * axis]
-    L = logf(np.array(pts, dtype=complex))
-    out = list(zs)
-    for j, i in enumerate(cands):
-        la, lb = L[2 * j], L[2 * j + 1]
-        # D real on the axis: compare the phases (0 or pi) of the two samples
-        pa, pb = np.cos(la.imag), np.cos(lb.imag)
-        if np.isfinite(la.real) and np.isfinite(lb.real) and pa * pb < 0:
-            z = zs[i]
-            out[i] = complex(0.0, z.imag) if abs(z.real) < 1e-6 * abs(z) else complex(z.real, 0.0)
-    return out
-
-
-def _root_quality(stack: system.Stack, n: int, zs: list[complex]) -> list[tuple[float, float]]:
-    """(residual, estimated relative error) of each root from the SVD of M and dM/dOmega:
-    err ~ 2 sqrt(N) eps / |y^H M' x| / |Omega| for the singular vectors x, y."""
-    if not zs:
-        return []
-    z = np.array(zs, dtype=complex)
-    h = 1e-7 * np.abs(z)
-    M, _ = system.assemble(stack, n, np.concatenate([z, z + h, z - h]))
-    k = len(zs)
-    out = []
+    D is real on the imaginary axis (and in vacuum on the real axis), so a sign change of D
+    across +-1e-9 relative along the axis proves a root lies on it exactly.  Quality: residual
+    = smallest / largest singular value of M, relative error ~ 2 sqrt(N) eps / |y^H M' x| /
+    |Omega| for the singular vectors x, y.  Returns (roots, [(residual, error)], notes)."""
+    mirrored = sorted(rootfind._distinct([complex(abs(z.real), z.imag) for z in found], 1e-8), key=abs)
+    chosen = np.array(mirrored[:count], dtype=complex)
+    axis = []   # (index, t, axis direction)
+    for i, z in enumerate(mirrored):
+        if abs(z.real) < 1e-6 * abs(z):
+            axis.append((i, z.imag, 1j))
+        elif vacuum and abs(z.imag) < 1e-6 * abs(z):
+            axis.append((i, z.real, 1.0))
+    snap_pts = [t * f * d for _, t, d in axis for f in (1 - 1e-9, 1 + 1e-9)]
+    h = 1e-7 * np.abs(chosen)
+    pts = np.concatenate([chosen, chosen + h, chosen - h, np.array(snap_pts, dtype=complex)])
+    M, logscale = system.assemble(stack, n, pts)
+    k = chosen.size
+    roots = list(mirrored)
+    if axis:
+        sign, logabs = np.linalg.slogdet(M[3 * k:])
+        cos = np.cos(np.angle(sign) + logscale[3 * k:].imag)
+        for j, (i, _, d) in enumerate(axis):
+            if cos[2 * j] * cos[2 * j + 1] < 0:
+                z = mirrored[i]
+                roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
+    quality = []
     for i in range(k):
         u, s, vh = np.linalg.svd(M[i])
         x, y = vh[-1].conj(), u[:, -1]
         sens = abs(y.conj() @ ((M[k + i] - M[2 * k + i]) / (2 * h[i])) @ x)
-        err = 2 * math.sqrt(M.shape[1]) * EPS / max(sens, 1e-300) / abs(z[i])
-        out.append((float(s[-1] / s[0]), float(min(err, 1.0))))
-    return out
+        err = 2 * math.sqrt(M.shape[1]) * EPS / max(sens, 1e-300) / abs(chosen[i])
+        quality.append((float(s[-1] / s[0]), float(min(err, 1.0))))
+    notes = []
+    for z in found:
+        if z.real < 0 and not any(abs(-z.conjugate() - w) <= 1e-7 * abs(w) for w in found):
+            notes.append(f"root {z:.6g} has no mirror -conj at {-z.conjugate():.6g}")
+    return roots, quality, notes
 
 
 #: zeros of D at Omega = 0 per (case, vessel, n): a structural property (rigid-body modes)
@@ -170,18 +165,6 @@ def _origin_circle(logf, scale: float):
             c2.moments[1:] = 0.0   # zeros at the origin contribute nothing to s_p, p >= 1
             return c2, True, evals
     return c2, False, evals
-
-
-def _mirror_ok(found: list[complex]) -> tuple[list[complex], list[str]]:
-    """Roots with Re >= 0, sorted by |Omega|; notes for roots whose mirror -conj is missing."""
-    positive = sorted([z for z in found if z.real >= 0], key=abs)
-    notes = []
-    for z in found:
-        if z.real < 0:
-            mirror = -z.conjugate()
-            if not any(abs(mirror - w) <= 1e-7 * abs(w) for w in positive):
-                notes.append(f"root {z:.6g} has no mirror -conj at {mirror:.6g}")
-    return positive, notes
 
 
 def _count_with_mirrors(zs: list[complex]) -> int:
@@ -214,16 +197,23 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
     notes: list[str] = []
     result = None
     if guesses and key in _ORIGIN_ZEROS:
-        result = _warm(logf, guesses, count, _ORIGIN_ZEROS[key], case == "vacuum")
+        warm = _warm(logf, guesses, count, _ORIGIN_ZEROS[key])
+        if warm is not None:
+            found, radius, in_disk, evals = warm
+            positive, quality, more = _finalize(stack, n, found, count, case == "vacuum")
+            if not more and _count_with_mirrors(positive) == in_disk:
+                result = positive, quality, True, radius, in_disk, evals, []
     if result is None:
-        result = _cold(logf, scale, count, case == "vacuum", key)
-    positive, certified, radius, in_disk, evals, more = result
+        found, certified, radius, in_disk, evals, more = _cold(logf, scale, count, key)
+        positive, quality, more2 = _finalize(stack, n, found, count, case == "vacuum")
+        certified &= not more2 and _count_with_mirrors(positive) == in_disk
+        result = positive, quality, certified, radius, in_disk, evals, more + more2
+    positive, quality, certified, radius, in_disk, evals, more = result
     notes += more
     lower = [z for z in positive if z.imag < -1e-9 * abs(z)]
     if lower:
         notes.append(f"{len(lower)} root(s) with Im omega < 0 (growing): check the parameters")
     chosen = positive[:count]
-    quality = _root_quality(stack, n, chosen)
     modes = []
     for i, (z, (residual, err)) in enumerate(zip(chosen, quality)):
         precision = "double"
@@ -255,12 +245,7 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
                    seconds=time.perf_counter() - t_start, notes=notes, roots=positive)
 
 
-def _finish(logf, found: list[complex], vacuum: bool):
-    found = _snap_to_axes(logf, found, vacuum)
-    return _mirror_ok(found)
-
-
-def _cold(logf, scale: float, count: int, vacuum: bool, key):
+def _cold(logf, scale: float, count: int, key):
     """Expanding circles from the origin until ``count`` roots (Re >= 0) are found."""
     notes: list[str] = []
     origin, certified, evals = _origin_circle(logf, scale)
@@ -288,14 +273,14 @@ def _cold(logf, scale: float, count: int, vacuum: bool, key):
         if sum(1 for z in found if z.real >= -1e-9 * abs(z)) >= count:
             break
         R *= 4.0
-    positive, more = _finish(logf, found, vacuum)
-    in_disk = inner.winding - origin.winding
-    certified &= not more and _count_with_mirrors(positive) == in_disk
-    return positive, certified, inner.radius, in_disk, evals, notes + more
+    return found, certified, inner.radius, inner.winding - origin.winding, evals, notes
 
 
-def _warm(logf, guesses: list[complex], count: int, origin_zeros: int, vacuum: bool):
-    """Polish ``guesses`` and certify them with one circle; None if the count disagrees."""
+def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
+    """Polish ``guesses`` and count the roots inside one circle (argument principle).
+
+    Returns (roots, radius, count in the disk, evaluations), or None when the polish fails;
+    the caller compares the count with the roots found."""
     g = np.array(sorted(guesses, key=abs), dtype=complex)
     mags = np.abs(g)
     R = 2.0 * mags[-1] if len(mags) <= count else math.sqrt(mags[count - 1] * mags[count])
@@ -304,17 +289,10 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int, vacuum: b
     z, conv, evals = rootfind.polish(batch, g)
     if not conv.all():
         return None
-    found = rootfind._distinct([complex(v) for v in z], 1e-8)
-    if len(found) != len(g):
+    found = [w for w in rootfind._distinct([complex(v) for v in z], 1e-8) if abs(w) < R]
+    if len(found) < count:
         return None
-    found = [w if w.real >= 0 else -w.conjugate() for w in found]
-    positive, more = _finish(batch, found, vacuum)
-    if more or len(positive) < count:
-        return None
-    keep = [w for w in positive if abs(w) < R]
     circle, ev = rootfind.resolved_circle(batch, R, tail_tol=None)   # only the count is needed
-    evals += ev
-    in_disk = circle.winding - origin_zeros
-    if not circle.resolved or in_disk != _count_with_mirrors(keep) or len(keep) < count:
+    if not circle.resolved:
         return None
-    return keep, True, circle.radius, in_disk, evals, []
+    return found, circle.radius, circle.winding - origin_zeros, evals + ev

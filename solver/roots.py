@@ -196,8 +196,10 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
         idx = np.flatnonzero(act)
         stalled = rel >= 0.5 * last[idx]  # no longer contracting: round-off level
         z[idx] = za - np.where(stalled & (rel < accept), 0.0, step)
-        finished = (rel <= tol) | bad | (stalled & (rel < accept))
-        last[idx] = np.where(bad, np.inf, rel)
+        # Newton converges quadratically: after a step of relative size < 1e-8 the error is
+        # ~1e-16, so no further evaluation is needed
+        finished = (rel <= tol) | (rel < 1e-8) & ~stalled | bad | (stalled & (rel < accept))
+        last[idx] = np.where(bad, np.inf, np.where(rel < 1e-8, 0.0, rel))
         done[idx[finished]] = True
     converged = last < accept
     return z, converged, evals

@@ -65,7 +65,6 @@ from .params import Parameters, check_case, check_n
 #: Relative agreement between the two resolutions for an eigenvalue to count as converged.
 RTOL = 1e-5
 _EXTRA = 4          # points added for the second resolution
-_NULL_TOL = 1e-13   # singular values of the row-scaled K below this (relative) are exact nulls
 _INF_TOL = 1e-13    # |beta| / |alpha| below this: infinite eigenvalue
 _SIGMA = 1.0        # where the deflation moves the zero eigenvalues (s T > 0: unphysical, growing)
 
@@ -295,37 +294,50 @@ def _assemble(params: Parameters, case: str, vessel: str, n: int, points: int) -
     return [A / scale[:, None] for A in mats]
 
 
-def _deflate_zero(K: np.ndarray, C: np.ndarray, M: np.ndarray,
-                  sigma: float) -> tuple[list[np.ndarray], int]:
+def _zero_structure(layers: list[_Layer], n: int) -> list[int]:
+    """Number of s = 0 eigenvalues deflated at each step (the partial multiplicities).
+
+    At s = 0 the fluid velocity vanishes (no slip on every solid and on the rigid wall), so the
+    null vectors of K are static states of each solid layer on its own: a rigid translation
+    (n = 1) or rotation (n = 0) per solid, plus for n = 0 the static response to a uniform
+    pressure in each fluid.  A free system (vacuum, elastic vessel) has in addition the
+    rigid-body motion of the whole as a Jordan chain (double root omega^2 = 0).  For n >= 2 K is
+    nonsingular.
+    """
+    solids = sum(layer.solid for layer in layers)
+    fluids = len(layers) - solids
+    if n >= 2:
+        return []
+    steps = [solids + (fluids if n == 0 else 0)]
+    if layers[-1].solid:                     # traction-free outer surface: free system
+        steps.append(1)
+    return steps
+
+
+def _deflate_zero(K: np.ndarray, C: np.ndarray, M: np.ndarray, steps: list[int],
+                  sigma: float) -> list[np.ndarray]:
     """Move the s = 0 eigenvalues exactly to s = sigma: T(s) -> T(s) ((I - P) + P (s - sigma)/s).
 
-    P = Z Z^T projects onto null(K).  K Z = 0 makes the product the polynomial
-    (K (I-P) - sigma C P) + s (C - sigma M P) + s^2 M, whose determinant is that of T times
-    ((s - sigma)/s)^dim(Z): the other eigenvalues are untouched and, as |s/(s - sigma)| <= 1 for
-    Re s <= 0 < sigma, their conditioning is not degraded.  Repeated while K stays singular
-    (Jordan chains: the double root of a free rigid-body motion).  Null vectors of the row-scaled
-    K are exact (singular values ~1e-17, far below the genuine smallest ones, >~1e-11).
-    Returns the deflated [K, C, M] and the number of zero eigenvalues moved.
+    P = Z Z^T projects onto null(K) (the ``steps[i]`` smallest right singular vectors).
+    K Z = 0 makes the product the polynomial (K (I-P) - sigma C P) + s (C - sigma M P) + s^2 M,
+    whose determinant is that of T times ((s - sigma)/s)^dim(Z): the other eigenvalues are
+    untouched and, as |s/(s - sigma)| <= 1 for Re s <= 0 < sigma, not worse conditioned.  One
+    step per link of the Jordan chains (the double root of a free rigid-body motion).
     """
-    moved = 0
-    for _ in range(8):
+    for d in steps:
         _, sv, vh = scipy.linalg.svd(K)
-        null = sv < _NULL_TOL * sv[0]
-        d = int(np.count_nonzero(null))
-        if d == 0:
-            break
-        Z = vh[null].T
+        Z = vh[-d:].T
         # The null vectors live on a few layers' unknowns: recompute them on that support, so
         # that round-off does not spread the correction over every column.
         supp = np.flatnonzero(np.abs(Z).max(axis=1) > 1e-8 * np.abs(Z).max())
-        _, sv_s, vh_s = scipy.linalg.svd(K[:, supp], full_matrices=False)
-        if supp.size >= d and np.all(sv_s[-d:] < _NULL_TOL * sv[0]):
-            Z = np.zeros_like(Z)
-            Z[supp] = vh_s[-d:].T
+        if supp.size >= d:
+            _, sv_s, vh_s = scipy.linalg.svd(K[:, supp], full_matrices=False)
+            if sv_s[-1] <= 10 * sv[-1] + 1e-15 * sv[0]:
+                Z = np.zeros_like(Z)
+                Z[supp] = vh_s[-d:].T
         P = Z @ Z.T
         K, C = K - K @ P - sigma * C @ P, C - sigma * M @ P
-        moved += d
-    return [K, C, M], moved
+    return [K, C, M]
 
 
 @functools.lru_cache(maxsize=64)
@@ -333,7 +345,9 @@ def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
                    points: int) -> tuple[np.ndarray, int]:
     """Finite nonzero eigenvalues s T (nondimensional, s = j omega) and the number of zero ones."""
     K, C, M = _assemble(params, case, vessel, n, points)
-    (K, C, M), zeros = _deflate_zero(K, C, M, _SIGMA)
+    steps = _zero_structure(_layers(params, case, vessel), n)
+    K, C, M = _deflate_zero(K, C, M, steps, _SIGMA)
+    zeros = sum(steps)
     sel = np.flatnonzero(np.abs(M).max(axis=0) > 0)      # inertia acts on the solid U, V only
     size, k = K.shape[0], sel.size
     # unknowns [x, y = s x_sel]:  K x + s (C x + M_sel y) = 0,  y - s x_sel = 0

@@ -1,0 +1,81 @@
+"""Speed of the exact solver (issue: Table 2 <= 0.2 s warm, warm-started root <= 5 ms).
+
+Prints a table; run with ``python benchmarks/bench_solver.py``.  BLAS is pinned to one thread
+(the targets are for one core).
+"""
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from solver import system  # noqa: E402
+from solver.modes import find_modes  # noqa: E402
+from solver.mp import det_mp  # noqa: E402
+from solver.params import PAPER  # noqa: E402
+from solver.reference import TABLE2  # noqa: E402
+
+
+def best(fn, repeat=5):
+    times = []
+    out = None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return min(times), out
+
+
+def table2(params, guesses=None):
+    sets = {}
+    for case, entries in TABLE2.items():
+        for n in entries:
+            g = guesses[case, n].guesses() if guesses else None
+            sets[case, n] = find_modes(params, case, "rigid", n, 1, guesses=g, high_precision=False)
+    return sets
+
+
+def main():
+    rows = []
+    find_modes(PAPER, "both", "rigid", 2, 1)   # imports, caches
+    t_cold, cold = best(lambda: table2(PAPER), 3)
+    rows.append(("Table 2, 33 roots, cold search", t_cold, all(s.certified for s in cold.values())))
+    t_same, warm = best(lambda: table2(PAPER, cold))
+    rows.append(("Table 2 warm (guesses: previous solve)", t_same, all(s.certified for s in warm.values())))
+    near = PAPER.replace(a3=PAPER.a3 * 0.99, eta2=PAPER.eta2 * 1.01)
+    t_near, warm2 = best(lambda: table2(near, cold))
+    rows.append(("Table 2 warm after a 1% change of a3, eta2", t_near, all(s.certified for s in warm2.values())))
+    # a slider: a3 dragged in 0.2 % steps, each root warm-started from the previous one
+    for case, vessel, n in (("both", "rigid", 2), ("both", "elastic", 2), ("outer", "rigid", 5)):
+        prev = find_modes(PAPER, case, vessel, n, 1, high_precision=False)
+        times, ok = [], True
+        for k in range(30):
+            p = PAPER.replace(a3=PAPER.a3 * (1 - 0.002 * (k + 1)))
+            t = time.perf_counter()
+            prev = find_modes(p, case, vessel, n, 1, guesses=prev.guesses(), high_precision=False)
+            times.append(time.perf_counter() - t)
+            ok &= prev.certified
+        rows.append((f"one warm-started root ({case}/{vessel} n={n}), median of 30 steps",
+                     float(np.median(times)), ok))
+    stack = system.build_stack(PAPER, "both", "elastic")
+    z1 = np.array([0.03j])
+    t1, _ = best(lambda: system.log_det(stack, 2, z1), 50)
+    rows.append(("log det M, 14x14, one frequency (numpy)", t1, True))
+    z64 = 3 * np.exp(2j * np.pi * np.arange(64) / 64)
+    t64, _ = best(lambda: system.log_det(stack, 2, z64), 20)
+    rows.append(("log det M, per frequency in a batch of 64", t64 / 64, True))
+    tmp, _ = best(lambda: det_mp(stack, 2, 0.03j, 30), 3)
+    rows.append(("det M in mpmath, 30 digits, one frequency", tmp, True))
+    print(f"{'what':62s} {'time':>12s}  certified")
+    for label, t, ok in rows:
+        unit = f"{t * 1e3:9.3f} ms"
+        print(f"{label:62s} {unit:>12s}  {'yes' if ok else 'NO'}")
+    print(f"mpmath / numpy per determinant: {tmp / t1:.0f}x")
+
+
+if __name__ == "__main__":
+    main()
