@@ -48,7 +48,8 @@ def main():
     rows.append(("Table 2 warm (guesses: previous solve)", t_same, all(s.certified for s in warm.values())))
     near = PAPER.replace(a3=PAPER.a3 * 0.99, eta2=PAPER.eta2 * 1.01)
     t_near, warm2 = best(lambda: table2(near, cold))
-    rows.append(("Table 2 warm after a 1% change of a3, eta2", t_near, all(s.certified for s in warm2.values())))
+    rows.append(("Table 2 warm after a 1% change of a3, eta2", t_near,
+                 all(s.certified for s in warm2.values())))
     # a slider: a3 dragged in 0.2 % steps, each root warm-started from the previous one
     for case, vessel, n in (("both", "rigid", 2), ("both", "elastic", 2), ("outer", "rigid", 5)):
         prev = find_modes(PAPER, case, vessel, n, 1, high_precision=False)

@@ -12,5 +12,5 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 && [ -n "${MICRODISK
   fi
 fi
 python -m pip install -q -e ".[test]"
-python -m ruff check solver app tests scripts
+python -m ruff check .
 python -m pytest -q "$@"

@@ -66,6 +66,7 @@ from .params import Parameters, check_case, check_n
 RTOL = 1e-5
 _EXTRA = 4          # points added for the second resolution
 _INF_TOL = 1e-13    # |beta| / |alpha| below this: infinite eigenvalue
+_SWEEPS = 5         # Ruiz sweeps
 _SIGMA = 1.0        # where the deflation moves the zero eigenvalues (s T > 0: unphysical, growing)
 
 
@@ -290,8 +291,20 @@ def _assemble(params: Parameters, case: str, vessel: str, n: int, points: int) -
     else:                                            # rigid wall: no slip
         set_row(ru, [term(last, "out", "u")])
         set_row(rv, [term(last, "out", "v")])
-    scale = np.max([np.abs(A).max(axis=1) for A in mats], axis=0)
-    return [A / scale[:, None] for A in mats]
+    return _equilibrate(mats)
+
+
+def _equilibrate(mats: list[np.ndarray]) -> list[np.ndarray]:
+    """Diagonal row and column scaling (Ruiz) of the pencil: max |entry| of every row and column ~ 1."""
+    mats = [A.copy() for A in mats]
+    for _ in range(_SWEEPS):
+        big = np.max([np.abs(A) for A in mats], axis=0)
+        r = 1.0 / np.sqrt(big.max(axis=1))
+        c = 1.0 / np.sqrt(big.max(axis=0))
+        mats = [A * r[:, None] * c[None, :] for A in mats]
+    big = np.max([np.abs(A) for A in mats], axis=0)
+    r = 1.0 / big.max(axis=1)
+    return [A * r[:, None] for A in mats]
 
 
 def _zero_structure(layers: list[_Layer], n: int) -> list[int]:
