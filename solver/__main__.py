@@ -85,6 +85,19 @@ def build_parser() -> argparse.ArgumentParser:
     _common(m)
     t = subs.add_parser("table2", help="the paper's Table 2 beside the computed values")
     t.add_argument("--json", action="store_true")
+    f = subs.add_parser("field", help="one field of a mode on a Cartesian grid (.npz, optional .png)")
+    f.add_argument("--case", default="both", choices=CASES)
+    f.add_argument("--vessel", default="rigid", choices=VESSELS)
+    f.add_argument("--n", type=int, default=2)
+    f.add_argument("--index", type=int, default=0, help="root number for that n (0 = lowest |omega|)")
+    f.add_argument("--quantity", default="vorticity", help="a field name; 'list' prints them")
+    f.add_argument("--grid", type=int, default=200, help="points per side")
+    f.add_argument("--phase", type=float, default=None,
+                   help="real field at phase omega t (rad); default: complex amplitude")
+    f.add_argument("--out", default="field.npz")
+    f.add_argument("--png", action="store_true", help="also write a quick-look picture beside --out")
+    f.add_argument("--preset", default="paper")
+    f.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     return parser
 
 
@@ -159,14 +172,79 @@ def cmd_table2(args) -> int:
     return 0
 
 
+def cmd_field(args) -> int:
+    import numpy as np
+
+    from .fields import QUANTITIES, mode_shape
+
+    if args.quantity == "list":
+        for name, (label, unit, where) in QUANTITIES.items():
+            print(f"{name:24s} {label} [{unit or '-'}] ({where})")
+        return 0
+    if args.quantity not in QUANTITIES:
+        raise UsageError(f"quantity must be one of {', '.join(QUANTITIES)} (got {args.quantity!r})")
+    if not 8 <= args.grid <= 2000:
+        raise UsageError(f"grid must be between 8 and 2000 points (got --grid {args.grid})")
+    if args.index < 0 or args.index > 49:
+        raise UsageError(f"index must be between 0 and 49 (got --index {args.index})")
+    p = parse_sets(args.preset, args.set)
+    ms = find_modes(p, args.case, args.vessel, parse_n(str(args.n))[0], args.index + 1)
+    if len(ms.modes) <= args.index:
+        raise UsageError(f"only {len(ms.modes)} roots found for n={args.n}")
+    mode = ms.modes[args.index]
+    shape = mode_shape(p, args.case, args.vessel, mode)
+    if args.phase is not None and not shape.oscillates:
+        raise UsageError("phase: this mode is overdamped (it decays without oscillating): it has no phase")
+    g = shape.grid(args.quantity, args.grid, args.phase)
+    np.savez(args.out, x=g.x, y=g.y, region=g.region, omega=np.complex128(mode.omega),
+             **{args.quantity: g.values})
+    print(f"n={mode.n} index={mode.index} omega={mode.omega:.6g} rad/s ({mode.kind}), "
+          f"|omega| a1^2/nu={mode.abs_nd:.6g}; {args.quantity} on {args.grid}x{args.grid} -> {args.out}")
+    if args.png:
+        png = args.out.rsplit(".", 1)[0] + ".png"
+        _quicklook(shape, g, png)
+        print(f"picture -> {png}")
+    return 0
+
+
+def _quicklook(shape, grid, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from .fields import QUANTITIES
+
+    values = grid.values if np.isrealobj(grid.values) else grid.values.real
+    fig = Figure(figsize=(6, 5.2), dpi=100)
+    ax = fig.add_subplot()
+    lim = np.nanmax(np.abs(values)) or 1.0
+    signed = np.nanmin(values) < 0
+    mesh = ax.pcolormesh(grid.x * 1e6, grid.y * 1e6, values, shading="auto",
+                         cmap="RdBu_r" if signed else "viridis", vmin=-lim if signed else 0, vmax=lim)
+    for x, y in shape.outlines(0.1).values():
+        ax.plot(x * 1e6, y * 1e6, "k", lw=1)
+    label, unit, _ = QUANTITIES[grid.quantity]
+    fig.colorbar(mesh, ax=ax, label=f"{label} [{unit or '-'}]")
+    m = shape.mode
+    ax.set_title(f"n={m.n}, root {m.index}: omega a1^2/nu = {m.Omega:.5g} ({m.kind})", fontsize=9)
+    ax.set_xlabel("x [um]")
+    ax.set_ylabel("y [um]")
+    ax.set_aspect("equal")
+    fig.savefig(path)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
         if args.command == "modes":
             return cmd_modes(args)
+        if args.command == "field":
+            return cmd_field(args)
         return cmd_table2(args)
-    except (UsageError, ParameterError) as exc:
+    except (UsageError, ParameterError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -122,6 +122,13 @@ def layer_radii(layer: Layer) -> np.ndarray:
 def assemble(stack: Stack, n: int, Omega) -> tuple[np.ndarray, np.ndarray]:
     """M for each Omega (array, nondimensional frequency): returns (M, logscale) with
     D(Omega) = det(M) * exp(logscale); M has shape (P, N, N), equilibrated."""
+    M, logscale, _ = _assemble(stack, n, Omega)
+    return M, logscale
+
+
+def _assemble(stack: Stack, n: int, Omega):
+    """(equilibrated M, logscale, column scales): the basis coefficients of a null vector x of
+    the equilibrated M are x / column scales."""
     Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
     omega = stack.omega(Omega)
     P, N = Omega.shape[0], stack.size
@@ -144,7 +151,21 @@ def assemble(stack: Stack, n: int, Omega) -> tuple[np.ndarray, np.ndarray]:
     rs[rs == 0] = 1.0
     M /= rs[:, :, None]
     logscale += np.log(cs).sum(axis=1) + np.log(rs).sum(axis=1)
-    return M, logscale
+    return M, logscale, cs
+
+
+def null_vector(stack: Stack, n: int, Omega: complex) -> tuple[list[np.ndarray], float]:
+    """Coefficients of the mode at a root Omega in each layer's basis (:func:`layer_block`
+    columns), from the right singular vector of the smallest singular value; returns
+    (coefficients per layer, sigma_min / sigma_max)."""
+    M, _, cs = _assemble(stack, n, np.array([Omega]))
+    _, s, vh = np.linalg.svd(M[0])
+    x = vh[-1].conj() / cs[0]
+    out, col = [], 0
+    for layer in stack.layers:
+        out.append(x[col:col + layer.ncols])
+        col += layer.ncols
+    return out, float(s[-1] / s[0])
 
 
 def log_det(stack: Stack, n: int, Omega) -> np.ndarray:

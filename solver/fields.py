@@ -1,0 +1,416 @@
+"""Mode shapes: every field of a mode, reconstructed from the null vector of M(omega).
+
+A mode is u_r = U(r) cos(n theta), u_theta = V(r) sin(n theta), sigma_rr = S cos, sigma_rtheta =
+T sin in every layer (paper Eqs. 10-11, 16-17), with (U, V, S, T) from the layer basis of
+:mod:`solver.layers` and the null vector of M.  The other radial amplitudes follow from these four
+and the Lamé constants (lengths over a1, stresses over the stack's stress scale):
+
+    e  = div u = (S + 2 mu (U + n V)/r) / (lam + 2 mu)        (times cos n theta)
+    U' = e - (U + n V)/r,   lam e = S - 2 mu U'
+    W  = curl_z u = T/mu + 2 (n U + V)/r                        (times sin n theta)
+    sigma_thetatheta = lam e + 2 mu (U + n V)/r                 (times cos n theta)
+    p  = -rho c^2 e = -(lam e + (2/3) mu e)     (fluid; exact also for c = inf)
+
+Normalisation: the ring's largest radial displacement is ``amplitude`` (m, default 1 nm) and
+real at theta = 0, so every field is physical for that amplitude.  The time dependence is
+exp(j omega t): the real field at phase omega t = phi is Re[A exp(j phi)].  An overdamped mode
+(omega = j sigma) does not oscillate: its shape is real and decays as exp(-sigma t); there is no
+phase to animate (``ModeShape.oscillates`` is False).
+
+Grids evaluate the radial amplitudes on Chebyshev nodes of each layer and interpolate them
+(barycentric, spectrally accurate) to the radii of the grid; :meth:`ModeShape.at_points` and
+:meth:`ModeShape.radial` evaluate the basis exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from . import media, system
+from .layers import layer_block
+from .modes import Mode
+from .params import Parameters
+
+#: quantity -> (label, unit, where: 'all' | 'fluid' | 'solid')
+QUANTITIES: dict[str, tuple[str, str, str]] = {
+    "velocity_r": ("radial velocity", "m/s", "all"),
+    "velocity_theta": ("azimuthal velocity", "m/s", "all"),
+    "velocity_x": ("x velocity", "m/s", "all"),
+    "velocity_y": ("y velocity", "m/s", "all"),
+    "speed": ("velocity magnitude |v|", "m/s", "all"),
+    "displacement_r": ("radial displacement", "m", "all"),
+    "displacement_theta": ("azimuthal displacement", "m", "all"),
+    "displacement_x": ("x displacement", "m", "all"),
+    "displacement_y": ("y displacement", "m", "all"),
+    "displacement": ("displacement magnitude |u|", "m", "all"),
+    "vorticity": ("vorticity (curl v)_z", "1/s", "all"),
+    "dilatation": ("dilatation div u", "", "all"),
+    "pressure": ("pressure", "Pa", "fluid"),
+    "stream_function": ("stream function of the velocity", "m^2/s", "fluid"),
+    "stress_rr": ("normal stress sigma_rr", "Pa", "all"),
+    "stress_rtheta": ("shear stress sigma_rtheta", "Pa", "all"),
+    "stress_thetatheta": ("hoop stress sigma_thetatheta", "Pa", "all"),
+    "viscous_stress_rr": ("viscous normal stress sigma_rr + p", "Pa", "fluid"),
+    "viscous_stress_rtheta": ("viscous shear stress", "Pa", "fluid"),
+    "von_mises": ("von Mises stress (plane strain)", "Pa", "solid"),
+}
+
+#: quantities that are not linear in the mode amplitude: only defined as a real field
+NONLINEAR = {"speed", "displacement", "von_mises"}
+
+
+@dataclass
+class Grid:
+    """A Cartesian grid over the cross-section: x, y (1-D, m), region (layer index, -1 outside),
+    values (2-D, NaN outside the quantity's layers), complex amplitude or real at a phase."""
+
+    x: np.ndarray
+    y: np.ndarray
+    region: np.ndarray
+    values: np.ndarray
+    quantity: str
+    phase: float | None
+
+
+def _cheb_nodes(a: float, b: float, N: int) -> np.ndarray:
+    """First-kind Chebyshev nodes on [a, b] (no endpoints: r = 0 is never evaluated)."""
+    j = np.arange(N)
+    return 0.5 * (a + b) + 0.5 * (b - a) * np.cos((2 * j + 1) * np.pi / (2 * N))[::-1]
+
+
+def _bary_weights(N: int) -> np.ndarray:
+    j = np.arange(N)[::-1]
+    return (-1.0) ** j * np.sin((2 * j + 1) * np.pi / (2 * N))
+
+
+def _interpolate(nodes: np.ndarray, weights: np.ndarray, values: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Barycentric interpolation of values (N, Q) at nodes to the points x (M,): (M, Q)."""
+    diff = x[:, None] - nodes[None, :]
+    exact = diff == 0
+    diff[exact] = 1.0
+    c = weights[None, :] / diff
+    out = (c @ values) / c.sum(axis=1)[:, None]
+    hit = exact.any(axis=1)
+    if hit.any():
+        out[hit] = values[np.argmax(exact[hit], axis=1)]
+    return out
+
+
+# radial amplitude rows: U V S T e W lam_e sigma_tt p
+_ROWS = ("U", "V", "S", "T", "e", "W", "lam_e", "Stt", "p")
+
+
+class ModeShape:
+    """The fields of one mode (see the module docstring)."""
+
+    def __init__(self, params: Parameters, case: str, vessel: str, mode: Mode, amplitude: float = 1e-9):
+        self.params, self.case, self.vessel, self.mode = params, case, vessel, mode
+        self.n = mode.n
+        self.Omega = complex(mode.Omega)
+        self.omega = complex(mode.omega)
+        self.amplitude = float(amplitude)
+        self.stack = system.build_stack(params, case, vessel)
+        coefs, self.residual = system.null_vector(self.stack, self.n, self.Omega)
+        self._states = [media.state(layer.medium, np.array([self.omega]), self.stack.length,
+                                    self.stack.stress) for layer in self.stack.layers]
+        self._coefs = coefs
+        # normalise: the ring's largest radial displacement is 1 (real, positive)
+        ring = self.layer_index("ring")
+        lay = self.stack.layers[ring]
+        probe = np.linspace(lay.r_in, lay.r_out, 33)
+        rows = self._rows(ring, probe)
+        U, V = rows[:, 0], rows[:, 1]
+        ref = U[np.argmax(np.abs(U))]
+        if abs(ref) < 1e-8 * np.abs(V).max():   # no radial motion (n = 0 torsion): use u_theta
+            ref = V[np.argmax(np.abs(V))]
+        self._coefs = [c / ref for c in coefs]
+
+    # ---- structure -------------------------------------------------------------------------
+    @property
+    def oscillates(self) -> bool:
+        """False for an overdamped mode (purely imaginary omega): no phase to animate."""
+        return self.mode.kind != "overdamped"
+
+    @property
+    def layer_names(self) -> list[str]:
+        return [layer.name for layer in self.stack.layers]
+
+    def layer_index(self, name: str) -> int:
+        return self.layer_names.index(name)
+
+    def boundaries(self) -> list[tuple[str, float, float]]:
+        """(layer name, r_in, r_out) in m."""
+        L = self.stack.length
+        return [(layer.name, layer.r_in * L, layer.r_out * L) for layer in self.stack.layers]
+
+    @property
+    def outer_radius(self) -> float:
+        return self.stack.layers[-1].r_out * self.stack.length
+
+    def _is_fluid(self, i: int) -> bool:
+        return isinstance(self.stack.layers[i].medium, media.Fluid)
+
+    # ---- radial amplitudes -----------------------------------------------------------------
+    def _rows(self, i: int, r: np.ndarray) -> np.ndarray:
+        """(U, V, S, T, e, W, lam_e, Stt, p) of layer i at nondimensional radii r: (R, 9)."""
+        layer, st = self.stack.layers[i], self._states[i]
+        r = np.maximum(np.asarray(r, dtype=float), 1e-12 * layer.r_out)   # the centre as a limit
+        vals, _ = layer_block(self.n, st, r, layer.r_in, layer.r_out, layer.regular)
+        U, V, S, T = np.einsum("rqc,c->qr", vals[0], self._coefs[i])
+        n, mu, inv_M = self.n, st.mu[0], st.inv_M[0]
+        hoop = (U + n * V) / r
+        e = (S + 2 * mu * hoop) * inv_M
+        lam_e = S - 2 * mu * (e - hoop)
+        W = T / mu + 2 * (n * U + V) / r
+        Stt = lam_e + 2 * mu * hoop
+        p = -(lam_e + (2.0 / 3.0) * mu * e) if self._is_fluid(i) else np.full_like(U, np.nan)
+        return np.stack([U, V, S, T, e, W, lam_e, Stt, p], axis=1)
+
+    def radial(self, r: np.ndarray, layer: int | str | None = None) -> dict[str, np.ndarray]:
+        """Exact radial amplitudes at radii r (m) in physical units for ``amplitude``.
+
+        Keys: U, V (m), S, T, Stt, p (Pa), e (-), W (-: rotation of u), lam_e (Pa).  ``layer``
+        (index or name) forces the layer, e.g. to evaluate both sides of an interface."""
+        r = np.atleast_1d(np.asarray(r, dtype=float)) / self.stack.length
+        out = np.full((r.size, len(_ROWS)), np.nan, complex)
+        if layer is not None:
+            i = self.layer_index(layer) if isinstance(layer, str) else layer
+            out[:] = self._rows(i, r)
+        else:
+            region = self._region(r)
+            for i in range(len(self.stack.layers)):
+                sel = region == i
+                if sel.any():
+                    out[sel] = self._rows(i, r[sel])
+        return self._physical(out)
+
+    def _physical(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        A = self.amplitude
+        stress = self.stack.stress * A / self.stack.length
+        scale = {"U": A, "V": A, "S": stress, "T": stress, "e": A / self.stack.length,
+                 "W": A / self.stack.length, "lam_e": stress, "Stt": stress, "p": stress}
+        return {k: rows[:, j] * scale[k] for j, k in enumerate(_ROWS)}
+
+    def _region(self, r_nd: np.ndarray) -> np.ndarray:
+        region = np.full(r_nd.shape, -1, int)
+        for i, layer in enumerate(self.stack.layers):
+            inside = (r_nd >= layer.r_in) & (r_nd <= layer.r_out)
+            region[inside & (region < 0)] = i
+        return region
+
+    # ---- Chebyshev tables per layer --------------------------------------------------------
+    @cached_property
+    def _tables(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        out = []
+        for i, layer in enumerate(self.stack.layers):
+            st = self._states[i]
+            h = layer.r_out - layer.r_in
+            kmax = max(abs(np.sqrt(st.ks2[0])), abs(np.sqrt(st.kp2[0])))
+            N = int(min(600, 40 + 4 * kmax * h + 2 * self.n))
+            nodes = _cheb_nodes(layer.r_in, layer.r_out, N)
+            out.append((nodes, _bary_weights(N), self._rows(i, nodes)))
+        return out
+
+    def _rows_interp(self, r_nd: np.ndarray, region: np.ndarray) -> np.ndarray:
+        out = np.full((r_nd.size, len(_ROWS)), np.nan, complex)
+        for i, (nodes, w, vals) in enumerate(self._tables):
+            sel = region == i
+            if sel.any():
+                ru, inv = np.unique(r_nd[sel], return_inverse=True)
+                out[sel] = _interpolate(nodes, w, vals, ru)[inv]
+        return out
+
+    # ---- fields ----------------------------------------------------------------------------
+    def _field(self, quantity: str, r_nd: np.ndarray, theta: np.ndarray, region: np.ndarray,
+               exact: bool, phase: float | None) -> np.ndarray:
+        if quantity not in QUANTITIES:
+            raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)} (got {quantity!r})")
+        if quantity in NONLINEAR and phase is None:
+            phase = 0.0
+        if phase is not None and not self.oscillates and phase != 0.0:
+            raise ValueError("an overdamped mode does not oscillate: it has no phase (use phase 0)")
+        if exact:
+            rows = np.full((r_nd.size, len(_ROWS)), np.nan, complex)
+            for i in range(len(self.stack.layers)):
+                sel = region == i
+                if sel.any():
+                    rows[sel] = self._rows(i, r_nd[sel])
+        else:
+            rows = self._rows_interp(r_nd, region)
+        d = self._physical(rows)
+        n = self.n
+        c, s = np.cos(n * theta), np.sin(n * theta)
+        jw = 1j * self.omega
+        fluid = np.isin(region, [i for i in range(len(self.stack.layers)) if self._is_fluid(i)])
+        solid = (region >= 0) & ~fluid
+        ur, ut = d["U"] * c, d["V"] * s
+        ct, st = np.cos(theta), np.sin(theta)
+
+        def real(a):
+            return a if phase is None else (a * np.exp(1j * phase)).real
+
+        if quantity in ("speed", "displacement"):
+            k = jw if quantity == "speed" else 1.0
+            vx, vy = real(k * (ur * ct - ut * st)), real(k * (ur * st + ut * ct))
+            return np.hypot(vx, vy)
+        if quantity == "von_mises":
+            srr, stt, srt = real(d["S"] * c), real(d["Stt"] * c), real(d["T"] * s)
+            szz = np.zeros_like(srr)
+            for i, layer in enumerate(self.stack.layers):
+                if not self._is_fluid(i):
+                    sel = region == i
+                    szz[sel] = layer.medium.poisson * (srr[sel] + stt[sel])
+            vm = np.sqrt(0.5 * ((srr - stt) ** 2 + (stt - szz) ** 2 + (szz - srr) ** 2) + 3 * srt**2)
+            return np.where(solid, vm, np.nan)
+        base = {
+            "velocity_r": jw * ur, "velocity_theta": jw * ut,
+            "velocity_x": jw * (ur * ct - ut * st), "velocity_y": jw * (ur * st + ut * ct),
+            "displacement_r": ur, "displacement_theta": ut,
+            "displacement_x": ur * ct - ut * st, "displacement_y": ur * st + ut * ct,
+            "vorticity": jw * d["W"] * s, "dilatation": d["e"] * c, "pressure": d["p"] * c,
+            "stress_rr": d["S"] * c, "stress_rtheta": d["T"] * s, "stress_thetatheta": d["Stt"] * c,
+            "viscous_stress_rr": (d["S"] + d["p"]) * c, "viscous_stress_rtheta": d["T"] * s,
+        }
+        if quantity == "stream_function":
+            value = self._stream_function(r_nd, theta, d)
+        else:
+            value = base[quantity]
+        where = QUANTITIES[quantity][2]
+        mask = fluid if where == "fluid" else solid if where == "solid" else region >= 0
+        return np.where(mask, real(value), np.nan)
+
+    def _stream_function(self, r_nd, theta, d):
+        """Psi with v_r = (1/r) dPsi/dtheta, v_theta = -dPsi/dr (exact where div v = 0)."""
+        jw = 1j * self.omega
+        r = r_nd * self.stack.length
+        if self.n >= 1:
+            return jw * r * d["U"] / self.n * np.sin(self.n * theta)
+        # n = 0: Psi(r) = -int V dr, integrated on the Chebyshev tables of each fluid layer
+        out = np.full(r.shape, np.nan, complex)
+        offset = 0j
+        for i, (nodes, _, vals) in enumerate(self._tables):
+            cheb = np.polynomial.chebyshev.Chebyshev.fit(nodes, vals[:, 1], len(nodes) - 1,
+                                                         domain=[nodes.min(), nodes.max()])
+            integral = cheb.integ(lbnd=self.stack.layers[i].r_in)
+            sel = (r_nd >= self.stack.layers[i].r_in) & (r_nd <= self.stack.layers[i].r_out)
+            out[sel] = -jw * self.amplitude * self.stack.length * (integral(r_nd[sel]) + offset)
+            offset += integral(self.stack.layers[i].r_out)
+        return out
+
+    def at_points(self, x: np.ndarray, y: np.ndarray, quantity: str,
+                  phase: float | None = None) -> np.ndarray:
+        """``quantity`` at points (x, y) (m), evaluated exactly; NaN outside its layers."""
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        r_nd = np.hypot(x, y).ravel() / self.stack.length
+        theta = np.arctan2(y, x).ravel()
+        out = self._field(quantity, r_nd, theta, self._region(r_nd), True, phase)
+        return out.reshape(x.shape)
+
+    def polar(self, quantity: str, nr: int = 100, ntheta: int = 180, phase: float | None = None):
+        """(r (m), theta, values[nr_total, ntheta]) on a polar grid, nr radii per layer."""
+        rs = np.concatenate([np.linspace(max(a, 1e-9 * b), b, nr) for _, a, b in self.boundaries()])
+        th = np.linspace(-np.pi, np.pi, ntheta)
+        R, TH = np.meshgrid(rs, th, indexing="ij")
+        r_nd = R.ravel() / self.stack.length
+        vals = self._field(quantity, r_nd, TH.ravel(), self._region(r_nd), False, phase)
+        return rs, th, vals.reshape(R.shape)
+
+    def grid(self, quantity: str, size: int = 200, phase: float | None = None,
+             extent: float | None = None) -> Grid:
+        """``quantity`` on a size x size Cartesian grid over [-extent, extent]^2 (default: the
+        outer radius): complex amplitude (phase None) or the real field at phase omega t."""
+        r_nd, theta, region, x = self._grid_geometry(size, extent)
+        vals = self._field(quantity, r_nd, theta, region, False, phase)
+        return Grid(x, x.copy(), region.reshape(size, size), vals.reshape(size, size), quantity, phase)
+
+    def _grid_geometry(self, size: int, extent: float | None):
+        key = (size, extent)
+        cache = self.__dict__.setdefault("_geom", {})
+        if key not in cache:
+            R = extent if extent is not None else self.outer_radius
+            x = np.linspace(-R, R, size)
+            X, Y = np.meshgrid(x, x)      # values[i, j] at (x[j], y[i])
+            r_nd = np.hypot(X, Y).ravel() / self.stack.length
+            cache[key] = (r_nd, np.arctan2(Y, X).ravel(), self._region(r_nd), x)
+        return cache[key]
+
+    def outlines(self, scale: float = 0.1, phase: float = 0.0, points: int = 256) -> dict[str, tuple]:
+        """Deformed surfaces of the ring and the vessel (x, y in m): the displacement is drawn
+        ``scale`` * a1 at its largest in the ring; undeformed rigid wall as 'vessel wall'."""
+        th = np.linspace(0, 2 * np.pi, points)
+        L = self.stack.length
+        k = scale * L / self.amplitude
+        out = {}
+        surfaces = [("ring inner", "ring", 0), ("ring outer", "ring", 1)]
+        if "vessel" in self.layer_names:
+            surfaces += [("vessel inner", "vessel", 0), ("vessel outer", "vessel", 1)]
+        for label, name, side in surfaces:
+            i = self.layer_index(name)
+            layer = self.stack.layers[i]
+            r0 = layer.r_out if side else layer.r_in
+            d = self.radial(np.array([r0 * L]), layer=i)
+            ph = np.exp(1j * phase)
+            ur = (d["U"][0] * ph).real * np.cos(self.n * th) * k
+            ut = (d["V"][0] * ph).real * np.sin(self.n * th) * k
+            rr = r0 * L + ur
+            out[label] = (rr * np.cos(th) - ut * np.sin(th), rr * np.sin(th) + ut * np.cos(th))
+        if self.stack.outer == "rigid":
+            r0 = self.stack.layers[-1].r_out * L
+            out["vessel wall"] = (r0 * np.cos(th), r0 * np.sin(th))
+        return out
+
+    def displaced(self, x: np.ndarray, y: np.ndarray, scale: float = 0.1, phase: float = 0.0):
+        """Points of the solids moved by the displacement (drawn ``scale`` * a1 at its largest);
+        fluid points and points outside are returned unchanged."""
+        k = scale * self.stack.length / self.amplitude
+        ux = self.at_points(x, y, "displacement_x", phase)
+        uy = self.at_points(x, y, "displacement_y", phase)
+        r_nd = np.hypot(x, y) / self.stack.length
+        region = self._region(np.asarray(r_nd).ravel()).reshape(np.shape(x))
+        solid = np.isin(region, [i for i in range(len(self.stack.layers)) if not self._is_fluid(i)])
+        return np.where(solid, x + k * np.nan_to_num(ux), x), np.where(solid, y + k * np.nan_to_num(uy), y)
+
+
+def mode_shape(params: Parameters, case: str, vessel: str, mode: Mode, amplitude: float = 1e-9) -> ModeShape:
+    """The fields of ``mode`` (from :func:`solver.modes.find_modes` with the same configuration)."""
+    return ModeShape(params, case, vessel, mode, amplitude)
+
+
+def streamlines(shape: ModeShape, phase: float = 0.0, density: float = 1.0, size: int = 100,
+                fluid_only: bool = False) -> list[np.ndarray]:
+    """Streamlines of the instantaneous velocity (real field at ``phase``; the real shape of an
+    overdamped mode) as polylines (N, 2) in m, traced by matplotlib's streamplot."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    gx = shape.grid("velocity_x", size, phase)
+    gy = shape.grid("velocity_y", size, phase)
+    mask = gx.region < 0
+    if fluid_only:
+        fluid = [i for i in range(len(shape.stack.layers)) if shape._is_fluid(i)]
+        mask |= ~np.isin(gx.region, fluid)
+    u = np.ma.array(np.nan_to_num(gx.values), mask=mask)
+    v = np.ma.array(np.nan_to_num(gy.values), mask=mask)
+    fig = Figure()
+    ax = fig.add_subplot()
+    sp = ax.streamplot(gx.x, gx.y, u, v, density=density, broken_streamlines=True)
+    return _join_segments(sp.lines.get_segments())
+
+
+def _join_segments(segments) -> list[np.ndarray]:
+    """Streamlines as polylines; consecutive pieces that share an end point are merged."""
+    lines: list[np.ndarray] = []
+    for seg in segments:
+        seg = np.asarray(seg, dtype=float)
+        if len(seg) < 2:
+            continue
+        if lines and np.allclose(lines[-1][-1], seg[0]):
+            lines[-1] = np.vstack([lines[-1], seg[1:]])
+        else:
+            lines.append(seg)
+    return lines
