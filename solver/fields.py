@@ -101,6 +101,15 @@ def _interpolate(nodes: np.ndarray, weights: np.ndarray, values: np.ndarray, x: 
 
 # radial amplitude rows: U V S T e W lam_e sigma_tt p
 _ROWS = ("U", "V", "S", "T", "e", "W", "lam_e", "Stt", "p")
+#: radial amplitudes each quantity needs (default U, V)
+_NEEDS = {"vorticity": ("W",), "dilatation": ("e",), "pressure": ("p",), "stream_function": ("U", "V"),
+          "stress_rr": ("S",), "stress_rtheta": ("T",), "stress_thetatheta": ("Stt",),
+          "viscous_stress_rr": ("S", "p"), "viscous_stress_rtheta": ("T",), "von_mises": ("S", "Stt", "T")}
+#: scalar quantities: (amplitude, angular factor, times j omega)
+_SCALAR = {"vorticity": ("W", "sin", True), "dilatation": ("e", "cos", False),
+           "pressure": ("p", "cos", False), "stress_rr": ("S", "cos", False),
+           "stress_rtheta": ("T", "sin", False), "stress_thetatheta": ("Stt", "cos", False),
+           "viscous_stress_rr": ("S", "cos", False), "viscous_stress_rtheta": ("T", "sin", False)}
 
 
 class ModeShape:
@@ -187,12 +196,12 @@ class ModeShape:
                     out[sel] = self._rows(i, r[sel])
         return self._physical(out)
 
-    def _physical(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+    def _physical(self, rows: np.ndarray, keys=_ROWS) -> dict[str, np.ndarray]:
         A = self.amplitude
         stress = self.stack.stress * A / self.stack.length
         scale = {"U": A, "V": A, "S": stress, "T": stress, "e": A / self.stack.length,
                  "W": A / self.stack.length, "lam_e": stress, "Stt": stress, "p": stress}
-        return {k: rows[:, j] * scale[k] for j, k in enumerate(_ROWS)}
+        return {k: rows[:, _ROWS.index(k)] * scale[k] for k in keys}
 
     def _region(self, r_nd: np.ndarray) -> np.ndarray:
         region = np.full(r_nd.shape, -1, int)
@@ -214,13 +223,13 @@ class ModeShape:
             out.append((nodes, _bary_weights(N), self._rows(i, nodes)))
         return out
 
-    def _rows_interp(self, r_nd: np.ndarray, region: np.ndarray) -> np.ndarray:
+    def _rows_interp(self, r_nd: np.ndarray, region: np.ndarray, cols: list[int]) -> np.ndarray:
         out = np.full((r_nd.size, len(_ROWS)), np.nan, complex)
         for i, (nodes, w, vals) in enumerate(self._tables):
             sel = region == i
             if sel.any():
                 ru, inv = np.unique(r_nd[sel], return_inverse=True)
-                out[sel] = _interpolate(nodes, w, vals, ru)[inv]
+                out[np.ix_(sel, cols)] = _interpolate(nodes, w, vals[:, cols], ru)[inv]
         return out
 
     # ---- fields ----------------------------------------------------------------------------
@@ -232,32 +241,34 @@ class ModeShape:
             phase = 0.0
         if phase is not None and not self.oscillates and phase != 0.0:
             raise ValueError("an overdamped mode does not oscillate: it has no phase (use phase 0)")
+        need = _NEEDS.get(quantity, ("U", "V"))
+        cols = [_ROWS.index(k) for k in need]
         if exact:
             rows = np.full((r_nd.size, len(_ROWS)), np.nan, complex)
             for i in range(len(self.stack.layers)):
                 sel = region == i
                 if sel.any():
-                    rows[sel] = self._rows(i, r_nd[sel])
+                    ru, inv = np.unique(r_nd[sel], return_inverse=True)
+                    rows[sel] = self._rows(i, ru)[inv]
         else:
-            rows = self._rows_interp(r_nd, region)
-        d = self._physical(rows)
+            rows = self._rows_interp(r_nd, region, cols)
+        d = self._physical(rows, need)
         n = self.n
-        c, s = np.cos(n * theta), np.sin(n * theta)
         jw = 1j * self.omega
         fluid = np.isin(region, [i for i in range(len(self.stack.layers)) if self._is_fluid(i)])
         solid = (region >= 0) & ~fluid
-        ur, ut = d["U"] * c, d["V"] * s
-        ct, st = np.cos(theta), np.sin(theta)
 
         def real(a):
             return a if phase is None else (a * np.exp(1j * phase)).real
 
-        if quantity in ("speed", "displacement"):
-            k = jw if quantity == "speed" else 1.0
-            vx, vy = real(k * (ur * ct - ut * st)), real(k * (ur * st + ut * ct))
-            return np.hypot(vx, vy)
+        def cos():
+            return np.cos(n * theta)
+
+        def sin():
+            return np.sin(n * theta)
+
         if quantity == "von_mises":
-            srr, stt, srt = real(d["S"] * c), real(d["Stt"] * c), real(d["T"] * s)
+            srr, stt, srt = real(d["S"] * cos()), real(d["Stt"] * cos()), real(d["T"] * sin())
             szz = np.zeros_like(srr)
             for i, layer in enumerate(self.stack.layers):
                 if not self._is_fluid(i):
@@ -265,19 +276,26 @@ class ModeShape:
                     szz[sel] = layer.medium.poisson * (srr[sel] + stt[sel])
             vm = np.sqrt(0.5 * ((srr - stt) ** 2 + (stt - szz) ** 2 + (szz - srr) ** 2) + 3 * srt**2)
             return np.where(solid, vm, np.nan)
-        base = {
-            "velocity_r": jw * ur, "velocity_theta": jw * ut,
-            "velocity_x": jw * (ur * ct - ut * st), "velocity_y": jw * (ur * st + ut * ct),
-            "displacement_r": ur, "displacement_theta": ut,
-            "displacement_x": ur * ct - ut * st, "displacement_y": ur * st + ut * ct,
-            "vorticity": jw * d["W"] * s, "dilatation": d["e"] * c, "pressure": d["p"] * c,
-            "stress_rr": d["S"] * c, "stress_rtheta": d["T"] * s, "stress_thetatheta": d["Stt"] * c,
-            "viscous_stress_rr": (d["S"] + d["p"]) * c, "viscous_stress_rtheta": d["T"] * s,
-        }
-        if quantity == "stream_function":
+        if quantity in _SCALAR:
+            key, trig, factor = _SCALAR[quantity]
+            amp = d[key] if quantity != "viscous_stress_rr" else d["S"] + d["p"]
+            value = (jw if factor else 1.0) * amp * (cos() if trig == "cos" else sin())
+        elif quantity == "stream_function":
             value = self._stream_function(r_nd, theta, d)
-        else:
-            value = base[quantity]
+        else:   # vector components of displacement or velocity
+            ur, ut = d["U"] * cos(), d["V"] * sin()
+            k = jw if quantity.startswith("velocity") or quantity == "speed" else 1.0
+            comp = quantity.rsplit("_", 1)[-1]
+            if comp == "r":
+                value = k * ur
+            elif comp == "theta":
+                value = k * ut
+            else:
+                ct, st = np.cos(theta), np.sin(theta)
+                if comp in ("speed", "displacement"):
+                    vx, vy = real(k * (ur * ct - ut * st)), real(k * (ur * st + ut * ct))
+                    return np.where(region >= 0, np.hypot(vx, vy), np.nan)
+                value = k * (ur * ct - ut * st) if comp == "x" else k * (ur * st + ut * ct)
         where = QUANTITIES[quantity][2]
         mask = fluid if where == "fluid" else solid if where == "solid" else region >= 0
         return np.where(mask, real(value), np.nan)
@@ -380,26 +398,86 @@ def mode_shape(params: Parameters, case: str, vessel: str, mode: Mode, amplitude
 
 
 def streamlines(shape: ModeShape, phase: float = 0.0, density: float = 1.0, size: int = 100,
-                fluid_only: bool = False) -> list[np.ndarray]:
+                fluid_only: bool = False, method: str = "auto") -> list[np.ndarray]:
     """Streamlines of the instantaneous velocity (real field at ``phase``; the real shape of an
-    overdamped mode) as polylines (N, 2) in m, traced by matplotlib's streamplot."""
-    import matplotlib
+    overdamped mode) as polylines (N, 2) in m.
 
-    matplotlib.use("Agg", force=False)
-    from matplotlib.figure import Figure
-
+    ``method``: 'vtk' (VTK's vtkStreamTracer, Runge-Kutta 4-5, seeds on a regular lattice so that
+    the closed Stokes eddies are found; no rendering, so no OpenGL), 'matplotlib' (streamplot),
+    or 'auto' (VTK when installed)."""
     gx = shape.grid("velocity_x", size, phase)
     gy = shape.grid("velocity_y", size, phase)
     mask = gx.region < 0
     if fluid_only:
         fluid = [i for i in range(len(shape.stack.layers)) if shape._is_fluid(i)]
         mask |= ~np.isin(gx.region, fluid)
-    u = np.ma.array(np.nan_to_num(gx.values), mask=mask)
-    v = np.ma.array(np.nan_to_num(gy.values), mask=mask)
-    fig = Figure()
-    ax = fig.add_subplot()
-    sp = ax.streamplot(gx.x, gx.y, u, v, density=density, broken_streamlines=True)
+    u = np.where(mask, 0.0, np.nan_to_num(gx.values))
+    v = np.where(mask, 0.0, np.nan_to_num(gy.values))
+    if method == "auto":
+        try:
+            import vtkmodules.vtkFiltersFlowPaths  # noqa: F401
+            method = "vtk"
+        except ImportError:
+            method = "matplotlib"
+    if method == "vtk":
+        return _vtk_streamlines(gx.x, u, v, mask, density, shape.outer_radius)
+    if method != "matplotlib":
+        raise ValueError(f"method must be 'auto', 'vtk' or 'matplotlib' (got {method!r})")
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    ax = Figure().add_subplot()
+    sp = ax.streamplot(gx.x, gx.y, np.ma.array(u, mask=mask), np.ma.array(v, mask=mask), density=density)
     return _join_segments(sp.lines.get_segments())
+
+
+def _vtk_streamlines(x, u, v, mask, density, radius) -> list[np.ndarray]:
+    from vtkmodules.util import numpy_support
+    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
+    from vtkmodules.vtkFiltersFlowPaths import vtkStreamTracer
+
+    size = x.size
+    image = vtkImageData()
+    image.SetDimensions(size, size, 1)
+    image.SetOrigin(x[0], x[0], 0.0)
+    image.SetSpacing(x[1] - x[0], x[1] - x[0], 1.0)
+    vec = np.zeros((size * size, 3))
+    vec[:, 0], vec[:, 1] = u.ravel(), v.ravel()
+    arr = numpy_support.numpy_to_vtk(vec, deep=True)
+    arr.SetName("velocity")
+    image.GetPointData().SetVectors(arr)
+    lattice = np.linspace(x[0], x[-1], int(10 * density) + 2)[1:-1]
+    sx, sy = np.meshgrid(lattice, lattice)
+    ij = np.clip(((np.stack([sy, sx]) - x[0]) / (x[1] - x[0])).round().astype(int), 0, size - 1)
+    keep = ~mask[ij[0], ij[1]]
+    points = vtkPoints()
+    for a, b in zip(sx[keep], sy[keep]):
+        points.InsertNextPoint(a, b, 0.0)
+    seeds = vtkPolyData()
+    seeds.SetPoints(points)
+    tracer = vtkStreamTracer()
+    tracer.SetInputData(image)
+    tracer.SetSourceData(seeds)
+    tracer.SetIntegratorTypeToRungeKutta45()
+    tracer.SetIntegrationDirectionToBoth()
+    tracer.SetIntegrationStepUnit(2)           # cell lengths
+    tracer.SetInitialIntegrationStep(0.5)
+    tracer.SetMaximumPropagation(3 * radius)
+    tracer.SetMaximumNumberOfSteps(400)
+    tracer.SetTerminalSpeed(1e-300)
+    tracer.Update()
+    out = tracer.GetOutput()
+    if out.GetNumberOfPoints() == 0:
+        return []
+    pts = numpy_support.vtk_to_numpy(out.GetPoints().GetData())[:, :2]
+    cells = out.GetLines()
+    conn = numpy_support.vtk_to_numpy(cells.GetConnectivityArray())
+    offsets = numpy_support.vtk_to_numpy(cells.GetOffsetsArray())
+    return [pts[conn[offsets[i]:offsets[i + 1]]] for i in range(len(offsets) - 1)
+            if offsets[i + 1] - offsets[i] >= 2]
 
 
 def _join_segments(segments) -> list[np.ndarray]:

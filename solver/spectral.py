@@ -28,8 +28,9 @@ surface; v = 0 on the rigid wall.  The fluid core [0, a1] is collocated on the d
 U, V(-r) = (-1)^(n+1) U, V(r) and Srr, Srt, P(-r) = (-1)^n (...)(r) (Trefethen, "Spectral
 methods in MATLAB", ch. 11): the regular solution, no condition at the centre.
 
-The collocation matrix T(s) = K + s C + s^2 M is real: it is equilibrated (Ruiz), linearised with
-y = s x on the solid U, V only, and solved by real QZ (scipy.linalg.eig), so overdamped roots
+The collocation matrix T(s) = K + s C + s^2 M is real: it is equilibrated (Ruiz), s is scaled
+by sqrt(|K|/|M|) (Fan, Lin & Van Dooren), the pencil linearised with y = s x on the solid U, V
+only and solved by real QZ (scipy.linalg.eig), so overdamped roots
 come out exactly on the imaginary omega axis and oscillatory ones as exact pairs
 (omega, -conj omega).  Nondimensional: lengths by a1, time by T = a1^2 rho_f2/eta2
 (``params.time_scale``, so omega T is the paper's Omega), stresses by eta2/T.
@@ -350,6 +351,8 @@ def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
     layers = _layers(params, case, vessel)
     steps = _zero_structure(layers, n)
     K, C, M = _deflate_zero(_assemble(layers, n, points), steps, _SIGMA)
+    gamma = math.sqrt(np.linalg.norm(K) / np.linalg.norm(M))   # eigenvalue scaling: s = gamma s'
+    C, M = gamma * C, gamma**2 * M
     sel = np.flatnonzero(np.abs(M).max(axis=0) > 0)      # inertia acts on the solid U, V only
     size, k = K.shape[0], sel.size
     # unknowns [x, y = s x_sel]:  K x + s (C x + M_sel y) = 0,  y - s x_sel = 0
@@ -362,7 +365,7 @@ def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
     B[size + np.arange(k), sel] = 1.0
     alpha, beta = scipy.linalg.eig(A, B, right=False, homogeneous_eigvals=True)
     finite = np.abs(beta) > _INF_TOL * np.abs(alpha)
-    s = alpha[finite] / beta[finite]
+    s = gamma * alpha[finite] / beta[finite]
     zeros = sum(steps)
     if zeros:                                            # the deflation's copies of sigma
         s = np.delete(s, np.argsort(np.abs(s - _SIGMA))[:zeros])
@@ -423,8 +426,11 @@ def collocation_roots(params: Parameters, case: str, vessel: str, n: int, count:
     good, bad = _converged(params, case, vessel, n, points)
     good = good[good.imag >= 0.0]            # Re omega = Im s (real s come out exactly real)
     good = good[np.argsort(np.abs(good), kind="stable")][:count]
-    limit = np.abs(good[-1]) if good.size == count and count > 0 else np.inf
-    _warn_unconverged(bad, limit, "below the roots returned", points)
+    if good.size < count:
+        warnings.warn(f"only {good.size} of the {count} roots asked for are converged; increase "
+                      f"points (now {points})", RuntimeWarning, stacklevel=2)
+    elif count > 0:
+        _warn_unconverged(bad, np.abs(good[-1]), "below the roots returned", points)
     return [complex(-1j * x / params.time_scale) for x in good]
 
 
