@@ -98,6 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--png", action="store_true", help="also write a quick-look picture beside --out")
     f.add_argument("--preset", default="paper")
     f.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    s = subs.add_parser("stress", help="random parameter sets over the slider ranges vs mpmath")
+    s.add_argument("--samples", type=int, default=100)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--count", type=int, default=2, help="roots per sample")
+    s.add_argument("--out", default="stress-out")
     return parser
 
 
@@ -235,6 +240,26 @@ def _quicklook(shape, grid, path: str) -> None:
     fig.savefig(path)
 
 
+def cmd_stress(args) -> int:
+    from pathlib import Path
+
+    from . import stress
+
+    if not 1 <= args.samples <= 100000:
+        raise UsageError(f"samples must be between 1 and 100000 (got --samples {args.samples})")
+    if not 1 <= args.count <= 10:
+        raise UsageError(f"count must be between 1 and 10 (got --count {args.count})")
+
+    def progress(i, total):
+        if i % max(1, total // 20) == 0 or i == total:
+            print(f"  {i}/{total}", file=sys.stderr, flush=True)
+
+    _, summary = stress.run(args.samples, args.seed, args.count, Path(args.out), progress)
+    print(stress.format_summary(summary), end="")
+    print(f"-> {args.out}/stress.csv, {args.out}/summary.txt")
+    return 0 if summary["silent_failures"] == 0 else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -243,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_modes(args)
         if args.command == "field":
             return cmd_field(args)
+        if args.command == "stress":
+            return cmd_stress(args)
         return cmd_table2(args)
     except (UsageError, ParameterError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -16,8 +16,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from . import media, system
 from . import roots as rootfind
-from . import system
 from .params import Parameters, check_case, check_n
 
 EPS = np.finfo(float).eps
@@ -196,15 +196,16 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
     key = (case, vessel, n)
     notes: list[str] = []
     result = None
+    limit = 0.7 * singular_radius(stack)
     if guesses and key in _ORIGIN_ZEROS:
         warm = _warm(logf, guesses, count, _ORIGIN_ZEROS[key])
-        if warm is not None:
+        if warm is not None and warm[1] < limit:
             found, radius, in_disk, evals = warm
             positive, quality, more = _finalize(stack, n, found, count, case == "vacuum")
             if not more and _count_with_mirrors(positive) == in_disk:
                 result = positive, quality, True, radius, in_disk, evals, []
     if result is None:
-        found, certified, radius, in_disk, evals, more = _cold(logf, scale, count, key)
+        found, certified, radius, in_disk, evals, more = _cold(logf, scale, count, key, limit)
         positive, quality, more2 = _finalize(stack, n, found, count, case == "vacuum")
         certified &= not more2 and _count_with_mirrors(positive) == in_disk
         result = positive, quality, certified, radius, in_disk, evals, more + more2
@@ -245,8 +246,18 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
                    seconds=time.perf_counter() - t_start, notes=notes, roots=positive)
 
 
-def _cold(logf, scale: float, count: int, key):
-    """Expanding circles from the origin until ``count`` roots (Re >= 0) are found."""
+def singular_radius(stack: system.Stack) -> float:
+    """|Omega| of the nearest essential singularity of D: where a fluid's longitudinal modulus
+    rho c^2 + (4/3) j omega eta vanishes, omega = 3 j rho c^2 / (4 eta), kp -> infinity and
+    compressional roots accumulate.  The argument principle holds only inside this radius."""
+    fluids = [layer.medium for layer in stack.layers if isinstance(layer.medium, media.Fluid)]
+    radii = [3 * f.rho * f.c**2 / (4 * f.eta) * stack.time_scale for f in fluids if math.isfinite(f.c)]
+    return min(radii, default=math.inf)
+
+
+def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
+    """Expanding circles from the origin until ``count`` roots (Re >= 0) are found, within
+    ``limit`` (nondimensional radius)."""
     notes: list[str] = []
     origin, certified, evals = _origin_circle(logf, scale)
     if not certified:
@@ -257,6 +268,7 @@ def _cold(logf, scale: float, count: int, key):
     inner = origin
     R = 4 * inner.radius
     for _ in range(60):
+        R = min(R, limit)
         outer, ev = rootfind.resolved_circle(logf, R)
         evals += ev
         if not outer.resolved:
@@ -271,6 +283,13 @@ def _cold(logf, scale: float, count: int, key):
         found.extend(new)
         inner = outer
         if sum(1 for z in found if z.real >= -1e-9 * abs(z)) >= count:
+            break
+        if R >= limit:
+            certified = False
+            notes.append(f"search stopped at |Omega| = {R:.4g}: the fluid's longitudinal modulus "
+                         "rho c^2 + (4/3) j omega eta vanishes at omega = 3j rho c^2/(4 eta) "
+                         f"(|Omega| = {limit / 0.7:.4g}), where compressional roots accumulate; "
+                         "roots beyond are not certified")
             break
         R *= 4.0
     return found, certified, inner.radius, inner.winding - origin.winding, evals, notes

@@ -100,36 +100,53 @@ def det_mp(stack: Stack, n: int, Omega, digits: int = DEFAULT_DIGITS):
 
 
 def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
-                   on_axis: bool | None = None):
+                   on_axis: bool | None = None, want: int = 16, max_digits: int = 160):
     """Refine a root ``z`` (nondimensional) with the mpmath determinant.
 
-    Runs at ``digits`` and ``digits`` + 10 and returns (root as complex, agreeing digits), or
-    (None, 0) when the iteration does not converge.  Roots on the imaginary axis (``on_axis``,
-    default: Re z == 0) are refined as real functions on the axis."""
+    Runs at ``digits``, then at more digits (+10, +30, +60, ...) until two successive runs agree
+    to ``want`` significant digits (the determinant can lose many digits to cancellation: thin
+    gaps, large n).  Returns (root as complex, agreeing digits), or (None, 0) when the iteration
+    does not converge.  Roots on the imaginary axis (``on_axis``, default: Re z == 0) are refined
+    as real functions on the axis."""
     digits = digits or DEFAULT_DIGITS
     on_axis = (z.real == 0) if on_axis is None else on_axis
-    results = []
-    for dps in (digits, digits + 10):
-        with mp.workdps(dps):
-            try:
-                if on_axis:
-                    # D is a constant phase times a real function on the imaginary axis
-                    d0 = mp.det(matrix_mp(stack, n, mp.mpc(0, mp.mpf(z.imag) * (1 + mp.mpf(10) ** -3))))
-                    phase = mp.conj(d0) / abs(d0)
+    previous = None
+    agree = 0
+    dps = digits
+    step = 10
+    while dps <= max_digits:
+        root = _polish_once(stack, n, z, dps, on_axis)
+        if root is None:
+            return None, 0
+        if previous is not None:
+            with mp.workdps(dps):
+                diff = abs(root - previous) / abs(root)
+                agree = int(min(dps - 10, -mp.log10(diff) if diff > 0 else dps - 10))
+            if agree >= want:
+                break
+        previous = root
+        dps += step
+        step *= 2
+    return complex(previous if previous is not None else root), agree
 
-                    def f(s, phase=phase):
-                        return mp.re(phase * mp.det(matrix_mp(stack, n, mp.mpc(0, s))))
-                    s = mp.findroot(f, (mp.mpf(z.imag) * (1 - mp.mpf(10) ** -8),
-                                        mp.mpf(z.imag) * (1 + mp.mpf(10) ** -8)), solver="secant")
-                    results.append(mp.mpc(0, s))
-                else:
-                    def g(w):
-                        return mp.det(matrix_mp(stack, n, w))
-                    w0 = mp.mpc(z)
-                    results.append(mp.findroot(g, (w0, w0 * (1 + mp.mpf(10) ** -9)), solver="secant"))
-            except (ValueError, ZeroDivisionError):
-                return None, 0
-    with mp.workdps(digits + 10):
-        diff = abs(results[1] - results[0]) / abs(results[1])
-        agree = int(min(digits, -mp.log10(diff) if diff > 0 else digits))
-    return complex(results[1]), agree
+
+def _polish_once(stack: Stack, n: int, z: complex, dps: int, on_axis: bool):
+    with mp.workdps(dps):
+        try:
+            if on_axis:
+                # D is a constant phase times a real function on the imaginary axis
+                d0 = mp.det(matrix_mp(stack, n, mp.mpc(0, mp.mpf(z.imag) * (1 + mp.mpf(10) ** -3))))
+                phase = mp.conj(d0) / abs(d0)
+
+                def f(s):
+                    return mp.re(phase * mp.det(matrix_mp(stack, n, mp.mpc(0, s))))
+                s = mp.findroot(f, (mp.mpf(z.imag) * (1 - mp.mpf(10) ** -8),
+                                    mp.mpf(z.imag) * (1 + mp.mpf(10) ** -8)), solver="secant")
+                return mp.mpc(0, s)
+
+            def g(w):
+                return mp.det(matrix_mp(stack, n, w))
+            w0 = mp.mpc(z)
+            return mp.findroot(g, (w0, w0 * (1 + mp.mpf(10) ** -9)), solver="secant")
+        except (ValueError, ZeroDivisionError):
+            return None

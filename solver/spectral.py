@@ -40,7 +40,7 @@ n = 0, of each solid, the static response to a uniform pressure in each fluid fo
 for a free system (vacuum, elastic vessel), the double root of the rigid-body motion of the
 whole.  Their number is known in closed form; they are moved exactly to s T = 1 (a growing,
 unphysical place) by a rank-d transformation of the pencil instead of being filtered by size,
-so genuine roots of any size are kept (Omega ~ 1e-9 for a 10 nm gap is found and converged).
+so genuine small roots are kept: a 0.1 um gap's Omega = 7.5e-7 is found, converged to 1e-8.
 
 Filtering: infinite eigenvalues dropped; a root is reported only if it agrees to RTOL = 1e-5
 (relative) with an eigenvalue of a second discretisation with ``points + 4`` points; growing
@@ -48,26 +48,36 @@ eigenvalues (Im omega < 0) dropped.
 
 Known limitations:
 
-* resolution: ``points`` per layer must resolve the mode.  Defaults (24) are converged to ~1e-8
-  for the paper's parameters and n <= 20; higher n need more (about points >= n + 12: the
-  modes crowd into a layer of width ~a1/n at the interfaces).  An unresolved root is missing,
+* resolution: ``points`` per layer must resolve the mode.  The default 24 gives ~1e-8 for the
+  paper's parameters up to n = 10 and ~1e-6 at n = 20; higher n need more (about
+  points >= n + 12: the modes crowd into a layer of width ~a1/n at the interfaces, and at
+  n = 50 the default misses the lowest root).  An unresolved root is missing,
   not wrong: the lowest converged roots are then not the lowest roots, which is why
   :func:`collocation_roots` and :func:`count_roots_in_disk` warn (RuntimeWarning) when an
   unconverged eigenvalue lies below the roots returned or inside the disk;
-* round-off: relative accuracy ~1e-9 to 1e-7 (stiff thin elastic vessel), worse for extreme
-  stiffness contrasts: E / (eta2/T) ~ 1e9 (silicon ring in water) gives ~1e-5 and many roots
-  above the acoustic resolution are lost;
+* round-off: relative accuracy ~1e-10 (ring alone) to ~1e-7 (thin stiff elastic vessel).  Roots
+  below ~1e-9/T (a 10 nm gap) carry a relative round-off ~1e-4 and fail the convergence test.
+  For extreme stiffness contrasts, E / (eta2/T) ~ 1e9 (the silicon-in-water preset), n >= 2 is
+  still ~1e-9, but the n = 0, 1 modes that move a solid as a rigid body are only good to ~1e-4
+  and are dropped (with the warning);
 * a double eigenvalue is reported only if both members converge to RTOL;
-* cost O((4 * points * layers)^3): 10 ms (vacuum) to 0.5 s (four layers) per call at 24 points,
-  two discretisations per call (results are cached).  OpenBLAS threads on a loaded machine can
-  make this 10x slower (set OPENBLAS_NUM_THREADS=1).
+* cost O((4 * points * layers)^3), two discretisations per call (cached): at 24 points about
+  10 ms (vacuum), 50 ms (outer), 0.15-0.3 s (both), 0.3-0.6 s (elastic vessel).  BLAS runs
+  single-threaded inside this module (multithreaded OpenBLAS on a loaded 2-core machine was
+  up to 10x slower on these < 1000 matrices).
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import functools
+import glob
 import math
+import os
+import threading
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -344,10 +354,60 @@ def _deflate_zero(mats: list[np.ndarray], steps: list[int], sigma: float) -> lis
     return [K, C, M]
 
 
+@functools.cache
+def _openblas_thread_controls() -> list[tuple]:
+    """(get, set) thread-count functions of the OpenBLAS copies bundled with numpy and scipy."""
+    controls = []
+    for module, suffix in ((np, "64_"), (scipy, "")):
+        libs = os.path.join(os.path.dirname(module.__file__), os.pardir, module.__name__ + ".libs")
+        for path in glob.glob(os.path.join(libs, "*openblas*")):
+            try:
+                lib = ctypes.CDLL(path)
+                get = getattr(lib, "scipy_openblas_get_num_threads" + suffix)
+                put = getattr(lib, "scipy_openblas_set_num_threads" + suffix)
+            except (OSError, AttributeError):
+                continue
+            get.restype = ctypes.c_int
+            controls.append((get, put))
+    return controls
+
+
+_blas_lock = threading.Lock()
+_blas_users = 0
+_blas_saved: list[tuple] = []
+
+
+@contextlib.contextmanager
+def _single_threaded_blas() -> Iterator[None]:
+    """One BLAS thread while we work: these matrices (< 1000) gain nothing from threads, and on a
+    loaded machine OpenBLAS threads make QZ up to 10x slower.  No-op for other BLAS libraries."""
+    global _blas_users
+    with _blas_lock:
+        if _blas_users == 0:
+            _blas_saved[:] = [(put, get()) for get, put in _openblas_thread_controls()]
+            for put, _ in _blas_saved:
+                put(1)
+        _blas_users += 1
+    try:
+        yield
+    finally:
+        with _blas_lock:
+            _blas_users -= 1
+            if _blas_users == 0:
+                for put, count in _blas_saved:
+                    put(count)
+
+
 @functools.lru_cache(maxsize=128)
 def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
                    points: int) -> tuple[np.ndarray, int]:
     """Finite nonzero eigenvalues s T (nondimensional, s = j omega) and the number of zero ones."""
+    with _single_threaded_blas():
+        return _s_eigenvalues_uncached(params, case, vessel, n, points)
+
+
+def _s_eigenvalues_uncached(params: Parameters, case: str, vessel: str, n: int,
+                            points: int) -> tuple[np.ndarray, int]:
     layers = _layers(params, case, vessel)
     steps = _zero_structure(layers, n)
     K, C, M = _deflate_zero(_assemble(layers, n, points), steps, _SIGMA)

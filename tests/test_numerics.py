@@ -102,3 +102,16 @@ def test_incompressible_limit():
     a = find_modes(PAPER.replace(c1=np.inf, c2=np.inf), "both", "rigid", 2, 1, high_precision=False)
     b = find_modes(PAPER.replace(c1=1e7, c2=1e7), "both", "rigid", 2, 1, high_precision=False)
     assert a.modes[0].Omega == pytest.approx(b.modes[0].Omega, rel=1e-8)
+
+
+def test_search_stops_honestly_at_the_longitudinal_singularity():
+    """Very viscous, slow-sound fluid: rho c^2 + (4/3) j omega eta vanishes at a small |omega|, an
+    essential singularity of D where compressional roots accumulate.  Roots inside are certified;
+    asking for more than exist there is reported, not silently wrong."""
+    p = PAPER.replace(a1=1e-6, a2=1.1e-6, a3=2e-6, a4=2.5e-6, c1=100, c2=100, eta1=10, eta2=10,
+                      rho_f1=500, rho_f2=500)
+    ok = find_modes(p, "both", "rigid", 2, 3, high_precision=False)
+    assert ok.certified and len(ok.modes) == 3
+    many = find_modes(p, "both", "rigid", 2, 8, high_precision=False)
+    assert not many.certified
+    assert any("longitudinal modulus" in note for note in many.notes)

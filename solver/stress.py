@@ -1,0 +1,158 @@
+"""Stress test over the whole slider range: every root accurate to 1e-10 or flagged.
+
+Random parameter sets, log-uniform over the ranges a user can reach (and, for a quarter of the
+values, the corners of those ranges), every case x vessel, n = 0..30.  Each double-precision
+root is compared with the mpmath determinant (:mod:`solver.mp`, independent basis) polished
+from it at 30 digits.  A *silent failure* is a root reported as certified, with an error estimate
+below 1e-10, whose true relative error exceeds 1e-10 — the goal is none.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+import traceback
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .modes import find_modes
+from .mp import polish_root_mp
+from .params import CASES, VESSELS, ParameterError, Parameters
+from .system import build_stack
+
+#: name -> (low, high, log-uniform?) ; radii are generated from a1 and relative thicknesses
+RANGES: dict[str, tuple[float, float, bool]] = {
+    "a1": (1e-6, 100e-6, True),
+    "ring": (0.01, 1.0, True),        # (a2 - a1) / a1
+    "gap": (0.02, 3.0, True),         # (a3 - a2) / a1
+    "wall": (0.01, 1.0, True),        # (a4 - a3) / a1
+    "E1": (1e4, 1e11, True), "E2": (1e4, 1e11, True),
+    "eta1": (1e-4, 10.0, True), "eta2": (1e-4, 10.0, True),
+    "c1": (100.0, 5000.0, True), "c2": (100.0, 5000.0, True),
+    "rho_f1": (500.0, 2000.0, False), "rho_f2": (500.0, 2000.0, False),
+    "rho_s1": (500.0, 8000.0, False), "rho_s2": (500.0, 8000.0, False),
+    "poisson1": (0.0, 0.49, False), "poisson2": (0.0, 0.49, False),
+}
+TOLERANCE = 1e-10
+
+
+def random_case(rng: np.random.Generator, corner_fraction: float = 0.25):
+    """(Parameters, case, vessel, n) drawn from :data:`RANGES`."""
+    v = {}
+    for name, (lo, hi, log) in RANGES.items():
+        u = rng.random()
+        if rng.random() < corner_fraction:
+            u = float(rng.integers(0, 2))
+        v[name] = math.exp(math.log(lo) + u * (math.log(hi) - math.log(lo))) if log else lo + u * (hi - lo)
+    a1 = v.pop("a1")
+    a2 = a1 * (1 + v.pop("ring"))
+    a3 = a2 + a1 * v.pop("gap")
+    a4 = a3 + a1 * v.pop("wall")
+    p = Parameters(a1=a1, a2=a2, a3=a3, a4=a4, **v)
+    case = CASES[int(rng.integers(0, 3))]
+    vessel = VESSELS[int(rng.integers(0, 2))]
+    n = int(rng.integers(0, 31))
+    return p, case, vessel, n
+
+
+@dataclass
+class Row:
+    sample: int
+    case: str
+    vessel: str
+    n: int
+    index: int
+    omega_nd_re: float
+    omega_nd_im: float
+    kind: str
+    certified: bool
+    error_estimate: float
+    true_error: float
+    reference_digits: int
+    flagged: bool
+    silent_failure: bool
+    duplicate: bool
+    seconds: float
+    exception: str
+    parameters: str
+
+
+def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
+        progress=None) -> tuple[list[Row], dict]:
+    """Run the stress test; write ``stress.csv`` and ``summary.txt`` to ``out`` if given."""
+    rng = np.random.default_rng(seed)
+    rows: list[Row] = []
+    for s in range(samples):
+        p, case, vessel, n = random_case(rng)
+        params = ";".join(f"{k}={v:.6g}" for k, v in p.as_dict().items())
+        t0 = time.perf_counter()
+        try:
+            ms = find_modes(p, case, vessel, n, count, high_precision=False)
+            dt = time.perf_counter() - t0
+            stack = build_stack(p, case, vessel)
+            zs = [m.Omega for m in ms.modes]
+            for m in ms.modes:
+                ref, digits = polish_root_mp(stack, n, m.Omega, 30)
+                err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
+                flagged = (not m.certified) or m.error_estimate > TOLERANCE
+                dup = sum(abs(z - m.Omega) <= 1e-8 * abs(m.Omega) for z in zs) > 1
+                rows.append(Row(s, case, vessel, n, m.index, m.Omega.real, m.Omega.imag, m.kind,
+                                m.certified, m.error_estimate, err, digits, flagged,
+                                (not flagged) and not err <= TOLERANCE, dup, dt / max(len(zs), 1), "",
+                                params))
+            if len(ms.modes) < count:
+                rows.append(Row(s, case, vessel, n, len(ms.modes), math.nan, math.nan, "", False, math.nan,
+                                math.nan, 0, True, False, False, dt, "fewer roots than asked", params))
+        except (ParameterError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
+                            True, False, False, time.perf_counter() - t0,
+                            f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300], params))
+        except Exception as exc:   # noqa: BLE001 - a stress test records every failure
+            rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
+                            True, False, False, time.perf_counter() - t0,
+                            traceback.format_exception_only(exc)[-1].strip()[:300], params))
+        if progress:
+            progress(s + 1, samples)
+    summary = summarize(rows, samples)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "stress.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(asdict(rows[0]).keys()) if rows else ["sample"])
+            w.writeheader()
+            for r in rows:
+                w.writerow(asdict(r))
+        (out / "summary.txt").write_text(format_summary(summary))
+    return rows, summary
+
+
+def summarize(rows: list[Row], samples: int) -> dict:
+    roots = [r for r in rows if r.index >= 0 and not r.exception]
+    errs = np.array([r.true_error for r in roots if math.isfinite(r.true_error)])
+    worst = max(roots, key=lambda r: r.true_error if math.isfinite(r.true_error) else -1, default=None)
+    return {
+        "samples": samples,
+        "roots": len(roots),
+        "fraction_10_digits": float(np.mean(errs <= TOLERANCE)) if errs.size else math.nan,
+        "median_error": float(np.median(errs)) if errs.size else math.nan,
+        "worst_error": float(errs.max()) if errs.size else math.nan,
+        "worst_where": (f"sample {worst.sample}: {worst.case}/{worst.vessel} n={worst.n} index {worst.index} "
+                        f"Omega={complex(worst.omega_nd_re, worst.omega_nd_im):.6g} ({worst.parameters})")
+        if worst else "",
+        "flagged": sum(r.flagged for r in rows),
+        "silent_failures": sum(r.silent_failure for r in rows),
+        "duplicates": sum(r.duplicate for r in rows),
+        "missing_roots": sum(1 for r in rows if r.exception == "fewer roots than asked"),
+        "exceptions": sum(1 for r in rows if r.exception and r.exception != "fewer roots than asked"),
+        "mean_seconds_per_root": float(np.mean([r.seconds for r in roots])) if roots else math.nan,
+        "max_seconds_per_root": float(np.max([r.seconds for r in roots])) if roots else math.nan,
+    }
+
+
+def format_summary(s: dict) -> str:
+    lines = ["stress test: double-precision roots against a 30-digit mpmath determinant"]
+    for key, value in s.items():
+        lines.append(f"  {key:24s} {value:.3g}" if isinstance(value, float) else f"  {key:24s} {value}")
+    return "\n".join(lines) + "\n"
