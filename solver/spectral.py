@@ -62,7 +62,8 @@ Known limitations:
   and are dropped (with the warning);
 * a double eigenvalue is reported only if both members converge to RTOL;
 * cost O((4 * points * layers)^3), two discretisations per call (cached): at 24 points about
-  10 ms (vacuum), 50 ms (outer), 0.15-0.3 s (both), 0.3-0.6 s (elastic vessel).  BLAS runs
+  20 ms (vacuum), 0.1 s (outer), 0.3 s (both), 0.3-0.4 s (outer + elastic vessel), 0.7-0.9 s
+  (both + elastic vessel; n = 0, 1 are the slower, deflation SVDs included).  BLAS runs
   single-threaded inside this module (multithreaded OpenBLAS on a loaded 2-core machine was
   up to 10x slower on these < 1000 matrices).
 """
@@ -70,18 +71,15 @@ Known limitations:
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import functools
-import glob
 import math
-import os
-import threading
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 from .params import Parameters, check_case, check_n
 
@@ -92,6 +90,7 @@ _GROW_TOL = 1e-8    # Re s <= _GROW_TOL |s|: not growing (round-off of undamped 
 _INF_TOL = 1e-13    # |beta| <= _INF_TOL |alpha|: infinite eigenvalue
 _SWEEPS = 5         # Ruiz equilibration sweeps
 _SIGMA = 1.0        # where the zero eigenvalues are moved (s T > 0: growing, never physical)
+_NULL_CHECK = 1e-12  # exact null vectors of the equilibrated K have singular values ~1e-17
 
 
 @dataclass(frozen=True)
@@ -329,73 +328,46 @@ def _zero_structure(layers: list[_Layer], n: int) -> list[int]:
     return steps
 
 
-def _deflate_zero(mats: list[np.ndarray], steps: list[int], sigma: float) -> list[np.ndarray]:
+def _deflate_zero(mats: list[np.ndarray], steps: list[int],
+                  sigma: float) -> tuple[list[np.ndarray], list[int]]:
     """Move the s = 0 eigenvalues exactly to s = sigma: T(s) -> T(s) ((I - P) + P (s - sigma)/s).
 
     P = Z Z^T projects onto null(K) (its ``d`` smallest right singular vectors).  K Z = 0 makes
     the product the polynomial (K (I-P) - sigma C P) + s (C - sigma M P) + s^2 M, of determinant
     det T ((s - sigma)/s)^d: the other eigenvalues are untouched and, as |s/(s - sigma)| <= 1
     for Re s <= 0 < sigma, no worse conditioned.  One step per link of the Jordan chains.
+    Returns the deflated [K, C, M] and the steps done.
     """
     K, C, M = mats
+    done = []
     for d in steps:
         _, sv, vh = scipy.linalg.svd(K)
+        if sv[-d] > _NULL_CHECK * sv[0]:     # not the null space expected: leave the pencil alone
+            warnings.warn(f"zero-frequency deflation skipped: singular value {sv[-d] / sv[0]:.1e} "
+                          "(relative) where an exact null vector was expected", RuntimeWarning,
+                          stacklevel=4)
+            break
         Z = vh[-d:].T
         # The null vectors live on a few layers' unknowns: recompute them on that support so
         # that round-off does not spread the correction over every column.
         supp = np.flatnonzero(np.abs(Z).max(axis=1) > 1e-8 * np.abs(Z).max())
         if supp.size >= d:
             _, sv_s, vh_s = scipy.linalg.svd(K[:, supp], full_matrices=False)
-            if sv_s[-1] <= 10 * sv[-1] + 1e-15 * sv[0]:
+            if sv_s[-d] <= 10 * sv[-d] + 1e-15 * sv[0]:
                 Z = np.zeros_like(Z)
                 Z[supp] = vh_s[-d:].T
         P = Z @ Z.T
         K, C = K - K @ P - sigma * C @ P, C - sigma * M @ P
-    return [K, C, M]
-
-
-@functools.cache
-def _openblas_thread_controls() -> list[tuple]:
-    """(get, set) thread-count functions of the OpenBLAS copies bundled with numpy and scipy."""
-    controls = []
-    for module, suffix in ((np, "64_"), (scipy, "")):
-        libs = os.path.join(os.path.dirname(module.__file__), os.pardir, module.__name__ + ".libs")
-        for path in glob.glob(os.path.join(libs, "*openblas*")):
-            try:
-                lib = ctypes.CDLL(path)
-                get = getattr(lib, "scipy_openblas_get_num_threads" + suffix)
-                put = getattr(lib, "scipy_openblas_set_num_threads" + suffix)
-            except (OSError, AttributeError):
-                continue
-            get.restype = ctypes.c_int
-            controls.append((get, put))
-    return controls
-
-
-_blas_lock = threading.Lock()
-_blas_users = 0
-_blas_saved: list[tuple] = []
+        done.append(d)
+    return [K, C, M], done
 
 
 @contextlib.contextmanager
 def _single_threaded_blas() -> Iterator[None]:
-    """One BLAS thread while we work: these matrices (< 1000) gain nothing from threads, and on a
-    loaded machine OpenBLAS threads make QZ up to 10x slower.  No-op for other BLAS libraries."""
-    global _blas_users
-    with _blas_lock:
-        if _blas_users == 0:
-            _blas_saved[:] = [(put, get()) for get, put in _openblas_thread_controls()]
-            for put, _ in _blas_saved:
-                put(1)
-        _blas_users += 1
-    try:
+    """One BLAS thread while we work (threadpoolctl): these matrices (< 1000) gain nothing from
+    threads, and on a loaded machine BLAS threads make QZ up to 10x slower."""
+    with threadpool_limits(limits=1, user_api="blas"):
         yield
-    finally:
-        with _blas_lock:
-            _blas_users -= 1
-            if _blas_users == 0:
-                for put, count in _blas_saved:
-                    put(count)
 
 
 @functools.lru_cache(maxsize=128)
@@ -410,7 +382,7 @@ def _s_eigenvalues_uncached(params: Parameters, case: str, vessel: str, n: int,
                             points: int) -> tuple[np.ndarray, int]:
     layers = _layers(params, case, vessel)
     steps = _zero_structure(layers, n)
-    K, C, M = _deflate_zero(_assemble(layers, n, points), steps, _SIGMA)
+    (K, C, M), steps = _deflate_zero(_assemble(layers, n, points), steps, _SIGMA)
     gamma = math.sqrt(np.linalg.norm(K) / np.linalg.norm(M))   # eigenvalue scaling: s = gamma s'
     C, M = gamma * C, gamma**2 * M
     sel = np.flatnonzero(np.abs(M).max(axis=0) > 0)      # inertia acts on the solid U, V only
@@ -438,9 +410,13 @@ def _check(params: Parameters, case: str, vessel: str, n: int, points: int) -> i
         raise TypeError(f"params must be a Parameters instance (got {type(params).__name__})")
     check_case(case, vessel)
     n = check_n(n)
-    if isinstance(points, bool) or not isinstance(points, int) or points < 8:
+    if not _is_int(points) or points < 8:
         raise ValueError(f"points must be an integer >= 8 (got {points!r})")
     return n
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 def _converged(params: Parameters, case: str, vessel: str, n: int,
@@ -471,7 +447,7 @@ def collocation_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
     rigid-body motions) are returned as exact zeros.
     """
     n = _check(params, case, vessel, n, points)
-    s, zeros = _s_eigenvalues(params, case, vessel, n, points)
+    s, zeros = _s_eigenvalues(params, case, vessel, n, int(points))
     return np.concatenate([np.zeros(zeros, complex), -1j * s / params.time_scale])
 
 
@@ -483,7 +459,9 @@ def collocation_roots(params: Parameters, case: str, vessel: str, n: int, count:
     up to round-off (decaying modes); zero-frequency and unconverged eigenvalues are excluded.
     """
     n = _check(params, case, vessel, n, points)
-    good, bad = _converged(params, case, vessel, n, points)
+    if not _is_int(count) or count < 0:
+        raise ValueError(f"count must be a non-negative integer (got {count!r})")
+    good, bad = _converged(params, case, vessel, n, int(points))
     good = good[good.imag >= 0.0]            # Re omega = Im s (real s come out exactly real)
     good = good[np.argsort(np.abs(good), kind="stable")][:count]
     if good.size < count:
@@ -498,7 +476,7 @@ def count_roots_in_disk(params: Parameters, case: str, vessel: str, n: int, radi
                         points: int = 24) -> int:
     """Number of converged physical roots with |omega| < radius_omega (rad/s), both members of pairs."""
     n = _check(params, case, vessel, n, points)
-    good, bad = _converged(params, case, vessel, n, points)
-    radius = radius_omega * params.time_scale
+    good, bad = _converged(params, case, vessel, n, int(points))
+    radius = float(radius_omega) * params.time_scale
     _warn_unconverged(bad, radius, "inside the disk", points)
     return int(np.count_nonzero(np.abs(good) < radius))
