@@ -103,6 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--count", type=int, default=2, help="roots per sample")
     s.add_argument("--out", default="stress-out")
+    b = subs.add_parser("bench", help="run time against error of every method (table + Pareto plot)")
+    b.add_argument("--out", default="bench-out")
     return parser
 
 
@@ -260,6 +262,17 @@ def cmd_stress(args) -> int:
     return 0 if summary["silent_failures"] == 0 else 1
 
 
+def cmd_bench(args) -> int:
+    from pathlib import Path
+
+    from . import bench
+
+    _, _, text = bench.run(Path(args.out))
+    print(text, end="")
+    print(f"-> {args.out}/bench.csv, {args.out}/bench.txt, {args.out}/pareto.png")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -270,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_field(args)
         if args.command == "stress":
             return cmd_stress(args)
+        if args.command == "bench":
+            return cmd_bench(args)
         return cmd_table2(args)
     except (UsageError, ParameterError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)

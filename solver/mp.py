@@ -50,6 +50,8 @@ def _potential(n: int, kind: str, k, r):
         return r ** (-n), -n * r ** (-n - 1), n * (n + 1) * r ** (-n - 2)
     fn = mp.besselj if kind == "J" else mp.bessely
     z = k * r
+    if mp.im(z) == 0 and mp.re(z) > 0:
+        z = mp.re(z)   # mpmath returns 0 for tiny complex arguments with a zero imaginary part
     zn, zn1 = fn(n, z), fn(n + 1, z)
     f1 = k * (n / z * zn - zn1)
     f2 = -f1 / r + (mp.mpf(n) ** 2 / r**2 - k**2) * zn
@@ -93,10 +95,18 @@ def matrix_mp(stack: Stack, n: int, Omega) -> mp.matrix:
     return M
 
 
+def _det(M: mp.matrix):
+    """mp.det, with 0 for a matrix that has an all-zero column (mpmath's LU fails on it)."""
+    try:
+        return mp.det(M)
+    except (TypeError, ZeroDivisionError):
+        return mp.mpf(0)
+
+
 def det_mp(stack: Stack, n: int, Omega, digits: int = DEFAULT_DIGITS):
     """det M(Omega) at ``digits`` significant digits (an mpc)."""
     with mp.workdps(digits):
-        return mp.det(matrix_mp(stack, n, Omega))
+        return _det(matrix_mp(stack, n, Omega))
 
 
 def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
@@ -135,17 +145,17 @@ def _polish_once(stack: Stack, n: int, z: complex, dps: int, on_axis: bool):
         try:
             if on_axis:
                 # D is a constant phase times a real function on the imaginary axis
-                d0 = mp.det(matrix_mp(stack, n, mp.mpc(0, mp.mpf(z.imag) * (1 + mp.mpf(10) ** -3))))
+                d0 = _det(matrix_mp(stack, n, mp.mpc(0, mp.mpf(z.imag) * (1 + mp.mpf(10) ** -3))))
                 phase = mp.conj(d0) / abs(d0)
 
                 def f(s):
-                    return mp.re(phase * mp.det(matrix_mp(stack, n, mp.mpc(0, s))))
+                    return mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, s))))
                 s = mp.findroot(f, (mp.mpf(z.imag) * (1 - mp.mpf(10) ** -8),
                                     mp.mpf(z.imag) * (1 + mp.mpf(10) ** -8)), solver="secant")
                 return mp.mpc(0, s)
 
             def g(w):
-                return mp.det(matrix_mp(stack, n, w))
+                return _det(matrix_mp(stack, n, w))
             w0 = mp.mpc(z)
             return mp.findroot(g, (w0, w0 * (1 + mp.mpf(10) ** -9)), solver="secant")
         except (ValueError, ZeroDivisionError):

@@ -4,7 +4,9 @@ Random parameter sets, log-uniform over the ranges a user can reach (and, for a 
 values, the corners of those ranges), every case x vessel, n = 0..30.  Each double-precision
 root is compared with the mpmath determinant (:mod:`solver.mp`, independent basis) polished
 from it at 30 digits.  A *silent failure* is a root reported as certified, with an error estimate
-below 1e-10, whose true relative error exceeds 1e-10 — the goal is none.
+below 1e-10, whose true relative error exceeds 1e-10 — the goal is none.  The number of roots in
+the disk searched (argument principle) is compared with the independent Chebyshev collocation
+(:mod:`solver.spectral`) wherever that converges: a missed root would show there.
 """
 
 from __future__ import annotations
@@ -75,6 +77,8 @@ class Row:
     flagged: bool
     silent_failure: bool
     duplicate: bool
+    in_disk: int
+    collocation_in_disk: int
     seconds: float
     exception: str
     parameters: str
@@ -93,6 +97,7 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
             ms = find_modes(p, case, vessel, n, count, high_precision=False)
             dt = time.perf_counter() - t0
             stack = build_stack(p, case, vessel)
+            col = _collocation_count(p, case, vessel, n, ms.search_radius / p.time_scale)
             zs = [m.Omega for m in ms.modes]
             for m in ms.modes:
                 ref, digits = polish_root_mp(stack, n, m.Omega, 30)
@@ -101,18 +106,19 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
                 dup = sum(abs(z - m.Omega) <= 1e-8 * abs(m.Omega) for z in zs) > 1
                 rows.append(Row(s, case, vessel, n, m.index, m.Omega.real, m.Omega.imag, m.kind,
                                 m.certified, m.error_estimate, err, digits, flagged,
-                                (not flagged) and not err <= TOLERANCE, dup, dt / max(len(zs), 1), "",
-                                params))
+                                (not flagged) and not err <= TOLERANCE, dup, ms.roots_in_disk, col,
+                                dt / max(len(zs), 1), "", params))
             if len(ms.modes) < count:
                 rows.append(Row(s, case, vessel, n, len(ms.modes), math.nan, math.nan, "", False, math.nan,
-                                math.nan, 0, True, False, False, dt, "fewer roots than asked", params))
+                                math.nan, 0, True, False, False, ms.roots_in_disk, col, dt,
+                                "fewer roots than asked", params))
         except (ParameterError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
-                            True, False, False, time.perf_counter() - t0,
+                            True, False, False, -1, -1, time.perf_counter() - t0,
                             f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300], params))
         except Exception as exc:   # noqa: BLE001 - a stress test records every failure
             rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
-                            True, False, False, time.perf_counter() - t0,
+                            True, False, False, -1, -1, time.perf_counter() - t0,
                             traceback.format_exception_only(exc)[-1].strip()[:300], params))
         if progress:
             progress(s + 1, samples)
@@ -126,6 +132,20 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
                 w.writerow(asdict(r))
         (out / "summary.txt").write_text(format_summary(summary))
     return rows, summary
+
+
+def _collocation_count(p, case, vessel, n, radius_omega) -> int:
+    """Roots in the disk by the independent collocation (-1 when it does not converge there)."""
+    import warnings
+
+    from .spectral import count_roots_in_disk
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        try:
+            return count_roots_in_disk(p, case, vessel, n, radius_omega, points=max(24, n + 14))
+        except (RuntimeWarning, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            return -1
 
 
 def summarize(rows: list[Row], samples: int) -> dict:
@@ -145,6 +165,9 @@ def summarize(rows: list[Row], samples: int) -> dict:
         "silent_failures": sum(r.silent_failure for r in rows),
         "duplicates": sum(r.duplicate for r in rows),
         "missing_roots": sum(1 for r in rows if r.exception == "fewer roots than asked"),
+        "samples_collocation_converged": len({r.sample for r in rows if r.collocation_in_disk >= 0}),
+        "samples_count_disagrees": len({r.sample for r in rows if r.collocation_in_disk >= 0
+                                        and r.collocation_in_disk != r.in_disk}),
         "exceptions": sum(1 for r in rows if r.exception and r.exception != "fewer roots than asked"),
         "mean_seconds_per_root": float(np.mean([r.seconds for r in roots])) if roots else math.nan,
         "max_seconds_per_root": float(np.max([r.seconds for r in roots])) if roots else math.nan,
@@ -154,5 +177,5 @@ def summarize(rows: list[Row], samples: int) -> dict:
 def format_summary(s: dict) -> str:
     lines = ["stress test: double-precision roots against a 30-digit mpmath determinant"]
     for key, value in s.items():
-        lines.append(f"  {key:24s} {value:.3g}" if isinstance(value, float) else f"  {key:24s} {value}")
+        lines.append(f"  {key:30s} {value:.3g}" if isinstance(value, float) else f"  {key:30s} {value}")
     return "\n".join(lines) + "\n"
