@@ -106,34 +106,31 @@ def _omega_scale(p: Parameters) -> float:
     return math.sqrt(mu / p.rho_s1) / p.a1 * p.time_scale
 
 
+#: half-widths (relative) of the brackets that test for a root on an axis
+_SNAP_WIDTHS = (1e-9, 1e-7, 1e-5, 1e-3)
+
+
 def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vacuum: bool):
     """Snap axis roots, keep Re >= 0, and estimate the quality of the ``count`` lowest: one batch.
 
-    D is real on the imaginary axis (and in vacuum on the real axis), so a sign change of D
-    across +-1e-9 relative along the axis proves a root lies on it exactly.  Quality: residual
-    = smallest / largest singular value of M, relative error ~ 2 sqrt(N) eps / |y^H M' x| /
-    |Omega| for the singular vectors x, y.  Returns (roots, [(residual, error)], notes)."""
+    Quality: residual = smallest / largest singular value of M, relative error ~ 2 sqrt(N) eps
+    / |y^H M' x| / |Omega| for the singular vectors x, y.  D is real on the imaginary axis (and
+    in vacuum on the real axis), so a sign change of D across a bracket on the axis, wider than
+    ten times the error estimate, proves the root lies on the axis exactly.  Returns (roots,
+    [(residual, error)], notes)."""
     mirrored = sorted(rootfind._distinct([complex(abs(z.real), z.imag) for z in found], 1e-8), key=abs)
     chosen = np.array(mirrored[:count], dtype=complex)
     axis = []   # (index, t, axis direction)
     for i, z in enumerate(mirrored):
-        if abs(z.real) < 1e-6 * abs(z):
+        if abs(z.real) < 1e-5 * abs(z):
             axis.append((i, z.imag, 1j))
-        elif vacuum and abs(z.imag) < 1e-6 * abs(z):
+        elif vacuum and abs(z.imag) < 1e-5 * abs(z):
             axis.append((i, z.real, 1.0))
-    snap_pts = [t * f * d for _, t, d in axis for f in (1 - 1e-9, 1 + 1e-9)]
+    snap_pts = [t * (1 + s * w) * d for _, t, d in axis for w in _SNAP_WIDTHS for s in (-1, 1)]
     h = 1e-7 * np.abs(chosen)
     pts = np.concatenate([chosen, chosen + h, chosen - h, np.array(snap_pts, dtype=complex)])
     M, logscale = system.assemble(stack, n, pts)
     k = chosen.size
-    roots = list(mirrored)
-    if axis:
-        sign, logabs = np.linalg.slogdet(M[3 * k:])
-        cos = np.cos(np.angle(sign) + logscale[3 * k:].imag)
-        for j, (i, _, d) in enumerate(axis):
-            if cos[2 * j] * cos[2 * j + 1] < 0:
-                z = mirrored[i]
-                roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
     quality = []
     for i in range(k):
         u, s, vh = np.linalg.svd(M[i])
@@ -141,6 +138,19 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
         sens = abs(y.conj() @ ((M[k + i] - M[2 * k + i]) / (2 * h[i])) @ x)
         err = 2 * math.sqrt(M.shape[1]) * EPS / max(sens, 1e-300) / abs(chosen[i])
         quality.append((float(s[-1] / s[0]), float(min(err, 1.0))))
+    roots = list(mirrored)
+    if axis:
+        sign, _ = np.linalg.slogdet(M[3 * k:])
+        cos = np.cos(np.angle(sign) + logscale[3 * k:].imag).reshape(len(axis), len(_SNAP_WIDTHS), 2)
+        for j, (i, _, d) in enumerate(axis):
+            err = quality[i][1] if i < k else 0.0
+            w = next((m for m, width in enumerate(_SNAP_WIDTHS) if width >= 10 * err), None)
+            alone = w is not None and not any(
+                abs(other - mirrored[i]) <= 2 * _SNAP_WIDTHS[w] * abs(mirrored[i])
+                for m, other in enumerate(mirrored) if m != i)
+            if alone and cos[j, w, 0] * cos[j, w, 1] < 0:
+                z = mirrored[i]
+                roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
     notes = []
     for z in found:
         if z.real < 0 and not any(abs(-z.conjugate() - w) <= 1e-7 * abs(w) for w in found):
@@ -224,7 +234,8 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
             z_hp, agree = polish_root_mp(stack, n, z, digits)
             if z_hp is not None and abs(z_hp - z) <= 1e-6 * abs(z):
                 err = 10.0 ** (-agree)
-                z = complex(0.0, z_hp.imag) if z.real == 0 else z_hp
+                on_axis = z.real == 0 or abs(z_hp.real) < 10.0 ** (2 - agree) * abs(z_hp)
+                z = complex(0.0, z_hp.imag) if on_axis else z_hp
                 precision = f"mp{agree}"
             else:
                 notes.append(f"high-precision polish of root {i} did not confirm it; kept double")
