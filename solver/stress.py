@@ -174,6 +174,21 @@ def summarize(rows: list[Row], samples: int) -> dict:
     }
 
 
+def load_rows(path: Path) -> list[Row]:
+    """Rows of a ``stress.csv`` (to merge runs made in parallel with different seeds)."""
+    types = {f: t for f, t in Row.__annotations__.items()}
+    rows = []
+    with open(path, newline="") as fh:
+        for rec in csv.DictReader(fh):
+            vals = {}
+            for k, v in rec.items():
+                t = types[k]
+                vals[k] = (v == "True") if t == "bool" else int(v) if t == "int" else \
+                    float(v) if t == "float" else v
+            rows.append(Row(**vals))
+    return rows
+
+
 def format_summary(s: dict) -> str:
     lines = ["stress test: double-precision roots against a 30-digit mpmath determinant"]
     for key, value in s.items():
