@@ -13,12 +13,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
 from . import media, system
 from . import roots as rootfind
-from .params import Parameters, check_case, check_n
+from .params import PAPER, Parameters, check_case, check_n
 
 EPS = np.finfo(float).eps
 #: relative error above which a double-precision root is polished in high precision
@@ -148,8 +149,11 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
             alone = w is not None and not any(
                 abs(other - mirrored[i]) <= 2 * _SNAP_WIDTHS[w] * abs(mirrored[i])
                 for m, other in enumerate(mirrored) if m != i)
-            if alone and cos[j, w, 0] * cos[j, w, 1] < 0:
-                z = mirrored[i]
+            z = mirrored[i]
+            off = abs(z.real if d == 1j else z.imag) / abs(z)
+            # a sign change across the bracket proves it; an offset below 1e-12 is the axis to
+            # round-off (Newton keeps a root of a function real on the axis on the axis)
+            if (alone and cos[j, w, 0] * cos[j, w, 1] < 0) or off < 1e-12:
                 roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
     notes = []
     for z in found:
@@ -158,23 +162,64 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
     return roots, quality, notes
 
 
-#: zeros of D at Omega = 0 per (case, vessel, n): a structural property (rigid-body modes)
-_ORIGIN_ZEROS: dict[tuple[str, str, int], int] = {}
+def _circles_near_origin(logf, scale: float):
+    """Circles of radius 1e-16 .. 1e-3 of ``scale`` around Omega = 0, sampled in one batch."""
+    points = 16
+    radii = scale * 10.0 ** np.arange(-16, -2, dtype=float)
+    ring = np.exp(2j * np.pi * np.arange(points) / points)
+    batch = rootfind.BatchedLogF(logf)
+    batch.prefetch((radii[:, None] * ring[None, :]).ravel())
+    circles = []
+    evals = radii.size * points
+    for r in radii:
+        c, ev = rootfind.sample_circle(batch, r, points=points, max_points=64)
+        evals += ev - points
+        circles.append(c)
+    return circles, evals
 
 
-def _origin_circle(logf, scale: float):
-    """The circle around Omega = 0 holding only the zero-frequency zeros: the smallest circle
-    that resolves, checked against one 4x larger (same count: no genuine root in between)."""
-    evals = 0
-    c2 = None
-    for eps_r in scale * np.array([1e-7, 1e-6, 1e-5, 1e-4, 1e-3]):
-        c1, ev1 = rootfind.sample_circle(logf, eps_r, points=16, max_points=128)
-        c2, ev2 = rootfind.sample_circle(logf, 4 * eps_r, points=16, max_points=128)
-        evals += ev1 + ev2
+@lru_cache(maxsize=256)
+def structural_origin_zeros(case: str, vessel: str, n: int, c1_inf: bool, c2_inf: bool) -> int:
+    """Order of the zero of D at Omega = 0 (rigid-body and static modes): a property of the
+    configuration, not of the values.  Measured once on the paper's parameters (where D is
+    clean near 0), as the winding of the smallest pair of resolved circles that agree."""
+    inf = math.inf
+    p = PAPER.replace(c1=inf if c1_inf else PAPER.c1, c2=inf if c2_inf else PAPER.c2)
+    stack = system.build_stack(p, case, vessel)
+    circles, _ = _circles_near_origin(lambda z: system.log_det(stack, n, z), _omega_scale(p))
+    for c1, c2 in zip(circles[:-1], circles[1:]):
         if c1.resolved and c2.resolved and c1.winding == c2.winding:
-            c2.moments[1:] = 0.0   # zeros at the origin contribute nothing to s_p, p >= 1
-            return c2, True, evals
-    return c2, False, evals
+            return c1.winding
+    raise RuntimeError(f"zero-frequency multiplicity of {case}/{vessel} n={n} not established")
+
+
+def _origin_circle(logf, scale: float, zeros: int):
+    """The circle around Omega = 0 holding only the ``zeros`` zero-frequency zeros of D.
+
+    Genuine roots can be tiny (1e-10 of the ring's frequency scale and below: slow viscous or
+    compressible relaxations), so the smallest resolved circle (of 1e-16 .. 1e-3 of the scale)
+    whose winding equals the structural multiplicity is taken; smaller circles may be blurred
+    by round-off (a multiple zero at 0 splits into a cluster of radius ~ eps^(1/m))."""
+    circles, evals = _circles_near_origin(logf, scale)
+    for c1, c2 in zip(circles[:-1], circles[1:]):
+        if c1.resolved and c1.winding == zeros and (not c2.resolved or c2.winding >= zeros):
+            c1.moments[1:] = 0.0   # zeros at the origin contribute nothing to s_p, p >= 1
+            return c1, True, evals
+    return circles[-1], False, evals
+
+
+def _spurious_near_origin(stack: system.Stack, n: int, roots: list[complex], scale: float) -> list[complex]:
+    """Roots within 1e-3 of the frequency scale, or with Im omega < 0, that the independent
+    mpmath determinant does not confirm (round-off of D close to its zeros at Omega = 0)."""
+    from .mp import polish_root_mp
+
+    out = []
+    for z in roots:
+        if abs(z) < 1e-3 * scale or z.imag < 0:
+            w, _ = polish_root_mp(stack, n, z, 30, want=8, max_digits=90)
+            if w is None or abs(w - z) > 1e-6 * abs(z):
+                out.append(z)
+    return out
 
 
 def _count_with_mirrors(zs: list[complex]) -> int:
@@ -203,12 +248,12 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
         return system.log_det(stack, n, z)
 
     scale = _omega_scale(params)
-    key = (case, vessel, n)
+    key = (case, vessel, n, math.isinf(params.c1), math.isinf(params.c2))
     notes: list[str] = []
     result = None
     limit = 0.7 * singular_radius(stack)
-    if guesses and key in _ORIGIN_ZEROS:
-        warm = _warm(logf, guesses, count, _ORIGIN_ZEROS[key])
+    if guesses:
+        warm = _warm(logf, guesses, count, structural_origin_zeros(*key))
         if warm is not None and warm[1] < limit:
             found, radius, in_disk, evals = warm
             positive, quality, more = _finalize(stack, n, found, count, case == "vacuum")
@@ -221,8 +266,17 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
         result = positive, quality, certified, radius, in_disk, evals, more + more2
     positive, quality, certified, radius, in_disk, evals, more = result
     notes += more
+    spurious = _spurious_near_origin(stack, n, positive, scale)
+    if spurious:
+        certified = False
+        notes.append(f"{len(spurious)} zero(s) of the double-precision determinant near Omega = 0 "
+                     f"({', '.join(f'{z:.3g}' for z in spurious)}) not confirmed by the mpmath "
+                     "determinant: round-off, dropped; the count is not certified")
+        positive = [z for z in positive if z not in spurious]
+        positive, quality, _ = _finalize(stack, n, positive, count, case == "vacuum")
     lower = [z for z in positive if z.imag < -1e-9 * abs(z)]
     if lower:
+        certified = False
         notes.append(f"{len(lower)} root(s) with Im omega < 0 (growing): check the parameters")
     chosen = positive[:count]
     modes = []
@@ -270,22 +324,29 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
     """Expanding circles from the origin until ``count`` roots (Re >= 0) are found, within
     ``limit`` (nondimensional radius)."""
     notes: list[str] = []
-    origin, certified, evals = _origin_circle(logf, scale)
+    zeros = structural_origin_zeros(*key)
+    origin, certified, evals = _origin_circle(logf, scale, zeros)
     if not certified:
-        notes.append("zero-frequency multiplicity could not be established")
-    else:
-        _ORIGIN_ZEROS[key] = origin.winding
+        notes.append("no circle around Omega = 0 resolves the zero-frequency zeros")
     found: list[complex] = []
     inner = origin
     R = 4 * inner.radius
-    for _ in range(60):
+    skipped = 0
+    for _ in range(80):
         R = min(R, limit)
         outer, ev = rootfind.resolved_circle(logf, R)
         evals += ev
         if not outer.resolved:
-            certified = False
-            notes.append(f"circle |Omega| = {R:.3g} could not be resolved")
-            break
+            # round-off can make a band of small circles unresolvable (e.g. near rigid-body
+            # zeros): step over it; the winding of the next resolved circle still counts all
+            skipped += 1
+            if skipped > 10 or R >= limit:
+                certified = False
+                notes.append(f"circle |Omega| = {R:.3g} could not be resolved")
+                break
+            R *= 4.0
+            continue
+        skipped = 0
         new, cert, ev = rootfind.roots_in_annulus(logf, inner, outer)
         evals += ev
         if not cert:

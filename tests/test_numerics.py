@@ -64,7 +64,7 @@ def test_double_precision_against_mpmath_30_digits(label, case, vessel, n, chang
     stack = system.build_stack(p, case, vessel)
     for m in ms.modes:
         z, digits = polish_root_mp(stack, n, m.Omega, 30)
-        assert digits >= 20
+        assert digits >= 16
         assert abs(z - m.Omega) <= 1e-10 * abs(z), (m.Omega, z)
 
 

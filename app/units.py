@@ -1,0 +1,80 @@
+"""Display units: SI prefixes, the frequency-unit toggle and the sidebar's slider specifications."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from solver.modes import Mode
+
+_PREFIXES = [(1e9, "G"), (1e6, "M"), (1e3, "k"), (1.0, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n")]
+
+FREQUENCY_UNITS = {"Hz": "|ω|/2π (Hz)", "rad/s": "|ω| (rad/s)", "nondim": "|ω| a1²/ν"}
+
+
+def si(value: float, unit: str, digits: int = 4) -> str:
+    """``value`` with an SI prefix, e.g. si(2e6, 'Pa') -> '2 MPa'."""
+    if value == 0 or not math.isfinite(value):
+        return f"{value:.{digits}g} {unit}".strip()
+    for factor, prefix in _PREFIXES:
+        if abs(value) >= factor * 0.9995:
+            return f"{value / factor:.{digits}g} {prefix}{unit}".strip()
+    return f"{value:.{digits}g} {unit}".strip()
+
+
+def magnitude(mode: Mode, units: str) -> float:
+    """|omega| of ``mode`` in the chosen frequency unit."""
+    if units == "nondim":
+        return mode.abs_nd
+    w = abs(mode.omega)
+    return w / (2 * math.pi) if units == "Hz" else w
+
+
+def complex_in(mode: Mode, units: str) -> complex:
+    """omega of ``mode`` in the chosen unit (Hz: omega/2 pi)."""
+    if units == "nondim":
+        return mode.Omega
+    return mode.omega / (2 * math.pi) if units == "Hz" else mode.omega
+
+
+def fmt_complex(z: complex, digits: int = 5) -> str:
+    sign = "+" if z.imag >= 0 else "−"
+    return f"{z.real:.{digits}g} {sign} {abs(z.imag):.{digits}g}j"
+
+
+@dataclass(frozen=True)
+class SliderSpec:
+    """One sidebar slider: the state attribute, its label, unit and range in display units.
+
+    ``log``: the slider moves log10 of the SI value; otherwise SI = value * ``scale``."""
+
+    attr: str
+    label: str
+    unit: str
+    start: float
+    end: float
+    step: float
+    scale: float = 1.0
+    log: bool = False
+
+
+SLIDERS: tuple[SliderSpec, ...] = (
+    SliderSpec("a1_um", "a1, ring inner radius", "µm", 0.5, 50.0, 0.1, 1e-6),
+    SliderSpec("ring_um", "ring thickness a2 − a1", "µm", 0.05, 10.0, 0.05, 1e-6),
+    SliderSpec("gap_um", "gap a3 − a2", "µm", 0.1, 100.0, 0.1, 1e-6),
+    SliderSpec("vessel_um", "vessel thickness a4 − a3", "µm", 0.05, 20.0, 0.05, 1e-6),
+    SliderSpec("log_E1", "E1, ring Young's modulus", "Pa", 4.0, 12.0, 0.02, log=True),
+    SliderSpec("log_E2", "E2, vessel Young's modulus", "Pa", 4.0, 12.0, 0.02, log=True),
+    SliderSpec("rho_s1", "ρs1, ring density", "kg/m³", 100.0, 20000.0, 10.0),
+    SliderSpec("rho_s2", "ρs2, vessel density", "kg/m³", 100.0, 20000.0, 10.0),
+    SliderSpec("poisson1", "ν1, ring Poisson ratio", "", -0.95, 0.49, 0.01),
+    SliderSpec("poisson2", "ν2, vessel Poisson ratio", "", -0.95, 0.49, 0.01),
+    SliderSpec("rho_f1", "ρf1, inner fluid density", "kg/m³", 0.5, 3000.0, 0.5),
+    SliderSpec("rho_f2", "ρf2, outer fluid density", "kg/m³", 0.5, 3000.0, 0.5),
+    SliderSpec("log_eta1", "η1, inner fluid viscosity", "Pa·s", -6.0, 1.0, 0.02, log=True),
+    SliderSpec("log_eta2", "η2, outer fluid viscosity", "Pa·s", -6.0, 1.0, 0.02, log=True),
+    SliderSpec("c1", "c1, inner sound speed", "m/s", 100.0, 5000.0, 10.0),
+    SliderSpec("c2", "c2, outer sound speed", "m/s", 100.0, 5000.0, 10.0),
+)
+
+SPEC = {s.attr: s for s in SLIDERS}

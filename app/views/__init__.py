@@ -1,0 +1,1 @@
+"""One module per view; each builds its Panel object and an ``update`` for new results."""

@@ -1,0 +1,69 @@
+"""Roots in the complex omega plane (Re: oscillation, Im: decay rate); tap selects a root."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import panel as pn
+from bokeh.models import ColumnDataSource, HoverTool, LinearColorMapper, TapTool
+from bokeh.palettes import Turbo256
+from bokeh.plotting import figure
+
+from solver.modes import ModeSet
+
+from .common import TOOLTIPS, empty_rows, rows
+
+LABELS = {
+    "nondim": ("Re ω a1²/ν", "Im ω a1²/ν"),
+    "Hz": ("Re ω/2π (Hz)", "Im ω/2π (Hz)"),
+    "rad/s": ("Re ω (rad/s)", "Im ω (rad/s)"),
+}
+
+
+class ComplexPlaneView:
+    def __init__(self, on_select: Callable[[int, int], None]) -> None:
+        self.on_select = on_select
+        self.fig = figure(
+            height=330,
+            sizing_mode="stretch_width",
+            tools="pan,wheel_zoom,box_zoom,reset,save,tap",
+            title="Roots in the complex ω plane (Im ω > 0 decays)",
+        )
+        self.fig.toolbar.logo = None
+        self.source = ColumnDataSource(empty_rows())
+        self.mapper = LinearColorMapper(palette=Turbo256, low=0, high=10)
+        r = self.fig.scatter(
+            "re",
+            "im",
+            source=self.source,
+            size=10,
+            nonselection_alpha=1.0,
+            color={"field": "n", "transform": self.mapper},
+            line_color="black",
+        )
+        self.selected = ColumnDataSource({"re": [], "im": []})
+        self.fig.scatter(
+            "re", "im", source=self.selected, size=20, fill_alpha=0, line_color="red", line_width=3
+        )
+        self.fig.add_tools(HoverTool(renderers=[r], tooltips=TOOLTIPS))
+        self.fig.select_one(TapTool).renderers = [r]
+        self.source.selected.on_change("indices", self._tapped)
+        self.panel = pn.pane.Bokeh(self.fig, sizing_mode="stretch_width", css_classes=["md-complex-plane"])
+
+    def _tapped(self, attr, old, new) -> None:
+        if new:
+            i = new[0]
+            self.source.selected.indices = []
+            self.on_select(int(self.source.data["n"][i]), int(self.source.data["index"][i]))
+
+    def update(self, main: dict[int, ModeSet], units: str, selected: tuple[int, int] | None) -> None:
+        modes = [m for ms in main.values() for m in ms.modes]
+        data = rows(modes, units)
+        self.source.data = data
+        if main:
+            self.mapper.low, self.mapper.high = min(main), max(max(main), min(main) + 1)
+        self.fig.xaxis.axis_label, self.fig.yaxis.axis_label = LABELS[units]
+        sel = [i for i, m in enumerate(modes) if selected and (m.n, m.index) == selected]
+        self.selected.data = (
+            {"re": [data["re"][sel[0]]], "im": [data["im"][sel[0]]]} if sel else {"re": [], "im": []}
+        )

@@ -1,0 +1,77 @@
+"""The expensive views (field, 3-D, sweep): computed on release, only when their tab is visible."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import panel as pn
+
+from ..jobs import LatestJob
+
+
+class Extras:
+    def __init__(self, explorer: Any, fields_module: Any, gl_message: str | None) -> None:
+        self.ex = explorer
+        self.fields = fields_module
+        self._last: dict[str, Any] = {}
+        if fields_module is None:
+            self.field = None
+            self.field_panel = pn.pane.HTML(
+                "<b>Field view unavailable:</b> solver.fields is not installed.", css_classes=["md-field"]
+            )
+        else:
+            from .field import FieldView
+
+            self.field = FieldView(fields_module.QUANTITIES, self.refresh)
+            self.field_panel = self.field.panel
+            self.field_job = LatestJob(self._field_work, self._field_apply, self._fail("field"))
+        from .sweep import SweepView
+
+        self.sweep = SweepView(explorer)
+        self.sweep_panel = self.sweep.panel
+        from .three_d import ThreeDView
+
+        self.three_d = ThreeDView(explorer, fields_module, gl_message)
+        self.three_d_panel = self.three_d.panel
+
+    def _fail(self, source: str):
+        def fail(req, message: str) -> None:
+            self.ex.status.set(source, f"{source} view failed: {message}", "error")
+
+        return fail
+
+    def context(self):
+        ex = self.ex
+        mode = ex.selected_mode()
+        if mode is None or ex.shown is None:
+            return None
+        return ex.shown.params, ex.shown.case, ex.shown.vessel, mode
+
+    def refresh(self) -> None:
+        """Recompute what the visible tab shows, if its inputs changed."""
+        active = self.ex.tabs.active if hasattr(self.ex, "tabs") else 0
+        ctx = self.context()
+        if ctx is None:
+            return
+        if active == 0 and self.field is not None:
+            om = ctx[3].Omega
+            key = (*ctx[:3], ctx[3].n, ctx[3].index, f"{om.real:.9g},{om.imag:.9g}", *self.field.request())
+            if key != self._last.get("field"):
+                self._last["field"] = key
+                self.ex.status.set("field", "computing field…")
+                self.field_job.submit((ctx, self.field.request()))
+        elif active == 1:
+            self.three_d.refresh(ctx)
+        elif active == 2:
+            self.sweep.context_changed(ctx)
+
+    def _field_work(self, req, stale) -> dict:
+        (params, case, vessel, mode), (quantity, phase, arrows, stream) = req
+        from .field import compute_field
+
+        shape = self.ex.shape(params, case, vessel, mode)
+        return compute_field(shape, quantity, phase, arrows, stream)
+
+    def _field_apply(self, req, data: dict) -> None:
+        self.field.update(data, req[0][3])
+        self.ex.status.set("field")

@@ -1,0 +1,233 @@
+"""Mode view (paper Figs 5-13): a field over the cross-section with the deformed ring and vessel,
+velocity arrows and streamlines; phase slider and player for an oscillatory mode, decay view for an
+overdamped one."""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Callable
+
+import numpy as np
+import panel as pn
+from bokeh.models import ColorBar, ColumnDataSource, LinearColorMapper
+from bokeh.palettes import RdBu11, Viridis256
+from bokeh.plotting import figure
+
+FIELD_SIZE = 160
+ARROW_SIZE = 21
+SIGNED = {
+    "velocity_x",
+    "velocity_y",
+    "velocity_r",
+    "velocity_theta",
+    "vorticity",
+    "pressure",
+    "stress_rr",
+    "stress_rtheta",
+    "stress_thetatheta",
+    "displacement_r",
+    "displacement_theta",
+    "displacement_x",
+    "displacement_y",
+    "dilatation",
+    "stream_function",
+    "viscous_stress_rr",
+    "viscous_stress_rtheta",
+}
+
+
+def compute_field(shape, quantity: str, phase: float, arrows: bool, stream: bool) -> dict:
+    """Everything the field view draws, from the solver's :class:`ModeShape` (no numerics here)."""
+    from solver.fields import streamlines
+
+    ph = phase if shape.oscillates else 0.0
+    g = shape.grid(quantity, FIELD_SIZE, ph)
+    out = {
+        "x": g.x,
+        "y": g.y,
+        "values": np.asarray(g.values, float),
+        "region": g.region,
+        "outlines": shape.outlines(0.1, ph),
+        "oscillates": shape.oscillates,
+        "quantity": quantity,
+        "phase": ph,
+        "arrows": None,
+        "streamlines": [],
+    }
+    if arrows:
+        gx = shape.grid("velocity_x", ARROW_SIZE, ph)
+        gy = shape.grid("velocity_y", ARROW_SIZE, ph)
+        out["arrows"] = (gx.x, gx.y, np.asarray(gx.values, float), np.asarray(gy.values, float))
+    if stream:
+        out["streamlines"] = streamlines(shape, ph, density=1.2, size=80)
+    return out
+
+
+class FieldView:
+    def __init__(self, quantities: dict[str, tuple[str, str, str]], on_change: Callable[[], None]) -> None:
+        self.quantities = quantities
+        self.quantity = pn.widgets.Select(
+            name="field",
+            options={v[0]: k for k, v in quantities.items()},
+            value="speed" if "speed" in quantities else next(iter(quantities)),
+            width=220,
+        )
+        self.arrows = pn.widgets.Checkbox(name="velocity arrows", value=True)
+        self.stream = pn.widgets.Checkbox(name="streamlines (slower)", value=False)
+        self.phase = pn.widgets.FloatSlider(
+            name="phase ωt (rad)", start=0, end=2 * math.pi, step=math.pi / 12, value=0.0, width=260
+        )
+        self.player = pn.widgets.Player(
+            name="play",
+            start=0,
+            end=23,
+            value=0,
+            interval=400,
+            loop_policy="loop",
+            width=260,
+            show_loop_controls=False,
+            visible=False,
+        )
+        self.player.param.watch(lambda e: setattr(self.phase, "value", e.new * math.pi / 12), "value")
+        self.decay = pn.widgets.FloatSlider(
+            name="time t/τ (decay view)", start=0, end=3, step=0.1, value=0, width=260, visible=False
+        )
+        self.decay.param.watch(
+            lambda e: pn.state.execute(self._redraw_decay, schedule=True), "value_throttled"
+        )
+        for w in (self.quantity, self.arrows, self.stream):
+            w.param.watch(lambda e: on_change(), "value")
+        self.phase.param.watch(lambda e: on_change(), "value_throttled")
+        self.phase.param.watch(lambda e: on_change() if self.player.visible else None, "value")
+        self.fig = figure(
+            height=520,
+            width=560,
+            match_aspect=True,
+            tools="pan,wheel_zoom,box_zoom,reset,save",
+            x_axis_label="x (µm)",
+            y_axis_label="y (µm)",
+            title="Mode field",
+        )
+        self.fig.toolbar.logo = None
+        self.image = ColumnDataSource({"image": [], "x": [], "y": [], "dw": [], "dh": []})
+        self.mapper = LinearColorMapper(palette=Viridis256, nan_color=(0, 0, 0, 0))
+        self.fig.image("image", x="x", y="y", dw="dw", dh="dh", source=self.image, color_mapper=self.mapper)
+        self.fig.add_layout(ColorBar(color_mapper=self.mapper, width=12), "right")
+        self.lines = ColumnDataSource({"xs": [], "ys": [], "color": []})
+        self.fig.multi_line("xs", "ys", source=self.lines, line_color="color", line_width=2.5)
+        self.stream_src = ColumnDataSource({"xs": [], "ys": []})
+        self.fig.multi_line("xs", "ys", source=self.stream_src, line_color="white", line_width=1, alpha=0.8)
+        self.arrow_src = ColumnDataSource({"x0": [], "y0": [], "x1": [], "y1": []})
+        self.fig.segment("x0", "y0", "x1", "y1", source=self.arrow_src, color="black", line_width=1.2)
+        self.fig.scatter("x1", "y1", source=self.arrow_src, size=3, color="black")
+        self.caption = pn.pane.HTML(
+            "", styles={"font-size": "0.85em"}, sizing_mode="stretch_width", css_classes=["md-field-caption"]
+        )
+        self.download = pn.widgets.FileDownload(
+            callback=self._npz, filename="microdisk-field.npz", label="Download field (NPZ)", width=200
+        )
+        self._data: dict | None = None
+        controls = pn.Column(
+            self.quantity,
+            self.arrows,
+            self.stream,
+            self.phase,
+            self.player,
+            self.decay,
+            self.download,
+            width=280,
+        )
+        self.panel = pn.Row(
+            controls, pn.Column(pn.pane.Bokeh(self.fig), self.caption), css_classes=["md-field"]
+        )
+
+    def request(self) -> tuple[str, float, bool, bool]:
+        return self.quantity.value, float(self.phase.value), self.arrows.value, self.stream.value
+
+    def unavailable(self, message: str) -> None:
+        self.caption.object = f"<b>Field view unavailable:</b> {message}"
+        self.image.data = {"image": [], "x": [], "y": [], "dw": [], "dh": []}
+
+    def update(self, data: dict, mode) -> None:
+        self._data = data
+        self.player.visible = data["oscillates"]
+        self.phase.visible = data["oscillates"]
+        self.decay.visible = not data["oscillates"]
+        self._draw(data, 1.0)
+        label, unit, where = self.quantities.get(data["quantity"], (data["quantity"], "", ""))
+        if data["oscillates"]:
+            text = (
+                f"{label} ({unit}) at phase ωt = {data['phase']:.2f} rad; ring displacement drawn "
+                f"0.1 a1 at its largest (1 nm amplitude)."
+            )
+        else:
+            tau = 1 / mode.omega.imag if mode.omega.imag > 0 else math.inf
+            text = (
+                f"{label} ({unit}). <b>Overdamped mode</b>: ω is purely imaginary, the pattern does not "
+                f"oscillate, it keeps its shape and decays as exp(−t/τ), τ = {tau:.4g} s. Use the time "
+                f"slider to see the decay (fixed colour scale). No phase to animate."
+            )
+        self.caption.object = f"n = {mode.n}, root {mode.index}, |ω| a1²/ν = {mode.abs_nd:.6g}. " + text
+
+    def _redraw_decay(self) -> None:
+        if self._data is not None and not self._data["oscillates"]:
+            self._draw(self._data, math.exp(-self.decay.value))
+
+    def _draw(self, data: dict, factor: float) -> None:
+        x, y, v = data["x"] * 1e6, data["y"] * 1e6, data["values"]
+        finite = v[np.isfinite(v)]
+        q = data["quantity"]
+        if finite.size:
+            hi = float(np.max(np.abs(finite))) or 1.0
+            if q in SIGNED:
+                self.mapper.palette, self.mapper.low, self.mapper.high = RdBu11[::-1], -hi, hi
+            else:
+                self.mapper.palette, self.mapper.low, self.mapper.high = Viridis256, 0.0, hi
+        self.image.data = {
+            "image": [v * factor],
+            "x": [x[0]],
+            "y": [y[0]],
+            "dw": [x[-1] - x[0]],
+            "dh": [y[-1] - y[0]],
+        }
+        xs, ys, colors = [], [], []
+        for name, (ox, oy) in data["outlines"].items():
+            xs.append(np.asarray(ox) * 1e6)
+            ys.append(np.asarray(oy) * 1e6)
+            colors.append("#d62728" if name.startswith("ring") else "#444444")
+        self.lines.data = {"xs": xs, "ys": ys, "color": colors}
+        self.stream_src.data = {
+            "xs": [s[:, 0] * 1e6 for s in data["streamlines"]],
+            "ys": [s[:, 1] * 1e6 for s in data["streamlines"]],
+        }
+        if data["arrows"] is not None:
+            ax, ay, u, w = data["arrows"]
+            X, Y = np.meshgrid(ax * 1e6, ay * 1e6)
+            ok = np.isfinite(u) & np.isfinite(w)
+            mag = np.hypot(np.where(ok, u, 0), np.where(ok, w, 0))
+            scale = (ax[1] - ax[0]) * 1e6 * 0.9 / (mag.max() or 1.0) * factor
+            ok &= mag > 1e-3 * (mag.max() or 1.0)
+            self.arrow_src.data = {
+                "x0": X[ok],
+                "y0": Y[ok],
+                "x1": X[ok] + u[ok] * scale,
+                "y1": Y[ok] + w[ok] * scale,
+            }
+        else:
+            self.arrow_src.data = {"x0": [], "y0": [], "x1": [], "y1": []}
+
+    def _npz(self) -> io.BytesIO:
+        buf = io.BytesIO()
+        d = self._data or {}
+        np.savez_compressed(
+            buf,
+            x=d.get("x", []),
+            y=d.get("y", []),
+            values=d.get("values", []),
+            region=d.get("region", []),
+            quantity=d.get("quantity", ""),
+            phase=d.get("phase", 0.0),
+        )
+        buf.seek(0)
+        return buf

@@ -1,0 +1,78 @@
+"""The selected mode's numbers (``md-readout``) and the message area (``md-status``)."""
+
+from __future__ import annotations
+
+import html
+import math
+
+import panel as pn
+
+from solver.modes import Mode
+
+from ..units import fmt_complex, si
+
+
+def readout_html(mode: Mode | None, certified: bool = True) -> str:
+    if mode is None:
+        return "<span>No mode selected (computing…)</span>"
+    parts = [
+        f"<b>n = {mode.n}</b>, index {mode.index} ({mode.kind})",
+        f"ω a1²/ν = {fmt_complex(mode.Omega, 6)}",
+        f"|ω| a1²/ν = <b class='md-abs-nd'>{mode.abs_nd:.6g}</b>",
+        f"ω = {fmt_complex(mode.omega, 6)} rad/s",
+    ]
+    if mode.kind == "overdamped":
+        parts.append("no oscillation (overdamped)")
+    else:
+        parts.append(f"f = {si(mode.frequency_hz, 'Hz')}")
+    parts.append(f"decay time {si(mode.decay_time, 's')}" if math.isfinite(mode.decay_time) else "undamped")
+    parts.append(f"damping ratio {mode.damping_ratio:.4g}")
+    if not certified:
+        parts.append("<span style='color:#b00'>not certified</span>")
+    return " · ".join(parts)
+
+
+class ReadoutView:
+    def __init__(self) -> None:
+        self.panel = pn.pane.HTML(
+            readout_html(None),
+            css_classes=["md-readout"],
+            sizing_mode="stretch_width",
+            styles={
+                "font-size": "1.05em",
+                "padding": "4px 8px",
+                "background": "#f4f7fb",
+                "border-radius": "4px",
+            },
+        )
+
+    def update(self, mode: Mode | None, certified: bool = True) -> None:
+        self.panel.object = readout_html(mode, certified)
+
+
+class StatusView:
+    """Messages by source; errors in red, never a traceback."""
+
+    def __init__(self) -> None:
+        self.messages: dict[str, tuple[str, str]] = {}
+        self.panel = pn.pane.HTML(
+            "<span>ready</span>",
+            css_classes=["md-status"],
+            sizing_mode="stretch_width",
+            styles={"font-size": "0.9em", "padding": "2px 8px"},
+        )
+
+    def set(self, source: str, text: str = "", level: str = "info") -> None:
+        if text:
+            self.messages[source] = (text, level)
+        else:
+            self.messages.pop(source, None)
+        self._render()
+
+    def _render(self) -> None:
+        colors = {"info": "#333", "warning": "#a60", "error": "#b00"}
+        items = [
+            f"<div class='md-msg md-{lvl}' style='color:{colors[lvl]}'>{html.escape(t)}</div>"
+            for t, lvl in self.messages.values()
+        ]
+        self.panel.object = "".join(items) or "<span>ready</span>"

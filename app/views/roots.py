@@ -1,0 +1,83 @@
+"""Roots table with CSV / JSON downloads."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import pandas as pd
+import panel as pn
+
+from solver.modes import ModeSet
+from solver.params import Parameters
+
+COLUMNS = [
+    "n",
+    "index",
+    "kind",
+    "abs_nd",
+    "omega_nd_re",
+    "omega_nd_im",
+    "omega_re",
+    "omega_im",
+    "frequency_hz",
+    "damping_ratio",
+    "certified",
+    "error_estimate",
+]
+
+
+class RootsView:
+    def __init__(self) -> None:
+        self._records: list[dict] = []
+        self._meta: dict = {}
+        self.table = pn.widgets.Tabulator(
+            pd.DataFrame(columns=COLUMNS),
+            disabled=True,
+            show_index=False,
+            height=300,
+            sizing_mode="stretch_width",
+            layout="fit_data_table",
+            css_classes=["md-roots-table"],
+        )
+        self.csv = pn.widgets.FileDownload(
+            callback=self._csv,
+            filename="microdisk-roots.csv",
+            label="Download CSV",
+            button_type="primary",
+            width=160,
+        )
+        self.json = pn.widgets.FileDownload(
+            callback=self._json,
+            filename="microdisk-roots.json",
+            label="Download JSON",
+            button_type="primary",
+            width=160,
+        )
+        self.panel = pn.Column(
+            pn.Row(self.csv, self.json), self.table, sizing_mode="stretch_width", css_classes=["md-roots"]
+        )
+
+    def update(self, params: Parameters, case: str, vessel: str, main: dict[int, ModeSet]) -> None:
+        self._records = [m.as_dict() for ms in main.values() for m in ms.modes]
+        self._meta = {
+            "parameters": params.as_dict(),
+            "case": case,
+            "vessel": vessel,
+            "certified": all(ms.certified for ms in main.values()),
+        }
+        df = pd.DataFrame(self._records, columns=list(self._records[0]) if self._records else COLUMNS)
+        self.table.value = df[[c for c in COLUMNS if c in df.columns]]
+
+    def _csv(self) -> io.StringIO:
+        buf = io.StringIO()
+        pd.DataFrame(self._records).to_csv(buf, index=False)
+        buf.seek(0)
+        return buf
+
+    def _json(self) -> io.StringIO:
+        meta = dict(self._meta)
+        meta["parameters"] = {
+            k: (str(v) if v == float("inf") else v) for k, v in meta.get("parameters", {}).items()
+        }
+        return io.StringIO(json.dumps({**meta, "modes": self._records}, indent=1))

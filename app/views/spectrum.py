@@ -1,0 +1,167 @@
+"""Spectrum (paper Fig. 2): |omega| of the roots per n; the other cases optionally overlaid."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import panel as pn
+from bokeh.models import ColumnDataSource, HoverTool, TapTool
+from bokeh.plotting import figure
+
+from solver.modes import ModeSet
+from solver.params import PRESETS
+from solver.reference import TABLE2
+
+from .common import TOOLTIPS, axis_label, empty_rows, rows
+
+CASE_COLORS = {"vacuum": "#7f7f7f", "outer": "#2ca02c", "both": "#1f77b4"}
+CASE_LABELS = {"vacuum": "vacuum", "outer": "outer fluid", "both": "both fluids"}
+
+
+def same_parameters(a, b) -> bool:
+    """Equal up to the rounding of the sidebar's thickness representation."""
+    da, db = a.as_dict(), b.as_dict()
+    return all(math.isclose(da[k], db[k], rel_tol=1e-9) for k in da)
+
+
+class SpectrumView:
+    """Bokeh figure: lowest root per n (line + large markers), higher roots small; tap selects."""
+
+    def __init__(self, on_select: Callable[[int, int], None]) -> None:
+        self.on_select = on_select
+        self.fig = figure(
+            height=330,
+            sizing_mode="stretch_width",
+            y_axis_type="log",
+            tools="pan,wheel_zoom,box_zoom,reset,save,tap",
+            x_axis_label="n",
+            y_axis_label=axis_label("nondim"),
+            title="Spectrum: roots per n",
+        )
+        self.fig.toolbar.logo = None
+        self.overlays = {c: ColumnDataSource(empty_rows()) for c in CASE_COLORS}
+        for case, src in self.overlays.items():
+            self.fig.line(
+                "n",
+                "y",
+                source=src,
+                color=CASE_COLORS[case],
+                line_dash="dashed",
+                alpha=0.7,
+                legend_label=f"{CASE_LABELS[case]} (lowest)",
+                visible=True,
+            )
+        self.lowest = ColumnDataSource(empty_rows())
+        self.higher = ColumnDataSource(empty_rows())
+        self.table2 = ColumnDataSource({"n": [], "y": []})
+        self.selected = ColumnDataSource({"n": [], "y": []})
+        self.line = self.fig.line("n", "y", source=self.lowest, line_width=2, legend_label="lowest root")
+        r1 = self.fig.scatter(
+            "n", "y", source=self.lowest, size=11, legend_label="lowest root", nonselection_alpha=1.0
+        )
+        r2 = self.fig.scatter(
+            "n",
+            "y",
+            source=self.higher,
+            size=7,
+            color="#ff7f0e",
+            alpha=0.8,
+            legend_label="higher roots",
+            nonselection_alpha=0.8,
+        )
+        self.fig.scatter(
+            "n",
+            "y",
+            source=self.table2,
+            marker="x",
+            size=12,
+            line_width=2,
+            color="black",
+            legend_label="paper Table 2",
+        )
+        self.fig.scatter(
+            "n",
+            "y",
+            source=self.selected,
+            size=20,
+            fill_alpha=0,
+            line_color="red",
+            line_width=3,
+            legend_label="selected",
+        )
+        self.fig.add_tools(HoverTool(renderers=[r1, r2], tooltips=TOOLTIPS))
+        self.fig.select_one(TapTool).renderers = [r1, r2]
+        self.fig.add_layout(self.fig.legend[0], "right")
+        self.fig.legend.click_policy = "hide"
+        self.fig.legend.label_text_font_size = "9pt"
+        for src in (self.lowest, self.higher):
+            src.selected.on_change("indices", self._tapped(src))
+        self.caption = pn.pane.HTML("", styles={"font-size": "0.85em"}, css_classes=["md-spectrum-caption"])
+        self.panel = pn.Column(
+            pn.pane.Bokeh(self.fig, sizing_mode="stretch_width"),
+            self.caption,
+            sizing_mode="stretch_width",
+            css_classes=["md-spectrum"],
+        )
+
+    def _tapped(self, src: ColumnDataSource):
+        def cb(attr, old, new):
+            if new:
+                i = new[0]
+                src.selected.indices = []
+                self.on_select(int(src.data["n"][i]), int(src.data["index"][i]))
+
+        return cb
+
+    def update(
+        self,
+        case: str,
+        vessel: str,
+        params,
+        spectra: dict[str, dict[int, ModeSet]],
+        units: str,
+        selected: tuple[int, int] | None,
+    ) -> None:
+        """Redraw from ModeSets per case (``spectra[case][n]``)."""
+        main = spectra.get(case, {})
+        lowest = [ms.modes[0] for ms in main.values() if ms.modes]
+        higher = [m for ms in main.values() for m in ms.modes[1:]]
+        self.lowest.data = rows(lowest, units)
+        self.higher.data = rows(higher, units)
+        for c, src in self.overlays.items():
+            other = spectra.get(c) if c != case else None
+            src.data = (
+                rows([ms.modes[0] for ms in other.values() if ms.modes], units) if other else empty_rows()
+            )
+        self.fig.yaxis.axis_label = axis_label(units)
+        self.fig.title.text = f"Spectrum: {CASE_LABELS[case]}, {vessel} vessel"
+        self.line.glyph.line_color = CASE_COLORS[case]
+        notes = []
+        if lowest and all(m.kind == "overdamped" for m in lowest):
+            notes.append(
+                "All lowest roots are <b>overdamped</b> (purely imaginary ω: the motion decays "
+                "without oscillating), as in the paper: the plot shows |ω|."
+            )
+        show_table = vessel == "rigid" and same_parameters(params, PRESETS["paper"])
+        ref = TABLE2.get(case, {}) if show_table else {}
+        scale = {
+            "nondim": 1.0,
+            "rad/s": 1 / params.time_scale,
+            "Hz": 1 / params.time_scale / (2 * 3.141592653589793),
+        }[units]
+        tn = [n for n in sorted(ref) if n in main]
+        self.table2.data = {"n": tn, "y": [ref[n] * scale for n in tn]}
+        if tn:
+            notes.append(
+                "× = the paper's Table 2 (printed to 3 decimals). Entry both/n=3 is printed 0.238, "
+                "a misprint of 0.2354."
+                if case == "both"
+                else "× = the paper's Table 2."
+            )
+        if selected is not None and selected[0] in main and len(main[selected[0]].modes) > selected[1]:
+            m = main[selected[0]].modes[selected[1]]
+            self.selected.data = {"n": [m.n], "y": [rows([m], units)["y"][0]]}
+        else:
+            self.selected.data = {"n": [], "y": []}
+        self.caption.object = " ".join(notes)

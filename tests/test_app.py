@@ -1,0 +1,237 @@
+"""Browser tests of the web explorer: a real Panel server, Debian's headless Chromium (Playwright).
+
+Screenshots are kept under artifacts/screenshots/.  Skipped when panel, playwright or chromium is
+missing (``bash scripts/test.sh`` installs them)."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("panel")
+pytest.importorskip("playwright")
+Image = pytest.importorskip("PIL.Image")
+ImageChops = pytest.importorskip("PIL.ImageChops")
+
+CHROMIUM = "/usr/bin/chromium"
+ROOT = Path(__file__).resolve().parents[1]
+SHOTS = ROOT / "artifacts" / "screenshots"
+PAPER_N2 = 0.0406665          # both fluids, rigid vessel, n = 2: Table 2 prints 0.04(067)
+
+pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(port: int, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), *extra], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 90
+    while time.time() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"server exited: {proc.stdout.read()}")
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5) as r:
+                if r.status == 200:
+                    return proc
+        except OSError:
+            time.sleep(0.3)
+    proc.kill()
+    raise RuntimeError("server did not start")
+
+
+def stop_server(proc: subprocess.Popen) -> None:
+    proc.terminate()
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(5)
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args):
+    return {**browser_type_launch_args, "executable_path": CHROMIUM,
+            "args": ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                     "--disable-component-update", "--disable-sync", "--no-first-run"]}
+
+
+@pytest.fixture(scope="session")
+def browser_context_args(browser_context_args):
+    return {**browser_context_args, "viewport": {"width": 1500, "height": 1100}, "accept_downloads": True}
+
+
+@pytest.fixture(scope="module")
+def server():
+    port = free_port()
+    proc = start_server(port)
+    yield f"http://127.0.0.1:{port}/"
+    stop_server(proc)
+
+
+def shot(page, name: str, locator=None) -> bytes:
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    target = locator if locator is not None else page
+    return target.screenshot(path=str(SHOTS / f"{name}.png"))
+
+
+def abs_nd(page) -> float:
+    return float(page.locator(".md-readout .md-abs-nd").inner_text())
+
+
+def wait_readout(page, n: int, timeout: float = 60_000) -> float:
+    page.locator(".md-readout div", has_text=f"n = {n},").wait_for(timeout=timeout)
+    page.locator(".md-readout .md-abs-nd").wait_for(timeout=timeout)
+    return abs_nd(page)
+
+
+def wait_field(page, timeout: float = 60_000) -> None:
+    page.locator(".md-field canvas").first.wait_for(timeout=timeout)
+    page.wait_for_function("() => true")
+    deadline = time.time() + timeout / 1000
+    while time.time() < deadline:       # the status shows 'computing field…' until it is drawn
+        if "computing field" not in page.locator(".md-status div").first.inner_text():
+            return
+        page.wait_for_timeout(200)
+    raise AssertionError("field view did not finish")
+
+
+def difference(a: bytes, b: bytes) -> float:
+    """Fraction of pixels that differ between two screenshots."""
+    ia, ib = Image.open(io.BytesIO(a)).convert("RGB"), Image.open(io.BytesIO(b)).convert("RGB")
+    if ia.size != ib.size:
+        return 1.0
+    diff = ImageChops.difference(ia, ib).convert("L").point(lambda v: 255 if v > 16 else 0)
+    return diff.histogram()[255] / (ia.size[0] * ia.size[1])
+
+
+def test_readout_shows_paper_value(server, page):
+    page.goto(server)
+    value = wait_readout(page, 2)
+    assert abs(value - PAPER_N2) < 5e-7, value
+    text = page.locator(".md-readout div").first.inner_text()
+    assert "overdamped" in text and "index 0" in text
+    caption = page.locator(".md-spectrum-caption div").first
+    caption.wait_for()
+    assert "overdamped" in caption.inner_text() and "misprint" in caption.inner_text()
+    shot(page, "app-initial")
+
+
+def test_slider_changes_spectrum_readout_and_field(server, page):
+    page.goto(server)
+    before = wait_readout(page, 2)
+    wait_field(page)
+    page.wait_for_timeout(500)
+    spec0 = shot(page, "spectrum-before", page.locator(".md-spectrum"))
+    field0 = shot(page, "field-before", page.locator(".md-field"))
+    handle = page.locator(".md-slider-gap_um .noUi-handle").first
+    box = handle.bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    for dx in range(10, 90, 10):          # a real drag: intermediate values arrive first
+        page.mouse.move(box["x"] + dx, box["y"] + box["height"] / 2)
+        page.wait_for_timeout(30)
+    page.mouse.up()
+    label = page.locator(".md-slider-gap_um .bk-slider-title").first
+    final = label.inner_text()
+    assert "9.50" not in final
+    deadline = time.time() + 60
+    value = before
+    while time.time() < deadline:       # wait for the final value's readout
+        value = abs_nd(page)
+        if value != before and "computing" not in page.locator(".md-status div").first.inner_text():
+            break
+        page.wait_for_timeout(200)
+    assert value != before
+    wait_field(page)
+    page.wait_for_timeout(800)
+    spec1 = shot(page, "spectrum-after-slider", page.locator(".md-spectrum"))
+    field1 = shot(page, "field-after-slider", page.locator(".md-field"))
+    assert difference(spec0, spec1) > 0.001
+    assert difference(field0, field1) > 0.001
+    assert "a3=" in page.url                    # the state went into the URL
+    shot(page, "app-after-slider")
+
+
+def test_url_state_is_restored(server, page):
+    page.goto(server + "?case=both&vessel=rigid&n=3&index=0&a3=1e-05&eta2=0.002")
+    value = wait_readout(page, 3)
+    assert abs(value - PAPER_N2) > 1e-3
+    assert "4.50 µm" in page.locator(".md-slider-gap_um .bk-slider-title").first.inner_text()
+    assert "2.00 mPa·s" in page.locator(".md-slider-log_eta2 .bk-slider-title").first.inner_text()
+    wait_field(page)
+    shot(page, "app-url-state")
+
+
+def test_invalid_url_is_reported(server, page):
+    page.goto(server + "?n=abc&E1=-5&case=bogus")
+    value = wait_readout(page, 2)
+    assert abs(value - PAPER_N2) < 5e-7          # defaults used
+    status = page.locator(".md-status div").first.inner_text()
+    assert "n must be an integer" in status
+    assert "E1 must be positive" in status
+    assert "case must be one of" in status
+    shot(page, "app-invalid-url")
+    page.wait_for_timeout(500)
+    assert "abc" not in page.url                 # replaced by the default
+
+
+def test_downloads_and_tap_selection(server, page):
+    page.goto(server)
+    wait_readout(page, 2)
+    page.get_by_text("Roots table", exact=True).click()
+    with page.expect_download() as d:
+        page.locator(".md-roots a", has_text="Download CSV").click()
+    text = Path(d.value.path()).read_text()
+    assert text.startswith("n,index,") and "overdamped" in text
+    with page.expect_download() as d:
+        page.locator(".md-roots a", has_text="Download JSON").click()
+    assert '"modes"' in Path(d.value.path()).read_text()
+    shot(page, "app-roots-table")
+
+
+def test_three_d_view_renders(server, page):
+    page.goto(server)
+    wait_readout(page, 2)
+    page.get_by_text("3-D", exact=True).click()
+    caption = page.locator(".md-3d-caption div").first
+    caption.wait_for()
+    deadline = time.time() + 60
+    while time.time() < deadline and not re.search(r"n = 2|disabled", caption.inner_text()):
+        page.wait_for_timeout(200)
+    text = caption.inner_text()
+    if "disabled" in text:
+        pytest.skip(f"no off-screen GL here: {text}")
+    assert "n = 2" in text
+    img = page.locator(".md-3d img").first
+    img.wait_for()
+    png = shot(page, "app-3d", img)
+    im = Image.open(io.BytesIO(png)).convert("L")
+    assert len(set(im.getextrema())) == 2 and im.getextrema()[0] < 128      # not blank
+
+
+def test_sweep_runs_by_continuation(server, page):
+    page.goto(server)
+    wait_readout(page, 2)
+    page.get_by_text("Sweep", exact=True).click()
+    points = page.locator(".md-sweep input").nth(2)       # from, to, points
+    points.fill("6")
+    points.press("Enter")
+    page.locator(".md-sweep button", has_text="Run sweep").click()
+    page.locator(".md-sweep-info div", has_text="of 6 points").wait_for(timeout=90_000)
+    assert "6 of 6 points" in page.locator(".md-sweep-info div").first.inner_text()
+    shot(page, "app-sweep", page.locator(".md-sweep"))
