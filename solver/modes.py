@@ -181,16 +181,23 @@ def _circles_near_origin(logf, scale: float):
 @lru_cache(maxsize=256)
 def structural_origin_zeros(case: str, vessel: str, n: int, c1_inf: bool, c2_inf: bool) -> int:
     """Order of the zero of D at Omega = 0 (rigid-body and static modes): a property of the
-    configuration, not of the values.  Measured once on the paper's parameters (where D is
-    clean near 0), as the winding of the smallest pair of resolved circles that agree."""
+    configuration, not of the values.  Measured once on the paper's parameters, where no root is
+    below 1e-3 of the frequency scale: the winding number of the circles of 1e-5 .. 1e-3 of the
+    scale (which must agree).  (Smaller circles are blurred by round-off: a double zero, the
+    rigid translation of a free assembly, splits into two at ~sqrt(eps).)"""
     inf = math.inf
     p = PAPER.replace(c1=inf if c1_inf else PAPER.c1, c2=inf if c2_inf else PAPER.c2)
     stack = system.build_stack(p, case, vessel)
-    circles, _ = _circles_near_origin(lambda z: system.log_det(stack, n, z), _omega_scale(p))
-    for c1, c2 in zip(circles[:-1], circles[1:]):
-        if c1.resolved and c2.resolved and c1.winding == c2.winding:
-            return c1.winding
-    raise RuntimeError(f"zero-frequency multiplicity of {case}/{vessel} n={n} not established")
+    scale = _omega_scale(p)
+    windings = set()
+    for k in (-5, -4, -3):
+        c, _ = rootfind.sample_circle(lambda z: system.log_det(stack, n, z), scale * 10.0**k,
+                                      points=32, max_points=512)
+        if c.resolved:
+            windings.add(c.winding)
+    if len(windings) != 1:
+        raise RuntimeError(f"zero-frequency multiplicity of {case}/{vessel} n={n} not established")
+    return windings.pop()
 
 
 def _origin_circle(logf, scale: float, zeros: int):
@@ -199,9 +206,14 @@ def _origin_circle(logf, scale: float, zeros: int):
     Genuine roots can be tiny (1e-10 of the ring's frequency scale and below: slow viscous or
     compressible relaxations), so the smallest resolved circle (of 1e-16 .. 1e-3 of the scale)
     whose winding equals the structural multiplicity is taken; smaller circles may be blurred
-    by round-off (a multiple zero at 0 splits into a cluster of radius ~ eps^(1/m))."""
+    by round-off (a multiple zero at 0 splits into a cluster of radius ~ eps^(1/m), so for m >= 2
+    genuine roots below ~1e-6 of the scale are out of reach)."""
     circles, evals = _circles_near_origin(logf, scale)
+    # round-off splits an m-fold zero into a cluster of radius ~ eps^(1/m): stay outside it
+    floor = scale * (1e3 * EPS) ** (1.0 / min(zeros, 2)) if zeros else 0.0
     for c1, c2 in zip(circles[:-1], circles[1:]):
+        if c1.radius < floor:
+            continue
         if c1.resolved and c1.winding == zeros and (not c2.resolved or c2.winding >= zeros):
             c1.moments[1:] = 0.0   # zeros at the origin contribute nothing to s_p, p >= 1
             return c1, True, evals
@@ -253,10 +265,18 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
     result = None
     limit = 0.7 * singular_radius(stack)
     if guesses:
-        warm = _warm(logf, guesses, count, structural_origin_zeros(*key))
+        zeros = structural_origin_zeros(*key)
+        warm = _warm(logf, guesses, count, zeros)
         if warm is not None and warm[1] < limit:
             found, radius, in_disk, evals = warm
             positive, quality, more = _finalize(stack, n, found, count, case == "vacuum")
+            if not more and in_disk > _count_with_mirrors(positive) and positive:
+                # the circle holds roots beyond the guesses: locate them in the annulus between
+                # the largest root and the circle, then check the count again
+                extra, ev = _roots_beyond(logf, positive, radius, zeros)
+                evals += ev
+                if extra:
+                    positive, quality, more = _finalize(stack, n, positive + extra, count, case == "vacuum")
             if not more and _count_with_mirrors(positive) == in_disk:
                 result = positive, quality, True, radius, in_disk, evals, []
     if result is None:
@@ -367,6 +387,21 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
     return found, certified, inner.radius, inner.winding - origin.winding, evals, notes
 
 
+def _roots_beyond(logf, known: list[complex], radius: float, origin_zeros: int):
+    """Roots in max|known| < |Omega| < radius, provided the disk up to just beyond the known
+    roots holds exactly them (argument principle); returns (roots, evaluations)."""
+    r1 = 1.1 * max(abs(z) for z in known)
+    if r1 >= radius:
+        return [], 0
+    inner, ev1 = rootfind.resolved_circle(logf, r1)
+    outer, ev2 = rootfind.resolved_circle(logf, radius)
+    evals = ev1 + ev2
+    if not (inner.resolved and outer.resolved) or inner.winding - origin_zeros != _count_with_mirrors(known):
+        return [], evals
+    new, ok, ev = rootfind.roots_in_annulus(logf, inner, outer)
+    return (new if ok else []), evals + ev
+
+
 def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     """Polish ``guesses`` and count the roots inside one circle (argument principle).
 
@@ -374,7 +409,7 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     the caller compares the count with the roots found."""
     g = np.array(sorted(guesses, key=abs), dtype=complex)
     mags = np.abs(g)
-    R = 2.0 * mags[-1] if len(mags) <= count else math.sqrt(mags[count - 1] * mags[count])
+    R = 1.5 * mags[-1] if len(mags) <= count else math.sqrt(mags[count - 1] * mags[count])
     batch = rootfind.BatchedLogF(logf)
     batch.prefetch(np.concatenate([rootfind.circle_points(R), rootfind.newton_points(g)]))
     z, conv, evals = rootfind.polish(batch, g)
