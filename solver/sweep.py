@@ -26,12 +26,55 @@ class SweepPoint:
     error: str = ""
 
 
+def _gap(p: Parameters, v: float) -> Parameters:
+    """Fluid gap a3 - a2 (m), the vessel thickness a4 - a3 kept (the paper's Fig. 3)."""
+    wall = p.a4 - p.a3
+    return p.replace(a3=p.a2 + v, a4=p.a2 + v + wall)
+
+
+def _ring_thickness(p: Parameters, v: float) -> Parameters:
+    """Ring thickness a2 - a1 (m), gap and vessel thickness kept."""
+    gap, wall = p.a3 - p.a2, p.a4 - p.a3
+    return p.replace(a2=p.a1 + v, a3=p.a1 + v + gap, a4=p.a1 + v + gap + wall)
+
+
+def _modulus_ratio(p: Parameters, v: float) -> Parameters:
+    """E2/E1 with E1 kept (the paper's Fig. 4)."""
+    return p.replace(E2=p.E1 * v)
+
+
+def _viscosity(p: Parameters, v: float) -> Parameters:
+    """Both viscosities eta1 = eta2 (Pa s)."""
+    return p.replace(eta1=v, eta2=v)
+
+
+#: sweepable quantities besides the parameters themselves: name -> (function, label, unit)
+DERIVED: dict[str, tuple[Callable[[Parameters, float], Parameters], str, str]] = {
+    "gap": (_gap, "fluid gap a3 - a2 (vessel thickness kept)", "m"),
+    "ring_thickness": (_ring_thickness, "ring thickness a2 - a1 (gap, vessel thickness kept)", "m"),
+    "E2/E1": (_modulus_ratio, "modulus ratio E2/E1 (E1 kept)", ""),
+    "eta": (_viscosity, "viscosity of both fluids", "Pa s"),
+}
+
+
+def current_value(params: Parameters, name: str) -> float:
+    """The value of a sweepable quantity for ``params``."""
+    derived = {"gap": params.a3 - params.a2, "ring_thickness": params.a2 - params.a1,
+               "E2/E1": params.E2 / params.E1, "eta": params.eta2}
+    return derived[name] if name in derived else params.as_dict()[name]
+
+
 def sweep_values(params: Parameters, name: str, values: Sequence[float]) -> list[Parameters | str]:
-    """Parameter sets of a sweep, or the validation message for impossible values."""
+    """Parameter sets of a sweep, or the validation message for impossible values.  ``name`` is
+    a parameter (e.g. 'a3') or a derived quantity of :data:`DERIVED` (e.g. 'gap', 'E2/E1')."""
+    if name not in DERIVED and name not in params.as_dict():
+        known = ", ".join([*DERIVED, *params.as_dict()])
+        raise ParameterError(f"unknown sweep quantity {name!r}; known: {known}")
     out: list[Parameters | str] = []
     for v in values:
         try:
-            out.append(params.replace(**{name: float(v)}))
+            v = float(v)
+            out.append(DERIVED[name][0](params, v) if name in DERIVED else params.replace(**{name: v}))
         except ParameterError as exc:
             out.append(str(exc))
     return out
@@ -41,14 +84,13 @@ def follow(params: Parameters, case: str, vessel: str, n: int, name: str, values
            index: int = 0, count: int | None = None,
            should_stop: Callable[[], bool] | None = None,
            progress: Callable[[int, int], None] | None = None) -> list[SweepPoint]:
-    """Root number ``index`` (by |omega|, 0 = lowest) of (case, vessel, n) along ``name`` = values.
+    """Root number ``index`` (by |omega|, 0 = lowest) of (case, vessel, n) along ``name`` = values
+    (a parameter or a derived quantity: 'gap', 'ring_thickness', 'E2/E1', 'eta').
 
     Continuation: the roots of the previous value start the next solve.  ``should_stop()`` is
     polled between values (returns the points done so far); ``progress(i, total)`` is called
     after each value."""
     count = count or index + 1
-    if name not in params.as_dict():
-        raise ParameterError(f"unknown parameter {name!r}")
     sets = sweep_values(params, name, values)
     points: list[SweepPoint] = []
     guesses = None
