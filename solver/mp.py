@@ -125,7 +125,8 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
     dps = digits
     step = 10
     while dps <= max_digits:
-        root = _polish_once(stack, n, z, dps, on_axis)
+        start = z if previous is None else previous   # each precision starts from the last root
+        root = _polish_once(stack, n, start, dps, on_axis)
         if root is None:
             return None, 0
         if previous is not None:
@@ -137,26 +138,28 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
         previous = root
         dps += step
         step *= 2
-    return complex(previous if previous is not None else root), agree
+    return complex(root if agree >= want else previous if previous is not None else root), agree
 
 
-def _polish_once(stack: Stack, n: int, z: complex, dps: int, on_axis: bool):
+def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
+    """Secant iteration on det M at ``dps`` digits from z (complex or mpc); None if it fails."""
     with mp.workdps(dps):
         try:
+            # second point: 1e-8 relative from a double start, much closer from an mp root
+            delta = mp.mpf(10) ** (-8 if isinstance(z, complex) else -(dps // 2))
+            z = mp.mpc(z)
             if on_axis:
                 # D is a constant phase times a real function on the imaginary axis
-                d0 = _det(matrix_mp(stack, n, mp.mpc(0, mp.mpf(z.imag) * (1 + mp.mpf(10) ** -3))))
+                d0 = _det(matrix_mp(stack, n, mp.mpc(0, mp.im(z) * (1 + mp.mpf(10) ** -3))))
                 phase = mp.conj(d0) / abs(d0)
 
                 def f(s):
                     return mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, s))))
-                s = mp.findroot(f, (mp.mpf(z.imag) * (1 - mp.mpf(10) ** -8),
-                                    mp.mpf(z.imag) * (1 + mp.mpf(10) ** -8)), solver="secant")
+                s = mp.findroot(f, (mp.im(z) * (1 - delta), mp.im(z) * (1 + delta)), solver="secant")
                 return mp.mpc(0, s)
 
             def g(w):
                 return _det(matrix_mp(stack, n, w))
-            w0 = mp.mpc(z)
-            return mp.findroot(g, (w0, w0 * (1 + mp.mpf(10) ** -9)), solver="secant")
+            return mp.findroot(g, (z, z * (1 + delta)), solver="secant")
         except (ValueError, ZeroDivisionError):
             return None
