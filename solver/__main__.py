@@ -149,7 +149,7 @@ def table2_rows() -> list[dict]:
     rows = []
     for case, entries in TABLE2.items():
         for n, printed in entries.items():
-            ms = find_modes(p, case, "rigid", n, 1)
+            ms = find_modes(p, case, "rigid", n, 1, high_precision=False)   # 1e-3 comparison
             m = ms.modes[0]
             dev = m.abs_nd - printed
             note = TABLE2_MISPRINTS.get((case, n), "")

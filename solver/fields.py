@@ -33,6 +33,7 @@ from . import media, system
 from .layers import layer_block
 from .modes import Mode
 from .params import Parameters
+from .threads import single_threaded
 
 #: quantity -> (label, unit, where: 'all' | 'fluid' | 'solid')
 QUANTITIES: dict[str, tuple[str, str, str]] = {
@@ -336,6 +337,7 @@ class ModeShape:
         vals = self._field(quantity, r_nd, TH.ravel(), self._region(r_nd), False, phase)
         return rs, th, vals.reshape(R.shape)
 
+    @single_threaded
     def grid(self, quantity: str, size: int = 200, phase: float | None = None,
              extent: float | None = None) -> Grid:
         """``quantity`` on a size x size Cartesian grid over [-extent, extent]^2 (default: the
@@ -392,6 +394,7 @@ class ModeShape:
         return np.where(solid, x + k * np.nan_to_num(ux), x), np.where(solid, y + k * np.nan_to_num(uy), y)
 
 
+@single_threaded
 def mode_shape(params: Parameters, case: str, vessel: str, mode: Mode, amplitude: float = 1e-9) -> ModeShape:
     """The fields of ``mode`` (from :func:`solver.modes.find_modes` with the same configuration)."""
     return ModeShape(params, case, vessel, mode, amplitude)

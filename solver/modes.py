@@ -20,6 +20,7 @@ import numpy as np
 from . import media, system
 from . import roots as rootfind
 from .params import PAPER, Parameters, check_case, check_n
+from .threads import single_threaded
 
 EPS = np.finfo(float).eps
 #: relative error above which a double-precision root is polished in high precision
@@ -238,6 +239,7 @@ def _count_with_mirrors(zs: list[complex]) -> int:
     return sum(1 if z.real == 0 else 2 for z in zs)
 
 
+@single_threaded
 def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 3,
                *, guesses: list[complex] | None = None, high_precision: bool | None = None,
                digits: int | None = None) -> ModeSet:
@@ -354,8 +356,13 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
     skipped = 0
     for _ in range(80):
         R = min(R, limit)
-        outer, ev = rootfind.resolved_circle(logf, R)
+        # close to the origin an unresolved circle is round-off (a band near the zeros at 0):
+        # try it cheaply and step over it; further out, resolve it properly
+        outer, ev = rootfind.sample_circle(logf, R, max_points=128)
         evals += ev
+        if not outer.resolved and R > 1e-3 * scale:
+            outer, ev = rootfind.resolved_circle(logf, R)
+            evals += ev
         if not outer.resolved:
             # round-off can make a band of small circles unresolvable (e.g. near rigid-body
             # zeros): step over it; the winding of the next resolved circle still counts all

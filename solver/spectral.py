@@ -70,18 +70,16 @@ Known limitations:
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import math
 import warnings
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from threadpoolctl import threadpool_limits
 
 from .params import Parameters, check_case, check_n
+from .threads import single_threaded_blas
 
 #: Relative agreement between the two resolutions for an eigenvalue to count as converged.
 RTOL = 1e-5
@@ -362,19 +360,13 @@ def _deflate_zero(mats: list[np.ndarray], steps: list[int],
     return [K, C, M], done
 
 
-@contextlib.contextmanager
-def _single_threaded_blas() -> Iterator[None]:
-    """One BLAS thread while we work (threadpoolctl): these matrices (< 1000) gain nothing from
-    threads, and on a loaded machine BLAS threads make QZ up to 10x slower."""
-    with threadpool_limits(limits=1, user_api="blas"):
-        yield
 
 
 @functools.lru_cache(maxsize=128)
 def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
                    points: int) -> tuple[np.ndarray, int]:
     """Finite nonzero eigenvalues s T (nondimensional, s = j omega) and the number of zero ones."""
-    with _single_threaded_blas():
+    with single_threaded_blas():
         return _s_eigenvalues_uncached(params, case, vessel, n, points)
 
 
