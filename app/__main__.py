@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+# The solver's matrices are small: threaded BLAS only adds contention (3-4x slower on 2 cores).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 def create_app(gl_message: str | None = None):
@@ -46,7 +50,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-3d", action="store_true", help="skip the GL probe and disable the 3-D view")
     a = ap.parse_args(argv)
     import panel as pn
+    from threadpoolctl import threadpool_limits
 
+    threadpool_limits(limits=1, user_api="blas")  # also when numpy was imported before this module
+    # The event loop shares the GIL with the solver threads; it gets it back after each socket call
+    # only when the running thread's switch interval expires (default 5 ms): shorter, so that input
+    # and updates are not delayed by a solve in progress.
+    sys.setswitchinterval(0.001)
     from .gl import probe
 
     gl_message = "disabled by --no-3d" if a.no_3d else probe()

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 
 from solver.modes import ModeSet, find_modes
 from solver.params import Parameters
+
+from .trace import trace
 
 _LOCK = threading.Lock()
 _CACHE: OrderedDict[tuple, ModeSet] = OrderedDict()
@@ -32,7 +35,10 @@ def modes(params: Parameters, case: str, vessel: str, n: int, count: int) -> Mod
             return ms
     with _LOCK:
         guesses = _GUESSES.get((case, vessel, n, count)) or _GUESSES.get((case, vessel, n, count + 2))
+    t0 = time.perf_counter()
     ms = find_modes(params, case, vessel, n, count, guesses=guesses, high_precision=False)
+    trace(f"  solve n={n} count={count} guesses={len(guesses or [])} "
+          f"{1e3 * (time.perf_counter() - t0):.0f} ms certified={ms.certified}")
     with _LOCK:
         _CACHE[(params, case, vessel, n, count)] = ms
         while len(_CACHE) > CACHE_SIZE:

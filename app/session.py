@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from typing import Any
 
 import panel as pn
@@ -10,9 +11,10 @@ import panel as pn
 from solver.params import PRESETS, ParameterError, Parameters
 
 from . import compute
-from .jobs import LatestJob
+from .jobs import APPLY_WAIT, LatestJob, foreground, yield_to_foreground
 from .sidebar import build_sidebar
 from .state import ExplorerState, apply_parameters, from_query, to_query
+from .trace import trace
 from .views.complex_plane import ComplexPlaneView
 from .views.readout import ReadoutView, StatusView
 from .views.roots import RootsView
@@ -65,6 +67,17 @@ class SpectrumRequest:
     partial: bool = False  # the quick first phase (lowest roots only) of a committed request
 
 
+def _inputs(req: SpectrumRequest) -> tuple:
+    return req.params, req.case, req.vessel, req.ns
+
+
+def _supersedes(new: SpectrumRequest, running: SpectrumRequest) -> bool:
+    """A committed request for the inputs of a running live one (a key press sends the value, then
+    the release) only extends it: the live lowest roots finish and are shown first."""
+    same = _inputs(new) == _inputs(running)
+    return not (running.live and not new.live and same and new.count >= running.count)
+
+
 class Explorer:
     """Builds the page for one session (``Explorer().page``)."""
 
@@ -77,9 +90,15 @@ class Explorer:
         self.roots = RootsView()
         self.spectra: dict[str, dict] = {}
         self.shown: SpectrumRequest | None = None
-        self.spec_job = LatestJob(self._spectrum_work, self._spectrum_apply, self._failed("spectrum"))
+        self.spec_job = LatestJob(
+            self._spectrum_work, self._spectrum_apply, self._failed("spectrum"), supersedes=_supersedes
+        )
         self._field_key: Any = None
         self._shapes: dict = {}
+        self._roots_args: tuple | None = None
+        self._queued: str | None = None  # 'live' | 'committed': a spectrum request waiting for the next tick
+        self._flush_scheduled = False
+        self._url_dirty = False
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
@@ -94,7 +113,7 @@ class Explorer:
             dynamic=False,
             sizing_mode="stretch_width",
         )
-        self.tabs.param.watch(lambda e: self.extras.refresh(), "active")
+        self.tabs.param.watch(self._tab_changed, "active")
         st = self.state
         st.param.watch(self._live, [p for p in SPECTRUM_INPUTS if p not in DISCRETE])
         st.param.watch(self._committed, DISCRETE)
@@ -126,6 +145,8 @@ class Explorer:
     def request_spectrum(self, live: bool) -> None:
         p = self.params()
         if p is None:
+            if self._url_dirty:
+                self.update_url()
             return
         st = self.state
         ns = tuple(sorted(set(st.ns()) | {st.n}))
@@ -134,29 +155,53 @@ class Explorer:
         self.spec_job.submit(SpectrumRequest(p, st.case, st.vessel, ns, count, cases, live))
         self.status.set("busy", "computing roots…")
 
-    def _spectrum_work(self, req: SpectrumRequest, stale) -> dict | None:
+    def _spectrum_work(self, req: SpectrumRequest, stale) -> None:
+        """The lowest roots first, in the foreground (applied before anything else may run), then the
+        higher roots and the overlaid cases in the background.  Applies its results itself."""
         need = max(1, self.state.index + 1)
-        if not req.live and req.count > need:  # show the lowest roots first, then the rest
-            quick = compute.spectrum(req.params, req.case, req.vessel, req.ns, need, stale)
+        lowest = req.count if req.live else min(need, req.count)
+        final = req.live or (lowest >= req.count and len(req.cases) == 1)
+        with foreground():
+            t0 = time.perf_counter()
+            quick = compute.spectrum(req.params, req.case, req.vessel, req.ns, lowest, stale)
+            trace(f"lowest roots ({'live' if req.live else 'committed'}): "
+                  f"{1e3 * (time.perf_counter() - t0):.0f} ms" + (" (superseded)" if quick is None else ""))
             if quick is None:
                 return None
-            first = SpectrumRequest(req.params, req.case, req.vessel, req.ns, need, (req.case,), False, True)
-            self.spec_job._schedule(self._spectrum_apply, first, {req.case: quick})
-            if stale():
-                return None
+            first = req if final else replace(req, count=lowest, cases=(req.case,), partial=True)
+            self.spec_job._schedule(self._spectrum_apply, first, {req.case: quick}).wait(APPLY_WAIT)
+            if not req.live:  # submits the field job (foreground) before background work may start
+                self.spec_job._schedule(self._after_apply).wait(APPLY_WAIT)
+        if final:
+            return None
+
+        def later() -> bool:  # background: let the field of the new mode go first
+            yield_to_foreground()
+            return stale()
+
         out = {}
         for case in req.cases:
             res = compute.spectrum(
-                req.params, case, req.vessel, req.ns, req.count if case == req.case else 1, stale
+                req.params, case, req.vessel, req.ns, req.count if case == req.case else 1, later
             )
             if res is None:
                 return None  # superseded by newer input
             out[case] = res
-        return out
+        self.spec_job._schedule(self._spectrum_apply, req, out)
+        self.spec_job._schedule(self._after_apply)
+        return None
 
     def _spectrum_apply(self, req: SpectrumRequest, spectra: dict) -> None:
-        if self.shown is not None and req.live and not self.shown.live and req.params == self.shown.params:
+        shown = self.shown
+        if shown is not None and req.live and not shown.live and req.params == shown.params:
             return
+        if (
+            shown is not None
+            and req.partial
+            and _inputs(shown) == _inputs(req)
+            and shown.count >= req.count
+        ):
+            return  # the live request already showed these roots
         keep = (
             {
                 c: v
@@ -179,8 +224,13 @@ class Explorer:
             notes.append(f"roots not certified for n = {', '.join(map(str, uncertified))}")
         self.status.set("solver", "; ".join(notes), "warning")
         self._redraw()
-        if not req.live:
-            self.extras.refresh()
+
+    def _after_apply(self) -> None:
+        """After a committed spectrum has gone to the browser (a separate tick, so the field job does
+        not compete with sending the spectrum): the visible extra view and the URL."""
+        self.extras.refresh()
+        if self._url_dirty:
+            self.update_url()
 
     def _redraw(self) -> None:
         req = self.shown
@@ -193,7 +243,11 @@ class Explorer:
             req.case, req.vessel, req.params, {**self.spectra, req.case: main}, st.units, sel
         )
         self.plane.update(main, st.units, sel)
-        self.roots.update(req.params, req.case, req.vessel, main)
+        self._roots_args = (req.params, req.case, req.vessel, main)
+        if self.tabs.active == TAB_ROOTS:
+            self.roots.update(*self._roots_args)
+        else:
+            self.roots.stale = True
         self.readout.update(self.selected_mode(), self._selected_certified())
 
     def selected_mode(self):
@@ -209,15 +263,37 @@ class Explorer:
         return bool(ms and ms.certified)
 
     # ---- events --------------------------------------------------------------------------------
+    def _tab_changed(self, event) -> None:
+        if event.new == TAB_ROOTS and self.roots.stale and self._roots_args is not None:
+            self.roots.update(*self._roots_args)
+        self.extras.refresh()
+
     def select(self, n: int, index: int) -> None:
         self.state.param.update(n=n, index=index)
 
     def _live(self, *events) -> None:
-        self.request_spectrum(live=True)
+        trace(f"live input {[e.name for e in events]}")
+        self._queue_spectrum(live=True)
 
     def _committed(self, *events) -> None:
-        self.request_spectrum(live=False)
-        self.update_url()
+        trace(f"committed input {[e.name for e in events]}")
+        self._url_dirty = True  # written once the lowest roots are shown (not on the critical path)
+        self._queue_spectrum(live=False)
+
+    def _queue_spectrum(self, live: bool) -> None:
+        """The requests of one burst of browser events (a key press sends value and value_throttled)
+        become one submission on the next tick: no solve competes with the event loop for the GIL
+        while it still handles the burst, and no live solve is started only to be superseded."""
+        self._queued = "committed" if (not live or self._queued == "committed") else "live"
+        if not self._flush_scheduled:
+            self._flush_scheduled = True
+            self.spec_job._schedule(self._flush_spectrum)
+
+    def _flush_spectrum(self) -> None:
+        self._flush_scheduled = False
+        kind, self._queued = self._queued, None
+        if kind is not None:
+            self.request_spectrum(live=kind == "live")
 
     def _preset(self, event) -> None:
         try:
@@ -241,6 +317,7 @@ class Explorer:
         self.update_url()
 
     def update_url(self) -> None:
+        self._url_dirty = False
         try:
             if pn.state.location is not None:
                 pn.state.location.search = to_query(self.state)

@@ -26,10 +26,17 @@ def _formatter(attr: str) -> CustomJSTickFormatter:
     return CustomJSTickFormatter(code=f"return tick.toFixed({digits}) + ' {s.unit}';")
 
 
+class FastSlider(pn.widgets.FloatSlider):
+    """Panel waits 50 ms for further browser changes before it processes one (``_debounce``): a third
+    of the spectrum's latency budget.  The explorer drops superseded work itself, so no wait."""
+
+    _debounce = 0
+
+
 def slider(state: ExplorerState, attr: str) -> pn.widgets.FloatSlider:
     """A slider for ``state.attr``: value changes live, release triggers ``state.commit``."""
     s = SPEC[attr]
-    w = pn.widgets.FloatSlider(
+    w = FastSlider(
         name=s.label,
         start=s.start,
         end=s.end,

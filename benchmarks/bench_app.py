@@ -1,14 +1,24 @@
 """Browser latency of the explorer (Playwright, Debian headless Chromium).
 
-    python benchmarks/bench_app.py [--repeat 5]
+    python benchmarks/bench_app.py [--repeat 6] [--trace FILE]
 
-Starts ``python -m app`` on a free loopback port and reports, per slider step (gap slider moved by the
-keyboard, i.e. one value change + release): slider change -> updated spectrum readout, and slider change
--> updated field view (its caption shows the new root).  Targets: 150 ms / 400 ms."""
+Starts ``python -m app`` on a free loopback port and moves the gap slider by the keyboard (one value
+change + release per step).  The times are taken in the page (``performance.now()``, a
+requestAnimationFrame watcher started just before the key press, so no polling over the DevTools
+protocol competes with the server), from the key press to:
+
+- *readout*: the selected mode's |ω| in ``md-readout`` shows the new root;
+- *spectrum*: the spectrum's lowest-root source (Bokeh model ``md-lowest``) holds the new values and
+  a frame has been drawn since;
+- *field*: the field view's caption names the new root (its data arrive in the same message).
+
+Targets: spectrum 150 ms, field 400 ms.  ``--trace FILE``: the server's per-job timings
+(``MICRODISK_TRACE``) with the benchmark's own events on the same clock (CLOCK_MONOTONIC)."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -28,45 +38,108 @@ ARGS = [
     "--no-first-run",
 ]
 
+# Installs window.__md: records when readout / spectrum / field first show a new root.
+WATCH_JS = """
+() => {
+  const find = (root, cls) => {          // depth-first through nested shadow roots
+    const hit = root.querySelector('.' + cls);
+    if (hit) return hit;
+    for (const el of root.querySelectorAll('*')) {
+      if (el.shadowRoot) { const h = find(el.shadowRoot, cls); if (h) return h; }
+    }
+    return null;
+  };
+  const hosts = {};
+  const text = (cls, inner) => {
+    const h = hosts[cls] || (hosts[cls] = find(document, cls)); if (!h) return '';
+    const root = h.shadowRoot || h;
+    const el = inner ? root.querySelector(inner) : root;
+    return el ? el.textContent : '';
+  };
+  const lowest = () => {
+    for (const doc of Bokeh.documents) {
+      const src = doc.get_model_by_name('md-lowest');
+      if (src) { const d = src.data; return JSON.stringify(Array.from(d instanceof Map ? d.get('y') : d.y)); }
+    }
+    return '';
+  };
+  if (!WebSocket.prototype.__md) {       // when the first message after the key press leaves
+    const send = WebSocket.prototype.send;
+    WebSocket.prototype.send = function (...args) {
+      const w = window.__md;
+      if (w && w.sent === null) w.sent = performance.now() - w.t0;
+      return send.apply(this, args);
+    };
+    WebSocket.prototype.__md = true;
+  }
+  const w = {t0: performance.now(), sent: null, readout0: text('md-readout', '.md-abs-nd'),
+             spectrum0: lowest(), readout: null, spectrum: null, field: null, done: false, value: null};
+  window.__md = w;
+  const tick = () => {
+    const now = performance.now();
+    if (w.readout === null) {
+      const v = text('md-readout', '.md-abs-nd');
+      if (v && v !== w.readout0) { w.readout = now - w.t0; w.value = v; }
+    }
+    if (w.spectrum === null && lowest() !== w.spectrum0) w.spectrum = now - w.t0;
+    if (w.field === null && w.value && text('md-field-caption').includes('= ' + w.value + '.'))
+      w.field = now - w.t0;
+    w.done = w.readout !== null && w.spectrum !== null && w.field !== null;
+    if (!w.done && now - w.t0 < 30000) requestAnimationFrame(tick);
+  };
+  requestAnimationFrame(tick);
+}
+"""
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=6)
+    ap.add_argument("--trace", metavar="FILE", help="write the server's per-job timings to FILE")
     a = ap.parse_args()
+    if a.trace:
+        Path(a.trace).write_text("")
+        os.environ["MICRODISK_TRACE"] = str(Path(a.trace).resolve())
     from playwright.sync_api import sync_playwright
 
     port = free_port()
     proc = start_server(port, "--no-3d")
-    spectrum, field = [], []
+    times: dict[str, list[float]] = {"readout": [], "spectrum": [], "field": []}
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
             page = browser.new_page(viewport={"width": 1500, "height": 1100})
             page.goto(f"http://127.0.0.1:{port}/")
             page.locator(".md-readout .md-abs-nd").wait_for(timeout=60_000)
+            page.locator(".md-field-caption div", has_text="|ω| a1²/ν").wait_for(timeout=60_000)
             page.wait_for_timeout(3000)
             handle = page.locator(".md-slider-gap_um .noUi-handle").first
             for _ in range(a.repeat):
-                before = page.locator(".md-readout .md-abs-nd").inner_text()
                 handle.focus()
+                page.evaluate(WATCH_JS)
                 t0 = time.perf_counter()
                 handle.press("ArrowRight")
-                readout = page.locator(".md-readout .md-abs-nd")
-                while readout.inner_text() == before and time.perf_counter() - t0 < 30:
-                    pass
-                spectrum.append(time.perf_counter() - t0)
-                new = readout.inner_text()
-                caption = page.locator(".md-field-caption div").first
-                while f"= {new}." not in caption.inner_text() and time.perf_counter() - t0 < 30:
-                    pass
-                field.append(time.perf_counter() - t0)
-                page.wait_for_timeout(500)
+                try:
+                    page.wait_for_function("() => window.__md.done", timeout=30_000, polling=100)
+                except Exception:
+                    print("watcher:", page.evaluate("() => window.__md"), file=sys.stderr)
+                    raise
+                w = page.evaluate("() => window.__md")
+                for k in times:
+                    times[k].append(w[k] / 1e3)
+                if a.trace:  # perf_counter is CLOCK_MONOTONIC: comparable with the server's trace
+                    with open(a.trace, "a") as f:
+                        f.write(f"[trace {t0:.3f}] BENCH key press (message sent after {w['sent']:.0f} ms)\n")
+                        for k in times:
+                            f.write(f"[trace {t0 + w[k] / 1e3:.3f}] BENCH {k} shown\n")
+                page.wait_for_timeout(1500)  # let the higher roots finish (not measured)
             browser.close()
     finally:
         stop_server(proc)
-    for name, xs, target in (("slider -> spectrum", spectrum, 0.150), ("slider -> field", field, 0.400)):
+    for name, target in (("readout", 0.150), ("spectrum", 0.150), ("field", 0.400)):
+        xs = times[name]
         print(
-            f"{name}: median {1e3 * statistics.median(xs):.0f} ms, max {1e3 * max(xs):.0f} ms "
+            f"slider -> {name}: median {1e3 * statistics.median(xs):.0f} ms, max {1e3 * max(xs):.0f} ms "
             f"(target {1e3 * target:.0f} ms, n={len(xs)})"
         )
 

@@ -127,8 +127,11 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
     while dps <= max_digits:
         start = z if previous is None else previous   # each precision starts from the last root
         root = _polish_once(stack, n, start, dps, on_axis)
-        if root is None:
-            return None, 0
+        if root is None:            # not enough digits for the cancellation here: more
+            previous, agree = None, 0
+            dps += step
+            step *= 2
+            continue
         if previous is not None:
             with mp.workdps(dps):
                 diff = abs(root - previous) / abs(root)
@@ -138,7 +141,9 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
         previous = root
         dps += step
         step *= 2
-    return complex(root if agree >= want else previous if previous is not None else root), agree
+    if root is None and previous is None:
+        return None, 0
+    return complex(root if agree >= want or previous is None else previous), agree
 
 
 def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
@@ -149,17 +154,27 @@ def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
             delta = mp.mpf(10) ** (-8 if isinstance(z, complex) else -(dps // 2))
             z = mp.mpc(z)
             if on_axis:
-                # D is a constant phase times a real function on the imaginary axis
-                d0 = _det(matrix_mp(stack, n, mp.mpc(0, mp.im(z) * (1 + mp.mpf(10) ** -3))))
+                # D is a constant phase times a real function on the imaginary axis: bracket the
+                # root (a sign change) and refine it inside the bracket, so it cannot jump
+                t = mp.im(z)
+                d0 = _det(matrix_mp(stack, n, mp.mpc(0, t * (1 + mp.mpf(10) ** -3))))
                 phase = mp.conj(d0) / abs(d0)
 
                 def f(s):
                     return mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, s))))
-                s = mp.findroot(f, (mp.im(z) * (1 - delta), mp.im(z) * (1 + delta)), solver="secant")
-                return mp.mpc(0, s)
+                width = delta
+                while width < mp.mpf(10) ** -2:
+                    a, b = t * (1 - width), t * (1 + width)
+                    fa, fb = f(a), f(b)
+                    if fa * fb <= 0:
+                        s = mp.findroot(f, (a, b), solver="anderson")
+                        return mp.mpc(0, s) if a <= s <= b else None
+                    width *= 100
+                return None
 
             def g(w):
                 return _det(matrix_mp(stack, n, w))
-            return mp.findroot(g, (z, z * (1 + delta)), solver="secant")
+            root = mp.findroot(g, (z, z * (1 + delta)), solver="secant")
+            return root if abs(root - z) <= mp.mpf(10) ** -5 * abs(z) else None
         except (ValueError, ZeroDivisionError):
             return None

@@ -204,6 +204,47 @@ def test_downloads_and_tap_selection(server, page):
     shot(page, "app-roots-table")
 
 
+# The page position of the lowest root of circumferential number n in the spectrum (Bokeh's views map
+# data to canvas pixels; the canvas' bounding box gives the page offset).
+POINT_JS = """
+(n) => {
+  for (const doc of Bokeh.documents) {
+    const fig = doc.get_model_by_name('md-spectrum-figure');
+    const src = doc.get_model_by_name('md-lowest');
+    if (!fig || !src) continue;
+    const view = Bokeh.index.find_one(fig);
+    const d = src.data, get = (k) => Array.from(d instanceof Map ? d.get(k) : d[k]);
+    const i = get('n').indexOf(n);
+    if (view == null || i < 0) return null;
+    const frame = view.frame;
+    const xs = frame.x_scale ?? frame.x_scales.get('default');
+    const ys = frame.y_scale ?? frame.y_scales.get('default');
+    const box = view.canvas_view.el.getBoundingClientRect();
+    return {x: box.left + xs.compute(get('n')[i]), y: box.top + ys.compute(get('y')[i])};
+  }
+  return null;
+}
+"""
+
+
+def test_tap_in_spectrum_selects_mode(server, page):
+    page.goto(server)
+    before = wait_readout(page, 2)
+    page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0")
+    page.wait_for_timeout(500)
+    point = page.evaluate(POINT_JS, 5)
+    assert point is not None, "no n = 5 point in the spectrum"
+    page.mouse.click(point["x"], point["y"])
+    value = wait_readout(page, 5, timeout=30_000)
+    assert value != before
+    assert "index 0" in page.locator(".md-readout div").first.inner_text()
+    deadline = time.time() + 10
+    while "n=5" not in page.url and time.time() < deadline:
+        page.wait_for_timeout(200)
+    assert "n=5" in page.url
+    shot(page, "app-tap-n5", page.locator(".md-spectrum"))
+
+
 def test_three_d_view_renders(server, page):
     page.goto(server)
     wait_readout(page, 2)

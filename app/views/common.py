@@ -4,9 +4,24 @@ from __future__ import annotations
 
 import math
 
+from bokeh.models import BasicTickFormatter, CustomJSTickFormatter, LogTickFormatter
+
 from solver.modes import Mode
 
 from ..units import FREQUENCY_UNITS, complex_in, magnitude, si
+
+#: ticks with an SI prefix and the unit, e.g. '12.5 kHz', '300 µHz' (the hover and readout use si())
+_SI_JS = """
+const p = [[1e12, 'T'], [1e9, 'G'], [1e6, 'M'], [1e3, 'k'], [1, ''], [1e-3, 'm'], [1e-6, 'µ'],
+           [1e-9, 'n'], [1e-12, 'p']];
+if (tick === 0) return '0';
+const a = Math.abs(tick);
+for (const [f, s] of p) { if (a >= f * 0.9995) return +(tick / f).toPrecision(3) + ' ' + s + UNIT; }
+return tick.toExponential(2) + ' ' + UNIT;
+"""
+#: axis titles: the unit is in the tick labels for the dimensional choices
+AXIS_LABELS = {"nondim": "|ω| a1²/ν", "Hz": "frequency |ω|/2π", "rad/s": "angular frequency |ω|"}
+TICK_UNITS = {"Hz": "Hz", "rad/s": "rad/s"}
 
 TOOLTIPS = [
     ("n, index", "@n, @index"),
@@ -68,4 +83,30 @@ def rows(modes: list[Mode], units: str) -> dict:
 
 
 def axis_label(units: str) -> str:
-    return FREQUENCY_UNITS[units]
+    return AXIS_LABELS.get(units, FREQUENCY_UNITS[units])
+
+
+def si_formatter(unit: str) -> CustomJSTickFormatter:
+    """Ticks with an SI prefix and ``unit`` (e.g. '12.5 kHz', '20 µm')."""
+    return CustomJSTickFormatter(code=_SI_JS.replace("UNIT", repr(unit)))
+
+
+def tick_formatter(units: str, log: bool):
+    """The tick formatter of a frequency axis in ``units`` (SI prefixes for Hz and rad/s)."""
+    if units in TICK_UNITS:
+        return si_formatter(TICK_UNITS[units])
+    return LogTickFormatter() if log else BasicTickFormatter()
+
+
+class FrequencyAxis:
+    """Keeps one axis' title and tick formatter in step with the frequency unit (new models only
+    when the unit changes)."""
+
+    def __init__(self, axis, log: bool, label=axis_label) -> None:
+        self.axis, self.log, self.label, self.units = axis, log, label, None
+
+    def set(self, units: str) -> None:
+        if units != self.units:
+            self.units = units
+            self.axis.axis_label = self.label(units)
+            self.axis.formatter = tick_formatter(units, self.log)

@@ -11,12 +11,12 @@ from bokeh.plotting import figure
 
 from solver.modes import ModeSet
 
-from .common import TOOLTIPS, empty_rows, rows
+from .common import TOOLTIPS, FrequencyAxis, empty_rows, rows
 
 LABELS = {
     "nondim": ("Re ω a1²/ν", "Im ω a1²/ν"),
-    "Hz": ("Re ω/2π (Hz)", "Im ω/2π (Hz)"),
-    "rad/s": ("Re ω (rad/s)", "Im ω (rad/s)"),
+    "Hz": ("Re ω/2π", "Im ω/2π"),  # the unit (with SI prefix) is in the tick labels
+    "rad/s": ("Re ω", "Im ω"),
 }
 
 
@@ -48,6 +48,12 @@ class ComplexPlaneView:
         self.fig.add_tools(HoverTool(renderers=[r], tooltips=TOOLTIPS))
         self.fig.select_one(TapTool).renderers = [r]
         self.source.selected.on_change("indices", self._tapped)
+        self.axes = (
+            FrequencyAxis(self.fig.xaxis[0], log=False, label=lambda u: LABELS[u][0]),
+            FrequencyAxis(self.fig.yaxis[0], log=False, label=lambda u: LABELS[u][1]),
+        )
+        for ax in self.axes:
+            ax.set("nondim")
         self.panel = pn.pane.Bokeh(self.fig, sizing_mode="stretch_width", css_classes=["md-complex-plane"])
 
     def _tapped(self, attr, old, new) -> None:
@@ -62,7 +68,8 @@ class ComplexPlaneView:
         self.source.data = data
         if main:
             self.mapper.low, self.mapper.high = min(main), max(max(main), min(main) + 1)
-        self.fig.xaxis.axis_label, self.fig.yaxis.axis_label = LABELS[units]
+        for ax in self.axes:
+            ax.set(units)
         sel = [i for i, m in enumerate(modes) if selected and (m.n, m.index) == selected]
         self.selected.data = (
             {"re": [data["re"][sel[0]]], "im": [data["im"][sel[0]]]} if sel else {"re": [], "im": []}

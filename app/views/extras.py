@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import panel as pn
 
 from ..jobs import LatestJob
+from ..trace import trace
 
 
 class Extras:
@@ -24,7 +26,9 @@ class Extras:
 
             self.field = FieldView(fields_module.QUANTITIES, self.refresh)
             self.field_panel = self.field.panel
-            self.field_job = LatestJob(self._field_work, self._field_apply, self._fail("field"))
+            self.field_job = LatestJob(
+                self._field_work, self._field_apply, self._fail("field"), priority="foreground"
+            )
         from .sweep import SweepView
 
         self.sweep = SweepView(explorer)
@@ -33,6 +37,8 @@ class Extras:
 
         self.three_d = ThreeDView(explorer, fields_module, gl_message)
         self.three_d_panel = self.three_d.panel
+        if self.field is not None:
+            self.three_d.attach_phase(self.field)
 
     def _fail(self, source: str):
         def fail(req, message: str) -> None:
@@ -59,6 +65,7 @@ class Extras:
             if key != self._last.get("field"):
                 self._last["field"] = key
                 self.ex.status.set("field", "computing field…")
+                trace("field job submitted")
                 self.field_job.submit((ctx, self.field.request()))
         elif active == 1:
             self.three_d.refresh(ctx)
@@ -69,8 +76,12 @@ class Extras:
         (params, case, vessel, mode), (quantity, phase, arrows, stream) = req
         from .field import compute_field
 
+        t0 = time.perf_counter()
         shape = self.ex.shape(params, case, vessel, mode)
-        return compute_field(shape, quantity, phase, arrows, stream)
+        t1 = time.perf_counter()
+        data = compute_field(shape, quantity, phase, arrows, stream)
+        trace(f"field: shape {1e3 * (t1 - t0):.0f} ms, grids {1e3 * (time.perf_counter() - t1):.0f} ms")
+        return data
 
     def _field_apply(self, req, data: dict) -> None:
         self.field.update(data, req[0][3])

@@ -16,6 +16,7 @@ from bokeh.plotting import figure
 
 FIELD_SIZE = 160
 ARROW_SIZE = 21
+STREAM_DENSITY, STREAM_GRID = 1.0, 100  # VTK stream tracer: ~40 ms, so on by default
 SIGNED = {
     "velocity_x",
     "velocity_y",
@@ -60,8 +61,26 @@ def compute_field(shape, quantity: str, phase: float, arrows: bool, stream: bool
         gy = shape.grid("velocity_y", ARROW_SIZE, ph)
         out["arrows"] = (gx.x, gx.y, np.asarray(gx.values, float), np.asarray(gy.values, float))
     if stream:
-        out["streamlines"] = streamlines(shape, ph, density=1.2, size=80)
+        out["streamlines"] = streamlines(shape, ph, density=STREAM_DENSITY, size=STREAM_GRID)
+    out["stream_xy"] = polyline(out["streamlines"])  # in the worker, not on the event loop
     return out
+
+
+def polyline(lines: list[np.ndarray], stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Polylines (N, 2) in m -> one NaN-separated x, y pair in µm (float32, every ``stride``-th point
+    and the ends): one binary buffer per coordinate instead of hundreds of lists."""
+    parts = []
+    gap = np.full((1, 2), np.nan)
+    for s in lines:
+        s = np.asarray(s, float)
+        if len(s) < 2:
+            continue
+        keep = s[::stride] if (len(s) - 1) % stride == 0 else np.vstack([s[::stride], s[-1:]])
+        parts += [keep, gap]
+    if not parts:
+        return np.zeros(0, np.float32), np.zeros(0, np.float32)
+    xy = (np.vstack(parts[:-1]) * 1e6).astype(np.float32)
+    return xy[:, 0], xy[:, 1]
 
 
 class FieldView:
@@ -74,7 +93,7 @@ class FieldView:
             width=220,
         )
         self.arrows = pn.widgets.Checkbox(name="velocity arrows", value=True)
-        self.stream = pn.widgets.Checkbox(name="streamlines (slower)", value=False)
+        self.stream = pn.widgets.Checkbox(name="streamlines", value=True)
         self.phase = pn.widgets.FloatSlider(
             name="phase ωt (rad)", start=0, end=2 * math.pi, step=math.pi / 12, value=0.0, width=260
         )
@@ -116,8 +135,8 @@ class FieldView:
         self.fig.add_layout(ColorBar(color_mapper=self.mapper, width=12), "right")
         self.lines = ColumnDataSource({"xs": [], "ys": [], "color": []})
         self.fig.multi_line("xs", "ys", source=self.lines, line_color="color", line_width=2.5)
-        self.stream_src = ColumnDataSource({"xs": [], "ys": []})
-        self.fig.multi_line("xs", "ys", source=self.stream_src, line_color="white", line_width=1, alpha=0.8)
+        self.stream_src = ColumnDataSource({"x": np.zeros(0, np.float32), "y": np.zeros(0, np.float32)})
+        self.fig.line("x", "y", source=self.stream_src, line_color="white", line_width=1, alpha=0.8)
         self.arrow_src = ColumnDataSource({"x0": [], "y0": [], "x1": [], "y1": []})
         self.fig.segment("x0", "y0", "x1", "y1", source=self.arrow_src, color="black", line_width=1.2)
         self.fig.scatter("x1", "y1", source=self.arrow_src, size=3, color="black")
@@ -185,7 +204,7 @@ class FieldView:
             else:
                 self.mapper.palette, self.mapper.low, self.mapper.high = Viridis256, 0.0, hi
         self.image.data = {
-            "image": [v * factor],
+            "image": [(v * factor).astype(np.float32)],  # half the bytes of float64
             "x": [x[0]],
             "y": [y[0]],
             "dw": [x[-1] - x[0]],
@@ -197,10 +216,8 @@ class FieldView:
             ys.append(np.asarray(oy) * 1e6)
             colors.append("#d62728" if name.startswith("ring") else "#444444")
         self.lines.data = {"xs": xs, "ys": ys, "color": colors}
-        self.stream_src.data = {
-            "xs": [s[:, 0] * 1e6 for s in data["streamlines"]],
-            "ys": [s[:, 1] * 1e6 for s in data["streamlines"]],
-        }
+        sx, sy = data["stream_xy"]
+        self.stream_src.data = {"x": sx, "y": sy}
         if data["arrows"] is not None:
             ax, ay, u, w = data["arrows"]
             X, Y = np.meshgrid(ax * 1e6, ay * 1e6)

@@ -31,6 +31,7 @@ class RootsView:
     def __init__(self) -> None:
         self._records: list[dict] = []
         self._meta: dict = {}
+        self.stale = False  # the table is refreshed when its tab is shown
         self.table = pn.widgets.Tabulator(
             pd.DataFrame(columns=COLUMNS),
             disabled=True,
@@ -59,6 +60,7 @@ class RootsView:
         )
 
     def update(self, params: Parameters, case: str, vessel: str, main: dict[int, ModeSet]) -> None:
+        self.stale = False
         self._records = [m.as_dict() for ms in main.values() for m in ms.modes]
         self._meta = {
             "parameters": params.as_dict(),

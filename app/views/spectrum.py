@@ -13,7 +13,7 @@ from solver.modes import ModeSet
 from solver.params import PRESETS
 from solver.reference import TABLE2
 
-from .common import TOOLTIPS, axis_label, empty_rows, rows
+from .common import TOOLTIPS, FrequencyAxis, axis_label, empty_rows, rows
 
 CASE_COLORS = {"vacuum": "#7f7f7f", "outer": "#2ca02c", "both": "#1f77b4"}
 CASE_LABELS = {"vacuum": "vacuum", "outer": "outer fluid", "both": "both fluids"}
@@ -38,6 +38,7 @@ class SpectrumView:
             x_axis_label="n",
             y_axis_label=axis_label("nondim"),
             title="Spectrum: roots per n",
+            name="md-spectrum-figure",  # found by name in the browser tests
         )
         self.fig.toolbar.logo = None
         self.overlays = {c: ColumnDataSource(empty_rows()) for c in CASE_COLORS}
@@ -52,8 +53,8 @@ class SpectrumView:
                 legend_label=f"{CASE_LABELS[case]} (lowest)",
                 visible=True,
             )
-        self.lowest = ColumnDataSource(empty_rows())
-        self.higher = ColumnDataSource(empty_rows())
+        self.lowest = ColumnDataSource(empty_rows(), name="md-lowest")  # name: benchmarks/bench_app.py
+        self.higher = ColumnDataSource(empty_rows(), name="md-higher")
         self.table2 = ColumnDataSource({"n": [], "y": []})
         self.selected = ColumnDataSource({"n": [], "y": []})
         self.line = self.fig.line("n", "y", source=self.lowest, line_width=2, legend_label="lowest root")
@@ -95,6 +96,9 @@ class SpectrumView:
         self.fig.add_layout(self.fig.legend[0], "right")
         self.fig.legend.click_policy = "hide"
         self.fig.legend.label_text_font_size = "9pt"
+        self.items = {item.label["value"]: item for item in self.fig.legend[0].items}
+        self.y_axis = FrequencyAxis(self.fig.yaxis[0], log=True)
+        self.y_axis.set("nondim")
         for src in (self.lowest, self.higher):
             src.selected.on_change("indices", self._tapped(src))
         self.caption = pn.pane.HTML("", styles={"font-size": "0.85em"}, css_classes=["md-spectrum-caption"])
@@ -134,7 +138,7 @@ class SpectrumView:
             src.data = (
                 rows([ms.modes[0] for ms in other.values() if ms.modes], units) if other else empty_rows()
             )
-        self.fig.yaxis.axis_label = axis_label(units)
+        self.y_axis.set(units)
         self.fig.title.text = f"Spectrum: {CASE_LABELS[case]}, {vessel} vessel"
         self.line.glyph.line_color = CASE_COLORS[case]
         notes = []
@@ -165,3 +169,15 @@ class SpectrumView:
         else:
             self.selected.data = {"n": [], "y": []}
         self.caption.object = " ".join(notes)
+        # legend entries only for what is drawn (no overlay entries without an overlay, etc.)
+        shown = {
+            "lowest root": bool(lowest),
+            "higher roots": bool(higher),
+            "paper Table 2": bool(tn),
+            "selected": bool(self.selected.data["n"]),
+            **{f"{CASE_LABELS[c]} (lowest)": bool(len(src.data["n"])) for c, src in self.overlays.items()},
+        }
+        for label, item in self.items.items():
+            visible = shown.get(label, True)
+            if item.visible != visible:
+                item.visible = visible

@@ -1,4 +1,9 @@
-"""Sweeps (paper Figs 3, 4): the selected root followed through a parameter range by continuation."""
+"""Sweeps (paper Figs 3, 4): the selected root followed through a parameter range by continuation.
+
+Besides every parameter, the solver's derived quantities (:data:`solver.sweep.DERIVED`) can be swept:
+the fluid gap with the vessel thickness kept (Fig. 3), the modulus ratio E2/E1 (Fig. 4), the ring
+thickness and the viscosity of both fluids.  Each choice has a default range and axis type (log for
+positive quantities spanning decades, linear for Poisson ratios and radii)."""
 
 from __future__ import annotations
 
@@ -10,75 +15,127 @@ import panel as pn
 from bokeh.models import ColumnDataSource, HoverTool
 from bokeh.plotting import figure
 
-from solver.params import names
-from solver.sweep import follow
+from solver.params import DESCRIPTIONS, UNITS, names
+from solver.sweep import DERIVED, current_value, follow
 
-from ..jobs import LatestJob
-from ..units import magnitude
+from ..jobs import LatestJob, yield_to_foreground
+from ..units import magnitude, si
+from .common import FrequencyAxis, si_formatter
 
-CHOICES = {"gap a3 (m)": "a3", "E2/E1 via E2 (Pa)": "E2", **{n: n for n in names()}}
+DERIVED_UNITS = {name: unit for name, (_, _, unit) in DERIVED.items()}
+#: the select's options: the paper's sweeps first, then the other derived quantities, then parameters
+CHOICES = {
+    "gap a3 − a2, vessel thickness kept (Fig. 3)": "gap",
+    "E2/E1, E1 kept (Fig. 4)": "E2/E1",
+    "ring thickness a2 − a1": "ring_thickness",
+    "viscosity η of both fluids": "eta",
+    **{f"{n}: {DESCRIPTIONS.get(n, n)}": n for n in names()},
+}
+LINEAR = {"poisson1", "poisson2", "a1", "a2", "a3", "a4"}
+
+
+def unit_of(name: str) -> str:
+    unit = DERIVED_UNITS.get(name, UNITS.get(name, ""))
+    return {"Pa s": "Pa·s", "kg/m^3": "kg/m³"}.get(unit, unit)
+
+
+def default_range(params, name: str) -> tuple[float, float, bool]:
+    """(from, to, log axis) for sweeping ``name`` from ``params``."""
+    if name == "gap":
+        return 0.02 * params.a1, 3.0 * params.a1, True
+    if name == "E2/E1":
+        return 1.0, 1e3, True
+    radii = {"a1": (0.5 * params.a1, 0.95 * params.a2), "a2": (1.02 * params.a1, 0.98 * params.a3),
+             "a3": (1.05 * params.a2, 0.98 * params.a4), "a4": (1.02 * params.a3, 3.0 * params.a3)}
+    if name in radii:
+        return (*radii[name], False)
+    v = current_value(params, name)
+    if name in ("poisson1", "poisson2"):
+        return max(-0.95, v - 0.5), 0.49, False
+    if math.isfinite(v) and v > 0:
+        span = 100.0 if name in ("eta", "eta1", "eta2") else 10.0
+        return v / span, v * span, True
+    return 100.0, 5000.0, True  # e.g. an incompressible fluid's sound speed (c = inf)
 
 
 class SweepView:
     def __init__(self, explorer: Any) -> None:
         self.ex = explorer
-        self.name = pn.widgets.Select(name="parameter", options=CHOICES, value="a3", width=200)
-        self.lo = pn.widgets.FloatInput(name="from (SI)", value=5.8e-6, width=120)
-        self.hi = pn.widgets.FloatInput(name="to (SI)", value=14.7e-6, width=120)
+        self.name = pn.widgets.Select(name="quantity", options=CHOICES, value="gap", width=260)
+        self.lo = pn.widgets.FloatInput(name="from (SI)", value=0.1e-6, width=120)
+        self.hi = pn.widgets.FloatInput(name="to (SI)", value=15e-6, width=120)
         self.num = pn.widgets.IntInput(name="points", value=25, start=3, end=200, width=90)
-        self.log = pn.widgets.Checkbox(name="log spacing", value=True)
+        self.log = pn.widgets.Checkbox(name="log scale", value=True)
         self.run = pn.widgets.Button(name="Run sweep", button_type="primary", width=120)
         self.stop = pn.widgets.Button(name="Cancel", button_type="warning", width=100, disabled=True)
         self.progress = pn.indicators.Progress(value=0, max=100, width=300, visible=False)
         self.info = pn.pane.HTML("", styles={"font-size": "0.85em"}, css_classes=["md-sweep-info"])
-        self.name.param.watch(self._defaults, "value")
+        self.name.param.watch(lambda e: self.set_defaults(), "value")
         self.run.on_click(lambda e: pn.state.execute(self.start, schedule=True))  # under the doc lock
         self.stop.on_click(lambda e: pn.state.execute(self.cancel, schedule=True))
-        self.fig = figure(
-            height=360,
-            sizing_mode="stretch_width",
-            x_axis_type="log",
-            y_axis_type="log",
-            tools="pan,wheel_zoom,box_zoom,reset,save,hover",
-            title="Sweep",
-        )
-        self.fig.toolbar.logo = None
-        self.source = ColumnDataSource({"x": [], "y": [], "zeta": [], "kind": []})
-        self.fig.line("x", "y", source=self.source, line_width=2)
-        self.fig.scatter("x", "y", source=self.source, size=6)
-        self.fig.select_one(HoverTool).tooltips = [
-            ("value", "@x"),
-            ("|ω|", "@y"),
-            ("damping", "@zeta"),
-            ("kind", "@kind"),
-        ]
+        self._defaults_for: Any = None
+        self.fig, self.source = self._figure(True, "gap", "nondim")
+        self.plot = pn.pane.Bokeh(self.fig, sizing_mode="stretch_width")
         self.job = LatestJob(self._work, self._apply, self._fail)
         self.panel = pn.Column(
             pn.Row(self.name, self.lo, self.hi, self.num, self.log),
             pn.Row(self.run, self.stop, self.progress),
             self.info,
-            self.fig,
+            self.plot,
             sizing_mode="stretch_width",
             css_classes=["md-sweep"],
         )
 
-    def _defaults(self, event) -> None:
+    def _figure(self, log_x: bool, name: str, units: str):
+        """A new figure (Bokeh cannot switch an axis between log and linear in place)."""
+        fig = figure(
+            height=360,
+            sizing_mode="stretch_width",
+            x_axis_type="log" if log_x else "linear",
+            y_axis_type="log",
+            tools="pan,wheel_zoom,box_zoom,reset,save,hover",
+            title="Sweep",
+            x_axis_label=DERIVED[name][1] if name in DERIVED else DESCRIPTIONS.get(name, name),
+        )
+        fig.toolbar.logo = None
+        if unit_of(name):
+            fig.xaxis.formatter = si_formatter(unit_of(name))
+        FrequencyAxis(fig.yaxis[0], log=True).set(units)
+        source = ColumnDataSource({"x": [], "y": [], "xs": [], "ys": [], "zeta": [], "kind": []})
+        fig.line("x", "y", source=source, line_width=2)
+        fig.scatter("x", "y", source=source, size=6)
+        fig.select_one(HoverTool).tooltips = [
+            ("value", "@xs"),
+            ("|ω|", "@ys"),
+            ("damping", "@zeta"),
+            ("kind", "@kind"),
+        ]
+        return fig, source
+
+    def set_defaults(self, force: bool = True) -> None:
+        """Range and axis type for the chosen quantity, from the current parameters."""
         ctx = self.ex.extras.context() if hasattr(self.ex, "extras") else None
         if ctx is None:
             return
-        v = getattr(ctx[0], event.new)
-        if event.new == "a3":
-            self.lo.value, self.hi.value = ctx[0].a2 * 1.05, ctx[0].a4 * 0.98
-        elif math.isfinite(v) and v > 0:
-            self.lo.value, self.hi.value = v / 10, v * 10
-        else:
-            self.lo.value, self.hi.value = v - 0.2, v + 0.05
+        key = (ctx[0], self.name.value)
+        if not force and key == self._defaults_for:
+            return
+        self._defaults_for = key
+        lo, hi, log = default_range(ctx[0], self.name.value)
+        self.lo.value, self.hi.value, self.log.value = float(f"{lo:.4g}"), float(f"{hi:.4g}"), log
+        unit = unit_of(self.name.value)
+        self.lo.name, self.hi.name = (f"from ({unit})", f"to ({unit})") if unit else ("from", "to")
 
     def context_changed(self, ctx) -> None:
+        if self._defaults_for is None:
+            self.set_defaults(force=False)  # first visit: ranges from the current parameters
+        name = self.name.value
+        now = current_value(ctx[0], name)
         self.info.object = (
             f"Follows root index {ctx[3].index} of n = {ctx[3].n} ({ctx[1]}, {ctx[2]} vessel) "
-            f"from the current parameters; press Run. Only the chosen parameter changes (a gap sweep "
-            f"moves a3 with a4 fixed, so a3 < a4)."
+            f"from the current parameters ({name} = {si(now, unit_of(name))}); press Run. "
+            "Only the chosen quantity changes: 'gap' moves the vessel with its thickness kept, "
+            "'E2/E1' changes E2 with E1 kept."
         )
 
     def start(self) -> None:
@@ -86,50 +143,56 @@ class SweepView:
         if ctx is None:
             return
         lo, hi, num = float(self.lo.value), float(self.hi.value), int(self.num.value)
-        if self.log.value and lo > 0 and hi > 0:
-            values = np.geomspace(lo, hi, num)
-        else:
-            values = np.linspace(lo, hi, num)
+        log = bool(self.log.value and lo > 0 and hi > 0)
+        values = np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)
         self.progress.visible, self.progress.value = True, 0
         self.stop.disabled, self.run.disabled = False, True
-        self.source.data = {"x": [], "y": [], "zeta": [], "kind": []}
-        self.job.submit((ctx, self.name.value, values, self.ex.state.units))
+        self.source.data = {k: [] for k in self.source.data}
+        self.job.submit((ctx, self.name.value, values, self.ex.state.units, log))
 
     def cancel(self) -> None:
         self.job.cancel()
         self.ex.status.set("sweep", "sweep cancelled")
 
     def _work(self, req, stale) -> list:
-        (params, case, vessel, mode), name, values, units = req
+        (params, case, vessel, mode), name, values, units, log = req
 
         def progress(i: int, total: int) -> None:
             self.job._schedule(lambda: setattr(self.progress, "value", int(100 * i / total)))
 
+        def should_stop() -> bool:
+            yield_to_foreground()  # a sweep is background work
+            return stale()
+
         return follow(
-            params, case, vessel, mode.n, name, values, index=mode.index, should_stop=stale, progress=progress
+            params, case, vessel, mode.n, name, values, index=mode.index, should_stop=should_stop,
+            progress=progress,
         )
 
     def _apply(self, req, points: list) -> None:
-        units = req[3]
+        ctx, name, values, units, log = req
         good = [p for p in points if p.mode is not None]
+        unit = unit_of(name)
+        self.fig, self.source = self._figure(log, name, units)
+        ys = [magnitude(p.mode, units) for p in good]
+        yunit = {"Hz": "Hz", "rad/s": "rad/s"}.get(units)
         self.source.data = {
             "x": [p.value for p in good],
-            "y": [magnitude(p.mode, units) for p in good],
+            "y": ys,
+            "xs": [si(p.value, unit) if unit else f"{p.value:.5g}" for p in good],
+            "ys": [si(y, yunit) if yunit else f"{y:.5g}" for y in ys],
             "zeta": [p.mode.damping_ratio for p in good],
             "kind": [p.mode.kind for p in good],
         }
+        self.fig.title.text = f"Sweep of {name}: root {ctx[3].index} of n = {ctx[3].n}"
+        self.plot.object = self.fig
         bad = [p for p in points if p.mode is None]
-        msg = f"{len(good)} of {len(req[2])} points"
+        msg = f"{len(good)} of {len(values)} points"
         if bad:
             msg += f"; {len(bad)} impossible: {bad[0].error}"
-        if len(points) < len(req[2]):
+        if len(points) < len(values):
             msg += " (cancelled)"
         self.info.object = msg
-        self.fig.title.text = f"Sweep of {req[1]}: root {req[0][3].index} of n = {req[0][3].n}"
-        self.fig.xaxis.axis_label = req[1]
-        self.fig.yaxis.axis_label = {"nondim": "|ω| a1²/ν", "Hz": "|ω|/2π (Hz)", "rad/s": "|ω| (rad/s)"}[
-            units
-        ]
         self._done()
 
     def _fail(self, req, message: str) -> None:

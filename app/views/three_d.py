@@ -4,17 +4,21 @@ vorticity; rendered off screen by PyVista into a PNG (server side)."""
 from __future__ import annotations
 
 import io
+import math
 import threading
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
 import panel as pn
 
-from ..jobs import LatestJob
+from ..jobs import RENDER_POOL, LatestJob
 
 _LOCK = threading.Lock()  # VTK is not thread-safe: one plotter per process, used under this lock
 _PLOTTER: Any = None
 SIZE = (760, 520)
+FRAMES = 24  # phase steps per period, as the field view's player
+CACHE_FRAMES = 2 * FRAMES  # rendered PNGs kept per session (a looping player replays from here)
 
 
 def _plotter():
@@ -131,33 +135,74 @@ class ThreeDView:
         self.download = pn.widgets.FileDownload(
             callback=self._png, filename="microdisk-3d.png", label="Download PNG", width=160
         )
-        self.panel = pn.Column(self.caption, self.image, self.download, css_classes=["md-3d"])
+        # the phase player of the 3-D tab; it moves the field view's player (one phase for both views)
+        self.player = pn.widgets.Player(
+            name="phase ωt",
+            start=0,
+            end=FRAMES - 1,
+            value=0,
+            interval=700,  # a frame renders in ~0.4 s; superseded frames are dropped
+            loop_policy="loop",
+            width=260,
+            show_loop_controls=False,
+            visible=False,
+            css_classes=["md-3d-player"],
+        )
+        self.panel = pn.Column(
+            self.caption, self.player, self.image, self.download, css_classes=["md-3d"]
+        )
         self._png_bytes = b""
         self._key: Any = None
-        self.job = LatestJob(self._work, self._apply, self._fail)
+        self._frames: OrderedDict[tuple, bytes] = OrderedDict()
+        self.field: Any = None  # the field view, whose phase this view follows (attach_phase)
+        self.job = LatestJob(self._work, self._apply, self._fail, pool=RENDER_POOL)
+
+    def attach_phase(self, field) -> None:
+        """Follow the field view's phase (its slider and player), and drive it from this player."""
+        self.field = field
+        self.player.param.watch(lambda e: setattr(field.player, "value", e.new), "value")
+        field.player.param.watch(lambda e: setattr(self.player, "value", e.new), "value")
+        self.player.param.watch(lambda e: self._follow(e.new), "value")
+
+    def _follow(self, step: int) -> None:
+        if self.field is not None:
+            self.field.phase.value = step * 2 * math.pi / FRAMES
+        self.ex.extras.refresh()
 
     def refresh(self, ctx) -> None:
         if self.message:
             return
-        field = getattr(self.ex.extras, "field", None)
-        phase = float(field.phase.value) if field is not None else 0.0
-        key = (*ctx[:3], ctx[3].n, ctx[3].index, ctx[3].Omega, phase)
+        mode = ctx[3]
+        self.player.visible = mode.kind != "overdamped"
+        phase = float(self.field.phase.value) if self.field is not None and self.player.visible else 0.0
+        key = (*ctx[:3], mode.n, mode.index, mode.Omega, round(phase, 9))
         if key == self._key:
             return
         self._key = key
+        if key in self._frames:  # rendered before: no job
+            self._frames.move_to_end(key)
+            self._apply(((ctx, phase), key), self._frames[key])
+            return
         self.ex.status.set("3d", "rendering 3-D view…")
-        self.job.submit((ctx, phase))
+        self.job.submit(((ctx, phase), key))
 
     def _work(self, req, stale) -> bytes:
-        (params, case, vessel, mode), phase = req
+        ((params, case, vessel, mode), phase), _ = req
         return render_png(self.ex.shape(params, case, vessel, mode), phase)
 
     def _apply(self, req, png: bytes) -> None:
+        (ctx, phase), key = req
+        self._frames[key] = png
+        while len(self._frames) > CACHE_FRAMES:
+            self._frames.popitem(last=False)
+        if key != self._key:  # a newer frame was asked for meanwhile: keep this one for later
+            return
         self._png_bytes = png
         self.image.object = png
-        mode = req[0][3]
+        mode = ctx[3]
+        when = f" at phase ωt = {phase:.2f} rad" if mode.kind != "overdamped" else " (overdamped: no phase)"
         self.caption.object = (
-            f"n = {mode.n}, root {mode.index}: ring coloured by |u| (deformation drawn "
+            f"n = {mode.n}, root {mode.index}{when}: ring coloured by |u| (deformation drawn "
             f"0.1 a1 at its largest), fluid slice by vorticity (blue/red), vessel grey."
         )
         self.ex.status.set("3d")
