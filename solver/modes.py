@@ -352,7 +352,7 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
         notes.append("no circle around Omega = 0 resolves the zero-frequency zeros")
     found: list[complex] = []
     inner = origin
-    R = 4 * inner.radius
+    R = max(4 * inner.radius, 1e-3 * scale)   # tiny roots below: found by splitting the annulus
     skipped = 0
     for _ in range(80):
         R = min(R, limit)
