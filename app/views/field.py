@@ -14,28 +14,13 @@ from bokeh.models import ColorBar, ColumnDataSource, LinearColorMapper
 from bokeh.palettes import RdBu11, Viridis256
 from bokeh.plotting import figure
 
+from solver.fields import NONLINEAR, QUANTITIES
+
 FIELD_SIZE = 160
 ARROW_SIZE = 21
 STREAM_DENSITY, STREAM_GRID = 1.0, 100  # VTK stream tracer: ~40 ms, so on by default
-SIGNED = {
-    "velocity_x",
-    "velocity_y",
-    "velocity_r",
-    "velocity_theta",
-    "vorticity",
-    "pressure",
-    "stress_rr",
-    "stress_rtheta",
-    "stress_thetatheta",
-    "displacement_r",
-    "displacement_theta",
-    "displacement_x",
-    "displacement_y",
-    "dilatation",
-    "stream_function",
-    "viscous_stress_rr",
-    "viscous_stress_rtheta",
-}
+#: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
+SIGNED = set(QUANTITIES) - NONLINEAR
 
 
 def compute_field(shape, quantity: str, phase: float, arrows: bool, stream: bool) -> dict:
