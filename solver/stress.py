@@ -86,10 +86,18 @@ class Row:
 
 def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
         progress=None) -> tuple[list[Row], dict]:
-    """Run the stress test; write ``stress.csv`` and ``summary.txt`` to ``out`` if given."""
+    """Run the stress test; write ``stress.csv`` (row by row, so an interrupted run keeps what it
+    did) and ``summary.txt`` to ``out`` if given."""
     rng = np.random.default_rng(seed)
     rows: list[Row] = []
+    writer = None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        fh = open(out / "stress.csv", "w", newline="")   # noqa: SIM115 - closed below
+        writer = csv.DictWriter(fh, fieldnames=list(Row.__dataclass_fields__))
+        writer.writeheader()
     for s in range(samples):
+        done = len(rows)
         p, case, vessel, n = random_case(rng)
         params = ";".join(f"{k}={v:.6g}" for k, v in p.as_dict().items())
         t0 = time.perf_counter()
@@ -120,16 +128,15 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
             rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
                             True, False, False, -1, -1, time.perf_counter() - t0,
                             traceback.format_exception_only(exc)[-1].strip()[:300], params))
+        if writer is not None:
+            for r in rows[done:]:
+                writer.writerow(asdict(r))
+            fh.flush()
         if progress:
             progress(s + 1, samples)
     summary = summarize(rows, samples)
     if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        with open(out / "stress.csv", "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(asdict(rows[0]).keys()) if rows else ["sample"])
-            w.writeheader()
-            for r in rows:
-                w.writerow(asdict(r))
+        fh.close()
         (out / "summary.txt").write_text(format_summary(summary))
     return rows, summary
 

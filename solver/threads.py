@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import threading
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
@@ -16,15 +17,29 @@ from threadpoolctl import ThreadpoolController
 F = TypeVar("F", bound=Callable)
 
 
-@functools.cache
-def _controller() -> ThreadpoolController:
-    return ThreadpoolController()
+_lock = threading.Lock()
+_users = 0
+_saved = None
 
 
 @contextlib.contextmanager
 def single_threaded_blas() -> Iterator[None]:
-    with _controller().limit(limits=1, user_api="blas"):
+    """One BLAS thread while any caller, in any thread, is inside; restored when the last leaves
+    (a per-call limit would let one thread's exit undo another's)."""
+    global _users, _saved
+    with _lock:
+        if _users == 0:
+            # a new controller sees every BLAS loaded so far (numpy's, scipy's)
+            _saved = ThreadpoolController().limit(limits=1, user_api="blas")
+        _users += 1
+    try:
         yield
+    finally:
+        with _lock:
+            _users -= 1
+            if _users == 0 and _saved is not None:
+                _saved.restore_original_limits()
+                _saved = None
 
 
 def single_threaded(fn: F) -> F:
