@@ -125,8 +125,9 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
     dps = digits
     step = 10
     while dps <= max_digits:
-        start = z if previous is None else previous   # each precision starts from the last root
-        root = _polish_once(stack, n, start, dps, on_axis)
+        # every precision starts from the double-precision root: a run started at the previous
+        # root can stop at once when its determinant is still noise, and "agree" falsely
+        root = _polish_once(stack, n, z, dps, on_axis)
         if root is None:            # not enough digits for the cancellation here: more
             previous, agree = None, 0
             dps += step
@@ -150,8 +151,7 @@ def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
     """Secant iteration on det M at ``dps`` digits from z (complex or mpc); None if it fails."""
     with mp.workdps(dps):
         try:
-            # second point: 1e-8 relative from a double start, much closer from an mp root
-            delta = mp.mpf(10) ** (-8 if isinstance(z, complex) else -(dps // 2))
+            delta = mp.mpf(10) ** -8      # second point of the secant / bracket half-width
             z = mp.mpc(z)
             if on_axis:
                 # D is a constant phase times a real function on the imaginary axis: bracket the
