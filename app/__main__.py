@@ -1,19 +1,30 @@
-"""``python -m app``: serve the explorer (default http://127.0.0.1:5006)."""
+"""``python -m app``: serve the explorer (default http://127.0.0.1:5006).
+
+Solver work runs on Dask distributed (:mod:`app.engine`): an embedded LocalCluster by default,
+``--scheduler ADDRESS`` (or $MICRODISK_SCHEDULER) for an existing cluster."""
 
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
+from dataclasses import fields
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-# The solver's matrices are small: threaded BLAS only adds contention (3-4x slower on 2 cores).
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from .limits import DEFAULT, Limits  # noqa: E402
 
-def create_app(gl_message: str | None = None):
-    """A new page for one browser session."""
+HOUSEKEEPING_MS = 10_000  # drop idle cached fields and frames, give memory back
+
+
+def create_app(engine, limits: Limits, gl_message: str | None = None) -> None:
+    """Build the page of one browser session on the current document (Panel calls this per session).
+
+    All roots are added under one frozen document, so Bokeh collects the page's models once instead
+    of once per root (about 3x faster: this runs on the server's event loop for every session)."""
     import panel as pn
 
     from .session import Explorer
@@ -23,8 +34,8 @@ def create_app(gl_message: str | None = None):
         for k, v in (pn.state.session_args or {}).items()
         if v
     }
-    ex = Explorer(args, gl_message)
-    return pn.template.FastListTemplate(
+    ex = Explorer(args, gl_message, engine=engine, limits=limits)
+    template = pn.template.FastListTemplate(
         title="microdisk explorer: micro-ring in viscous fluid",
         sidebar=ex.sidebar,
         main=ex.main,
@@ -32,10 +43,14 @@ def create_app(gl_message: str | None = None):
         accent="#1f77b4",
         theme_toggle=False,
     )
+    doc = pn.state.curdoc
+    with doc.models.freeze():
+        template.server_doc(doc=doc, title="microdisk explorer", location=True)
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="microdisk-explorer", description=__doc__)
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="microdisk-explorer", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--port", type=int, default=5006)
     ap.add_argument("--address", default="127.0.0.1")
     ap.add_argument(
@@ -43,52 +58,76 @@ def main(argv: list[str] | None = None) -> None:
         action="append",
         default=None,
         help="host[:port] allowed to open the websocket (repeatable; default: "
-        "$MICRODISK_ALLOW_WEBSOCKET_ORIGIN, "
-        "comma-separated, else the bound address)",
+        "$MICRODISK_ALLOW_WEBSOCKET_ORIGIN, comma-separated, else the bound address)",
     )
     ap.add_argument("--show", action="store_true", help="open a browser")
     ap.add_argument("--no-3d", action="store_true", help="skip the GL probe and disable the 3-D view")
-    a = ap.parse_args(argv)
+    ap.add_argument("--scheduler", default=None,
+                    help="address of an existing Dask scheduler (default: $MICRODISK_SCHEDULER, else an "
+                    "embedded LocalCluster)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="worker processes of the embedded cluster (default: one per core)")
+    limits = ap.add_argument_group("limits of one request (values beyond them are clamped)")
+    for f in fields(Limits):
+        limits.add_argument(Limits.flag(f.name), dest=f.name, type=type(getattr(DEFAULT, f.name)),
+                            default=getattr(DEFAULT, f.name), help=f"default {getattr(DEFAULT, f.name)}")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    a = parser().parse_args(argv)
+    try:
+        limits = Limits(**{f.name: getattr(a, f.name) for f in fields(Limits)})
+    except ValueError as exc:
+        print(f"microdisk-explorer: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     import panel as pn
-    from threadpoolctl import threadpool_limits
 
-    threadpool_limits(limits=1, user_api="blas")  # also when numpy was imported before this module
-    # The event loop shares the GIL with the solver threads; it gets it back after each socket call
-    # only when the running thread's switch interval expires (default 5 ms): shorter, so that input
-    # and updates are not delayed by a solve in progress.
-    sys.setswitchinterval(0.001)
+    from .engine import Engine
     from .gl import probe
-
-    gl_message = "disabled by --no-3d" if a.no_3d else probe()
     from .warmup import warm_cache
 
-    warm_cache()
+    gl_message = "disabled by --no-3d" if a.no_3d else probe()
+    engine = Engine(a.scheduler, a.workers, limits)
+    engine.start()
     env_origins = [
         o.strip() for o in os.environ.get("MICRODISK_ALLOW_WEBSOCKET_ORIGIN", "").split(",") if o.strip()
     ]
-    origins = (
-        a.allow_websocket_origin
-        or env_origins
-        or [
-            f"{a.address}:{a.port}",
-            f"localhost:{a.port}",
-            f"127.0.0.1:{a.port}",
-        ]
-    )
-    print(
-        f"microdisk explorer at http://{a.address}:{a.port}/"
-        + (f"  (3-D: {gl_message})" if gl_message else ""),
-        flush=True,
-    )
-    pn.serve(
-        {"/": lambda: create_app(gl_message)},
+    origins = a.allow_websocket_origin or env_origins or [
+        f"{a.address}:{a.port}", f"localhost:{a.port}", f"127.0.0.1:{a.port}"]
+    # A plain GET (crawler, link preview, reload) gets the page rendered from one cached session;
+    # a session of its own is created only when its browser opens the websocket.
+    pn.config.reuse_sessions = True
+    server = pn.serve(
+        {"/": lambda: create_app(engine, limits, gl_message)},
         port=a.port,
         address=a.address,
         show=a.show,
         websocket_origin=origins,
         title="microdisk explorer",
         threaded=False,
+        start=False,
     )
+
+    async def startup() -> None:
+        await engine.connect()
+        await warm_cache(engine)
+
+    server.io_loop.add_callback(startup)
+    from tornado.ioloop import PeriodicCallback
+
+    PeriodicCallback(engine.housekeeping, HOUSEKEEPING_MS).start()
+    print(
+        f"microdisk explorer at http://{a.address}:{a.port}/  (compute: {engine.describe()}"
+        + (f"; 3-D: {gl_message}" if gl_message else "") + ")",
+        flush=True,
+    )
+    server.start()
+    try:
+        server.io_loop.start()
+    except KeyboardInterrupt:
+        pass
 
 
 if __name__ == "__main__":

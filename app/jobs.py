@@ -1,177 +1,121 @@
-"""Background work for one session: the newest request wins, results go back on the document.
+"""The jobs of one browser session: asyncio tasks on the server's event loop that await the engine.
 
-Priorities: a *foreground* job (the lowest roots after an input, the field of the selected mode)
-makes *background* work (the higher roots, sweeps) pause between solver calls
-(:func:`yield_to_foreground`), because on a small machine the threads compete for the GIL and the
-cores; a foreground job also waits until its result has been applied to the document before it
-lets background work resume, so the browser update is not slowed down either."""
+A job is a coroutine started by :meth:`SessionJobs.run` under a name ('spectrum', 'field', ...): a
+newer run of the same name cancels the older one (the newest input supersedes unfinished work;
+the engine drops computations nobody waits for).  Results reach the document only through
+:meth:`SessionJobs.apply`, on the document's next tick with its lock held (one message to the
+browser), and only while the job is current and the session open.  Nothing starts before the
+browser has connected (:meth:`SessionJobs.connected`), and :meth:`SessionJobs.close` (the session
+was destroyed: tab closed, reload, a plain GET whose page never connected) cancels every job."""
 
 from __future__ import annotations
 
+import asyncio
 import logging
-import threading
-import time
 import traceback
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Awaitable, Callable
 from typing import Any
 
-import panel as pn
 from panel.io.state import set_curdoc
 
 from .trace import trace
 
 log = logging.getLogger("app")
-POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="md-job")
-#: VTK's off-screen (EGL) context belongs to the thread that created it: all rendering on one thread
-RENDER_POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="md-render")
-APPLY_WAIT = 2.0  # s: longest a foreground job waits for its result to be applied
-FOREGROUND_WAIT = 5.0  # s: longest background work pauses for foreground work
-
-_FG = threading.Condition()
-_fg_count = 0
 
 
-def _fg_enter() -> None:
-    global _fg_count
-    with _FG:
-        _fg_count += 1
+class SessionJobs:
+    def __init__(self, doc: Any = None) -> None:
+        self.doc = doc
+        self.closed = False
+        self.is_connected = False
+        self._tasks: dict[str, asyncio.Task] = {}
+        self._generation: dict[str, int] = {}
+        self._waiting: dict[str, tuple[Callable[..., Awaitable], tuple]] = {}
+        self.on_error: Callable[[str, str], None] | None = None  # (job name, message), on the document
 
+    # ---- life cycle ----------------------------------------------------------------------------
+    def connected(self) -> None:
+        """The browser is connected: start the jobs asked for before."""
+        if self.closed or self.is_connected:
+            return
+        self.is_connected = True
+        waiting, self._waiting = self._waiting, {}
+        for name, (fn, args) in waiting.items():
+            self.run(name, fn, *args)
 
-def _fg_exit() -> None:
-    global _fg_count
-    with _FG:
-        _fg_count -= 1
-        if _fg_count <= 0:
-            _fg_count = 0
-            _FG.notify_all()
+    def close(self) -> None:
+        """The session ended: cancel every job; nothing more is applied."""
+        self.closed = True
+        self._waiting.clear()
+        for task in self._tasks.values():
+            task.cancel()
+        self._tasks.clear()
 
+    # ---- jobs ----------------------------------------------------------------------------------
+    def run(self, name: str, fn: Callable[..., Awaitable], *args: Any) -> None:
+        """Start ``await fn(*args)`` as job ``name``, cancelling the previous one of that name."""
+        if self.closed:
+            return
+        if not self.is_connected:
+            self._waiting[name] = (fn, args)
+            return
+        self.cancel(name)
+        gen = self._generation[name] = self._generation.get(name, 0) + 1
+        task = asyncio.ensure_future(self._guard(name, gen, fn, args))
+        self._tasks[name] = task
 
-def yield_to_foreground(timeout: float = FOREGROUND_WAIT) -> None:
-    """Background work calls this between units of work: returns when no foreground job runs."""
-    with _FG:
-        if _fg_count:
-            _FG.wait_for(lambda: _fg_count == 0, timeout)
+    def cancel(self, name: str) -> None:
+        self._waiting.pop(name, None)
+        task = self._tasks.pop(name, None)
+        if task is not None:
+            task.cancel()
+        self._generation[name] = self._generation.get(name, 0) + 1
 
+    def running(self, name: str) -> bool:
+        task = self._tasks.get(name)
+        return (task is not None and not task.done()) or name in self._waiting
 
-class foreground:  # noqa: N801 - used as a context manager
-    """Marks a stretch of work inside a job as foreground (e.g. the first phase of a spectrum)."""
+    def current(self, name: str) -> int:
+        """The generation of job ``name``: a job passes it to :meth:`apply` to be dropped once stale."""
+        return self._generation.get(name, 0)
 
-    def __enter__(self) -> foreground:
-        _fg_enter()
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        _fg_exit()
-
-
-class LatestJob:
-    """Runs ``work(request, stale)`` off the event loop; requests arriving while it runs replace each
-    other (only the newest is computed next) and ``stale()`` tells ``work`` it was superseded.
-    ``apply(request, result)`` runs on the session's document (held: one message to the browser);
-    ``fail(request, message)`` on errors.  ``priority='foreground'`` pauses background work from
-    submission until the result is applied.  ``supersedes(newer, running)`` (default: always True)
-    may let a running request finish when the newer one would only repeat and extend it."""
-
-    def __init__(
-        self,
-        work: Callable[[Any, Callable[[], bool]], Any],
-        apply: Callable[[Any, Any], None],
-        fail: Callable[[Any, str], None],
-        priority: str = "background",
-        supersedes: Callable[[Any, Any], bool] | None = None,
-        pool: ThreadPoolExecutor | None = None,
-    ) -> None:
-        self.pool = pool or POOL
-        self.work, self.apply, self.fail = work, apply, fail
-        self.foreground = priority == "foreground"
-        self.supersedes = supersedes  # (newer, running) -> False: the running request may finish first
-        self._lock = threading.Lock()
-        self._current: Any = None
-        self._pending: Any = None
-        self._has_pending = False
-        self._running = False
-        self.cancelled = False
-        self.doc = pn.state.curdoc
-
-    def submit(self, request: Any) -> None:
-        with self._lock:
-            self._pending, self._has_pending = request, True
-            self.cancelled = False
-            if self._running:
-                return
-            self._running = True
-        if self.foreground:
-            _fg_enter()  # at submission, so background work started meanwhile already waits
-        self.pool.submit(self._loop)
-
-    def cancel(self) -> None:
-        with self._lock:
-            self.cancelled = True
-            self._has_pending = False
-
-    def stale(self) -> bool:
-        if self.cancelled:
-            return True
-        with self._lock:
-            if not self._has_pending:
-                return False
-            return self.supersedes is None or self.supersedes(self._pending, self._current)
-
-    @property
-    def busy(self) -> bool:
-        return self._running
-
-    def _loop(self) -> None:
+    async def _guard(self, name: str, gen: int, fn: Callable[..., Awaitable], args: tuple) -> None:
         try:
-            while True:
-                with self._lock:
-                    if not self._has_pending:
-                        self._running = False
-                        return
-                    request, self._has_pending = self._pending, False
-                    self._current = request
-                t0 = time.perf_counter()
-                try:
-                    result = self.work(request, self.stale)
-                except Exception as exc:  # noqa: BLE001 - reported on the page, never a traceback
-                    log.warning("job failed: %s", traceback.format_exc())
-                    self._schedule(self.fail, request, f"{type(exc).__name__}: {exc}")
-                    continue
-                name = getattr(self.work, "__name__", "work")
-                trace(f"{name}: work {1e3 * (time.perf_counter() - t0):.0f} ms"
-                      + ("" if result is not None else " (nothing left to apply)"))
-                if result is not None:
-                    done = self._schedule(self.apply, request, result)
-                    if self.foreground:
-                        done.wait(APPLY_WAIT)
+            await fn(*args)
+        except asyncio.CancelledError:
+            trace(f"{name}: cancelled")
+        except Exception as exc:  # noqa: BLE001 - reported on the page, never a traceback in the log
+            log.info("%s job failed: %s", name, traceback.format_exc(limit=3))
+            message = f"{type(exc).__name__}: {exc}"
+            if self.on_error is not None:
+                self.apply(name, gen, self.on_error, name, message)
         finally:
-            if self.foreground:
-                _fg_exit()
+            if self._tasks.get(name) is not None and self._generation.get(name) == gen:
+                self._tasks.pop(name, None)
 
-    def _schedule(self, fn: Callable, *args: Any) -> threading.Event:
-        """Run ``fn(*args)`` on the document's event loop (held); the event is set when it ran."""
-        doc = self.doc
-        queued = time.perf_counter()
-        done = threading.Event()
+    def apply(self, name: str, gen: int | None, fn: Callable, *args: Any) -> None:
+        """Run ``fn(*args)`` on the document (next tick, lock held, one message), unless job ``name``
+        has been superseded since generation ``gen`` (None: never stale) or the session closed."""
 
         def run() -> None:
-            t0 = time.perf_counter()
+            if self.closed or (gen is not None and self._generation.get(name) != gen):
+                return
+            import panel as pn
+
             try:
                 with set_curdoc(doc), pn.io.hold(doc):
                     fn(*args)
-            except Exception:  # noqa: BLE001
-                log.warning("update failed: %s", traceback.format_exc())
-            finally:
-                done.set()
-            trace(f"{getattr(fn, '__name__', fn)}: waited {1e3 * (t0 - queued):.0f} ms, "
-                  f"ran {1e3 * (time.perf_counter() - t0):.0f} ms")
+            except Exception:  # noqa: BLE001 - one view failing must not take the session down
+                if not self.closed:
+                    log.warning("update failed: %s", traceback.format_exc())
 
+        if self.closed:
+            return
+        doc = self.doc
         if doc is None or doc.session_context is None:
             run()
-        else:
-            try:
-                doc.add_next_tick_callback(run)
-            except Exception:  # noqa: BLE001 - session closed
-                done.set()
-        return done
+            return
+        try:
+            doc.add_next_tick_callback(run)
+        except Exception:  # noqa: BLE001 - the session is being destroyed
+            self.close()

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import asyncio
 import time
 from dataclasses import dataclass, replace
-from typing import Any
 
 import panel as pn
 
+from solver.budget import ComputationTimeout
 from solver.params import PRESETS, ParameterError, Parameters
 
-from . import compute
-from .jobs import APPLY_WAIT, LatestJob, foreground, yield_to_foreground
+from .engine import BACKGROUND, FOREGROUND, Engine
+from .jobs import SessionJobs
+from .limits import DEFAULT, Limits
 from .sidebar import build_sidebar
 from .state import ExplorerState, apply_parameters, from_query, to_query
 from .trace import trace
@@ -64,6 +66,7 @@ class SpectrumRequest:
     count: int
     cases: tuple[str, ...]
     live: bool
+    index: int = 0         # the selected root index when the request was made
     partial: bool = False  # the quick first phase (lowest roots only) of a committed request
 
 
@@ -71,17 +74,18 @@ def _inputs(req: SpectrumRequest) -> tuple:
     return req.params, req.case, req.vessel, req.ns
 
 
-def _supersedes(new: SpectrumRequest, running: SpectrumRequest) -> bool:
-    """A committed request for the inputs of a running live one (a key press sends the value, then
-    the release) only extends it: the live lowest roots finish and are shown first."""
-    same = _inputs(new) == _inputs(running)
-    return not (running.live and not new.live and same and new.count >= running.count)
-
-
 class Explorer:
-    """Builds the page for one session (``Explorer().page``)."""
+    """The page of one browser session: its state, views and jobs (``sidebar``, ``main``).
 
-    def __init__(self, args: dict[str, str] | None = None, gl_message: str | None = None) -> None:
+    ``engine`` runs the solver work (shared by every session of the server); ``limits`` bound what
+    one request may ask.  Nothing is computed until the browser has connected."""
+
+    def __init__(self, args: dict[str, str] | None = None, gl_message: str | None = None,
+                 engine: Engine | None = None, limits: Limits | None = None) -> None:
+        self.engine = engine if engine is not None else Engine()
+        self.limits = limits or self.engine.limits or DEFAULT
+        self.jobs = SessionJobs(pn.state.curdoc)
+        self.jobs.on_error = self._job_failed
         self.state = ExplorerState()
         self.status = StatusView()
         self.readout = ReadoutView()
@@ -89,12 +93,8 @@ class Explorer:
         self.plane = ComplexPlaneView(self.select)
         self.roots = RootsView()
         self.spectra: dict[str, dict] = {}
+        self.errors: dict[int, str] = {}  # n -> why its roots are missing (time limit, ...)
         self.shown: SpectrumRequest | None = None
-        self.spec_job = LatestJob(
-            self._spectrum_work, self._spectrum_apply, self._failed("spectrum"), supersedes=_supersedes
-        )
-        self._field_key: Any = None
-        self._shapes: dict = {}
         self._roots_args: tuple | None = None
         self._queued: str | None = None  # 'live' | 'committed': a spectrum request waiting for the next tick
         self._flush_scheduled = False
@@ -102,7 +102,8 @@ class Explorer:
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
-        messages = from_query(self.state, args or {})
+        self.state.apply_limits(self.limits)
+        messages = from_query(self.state, args or {}, self.limits)
         for i, m in enumerate(messages):
             self.status.set(f"url{i}", m, "error")
         self.tabs = pn.Tabs(
@@ -122,15 +123,30 @@ class Explorer:
         st.param.watch(self._selection, ["n", "index"])
         st.param.watch(lambda e: self._redraw(), "units")
         st.param.watch(lambda e: self.extras.refresh(), "quantity")
-        self.sidebar = build_sidebar(st)
+        self.sidebar = build_sidebar(st, self.limits)
         self.main = [
             pn.Column(self.readout.panel, self.status.panel, sizing_mode="stretch_width"),
             pn.Row(self.spectrum.panel, self.plane.panel, sizing_mode="stretch_width"),
             self.tabs,
         ]
-        self.request_spectrum(live=False)
-        if messages:
-            pn.state.onload(self.update_url)
+        self.request_spectrum(live=False)  # waits in self.jobs until the browser connects
+        pn.state.onload(self._connected)
+        if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
+            pn.state.on_session_destroyed(self._destroyed)
+        self._url_dirty = bool(messages)
+
+    # ---- session life cycle ----------------------------------------------------------------------
+    def _connected(self) -> None:
+        """The browser has connected (Panel's onload): start the jobs asked for so far."""
+        trace("session connected")
+        self.jobs.connected()
+        if self._url_dirty:
+            self.update_url()
+
+    def _destroyed(self, session_context) -> None:
+        """Tab closed, reload, or a page that never connected: cancel everything of this session."""
+        self.jobs.close()
+        self.spectra, self._roots_args = {}, None
 
     # ---- spectrum ------------------------------------------------------------------------------
     def params(self) -> Parameters | None:
@@ -152,46 +168,59 @@ class Explorer:
         ns = tuple(sorted(set(st.ns()) | {st.n}))
         count = max(1, st.index + 1) if live else max(st.count, st.index + 1)
         cases = ("vacuum", "outer", "both") if (st.overlay and not live) else (st.case,)
-        self.spec_job.submit(SpectrumRequest(p, st.case, st.vessel, ns, count, cases, live))
+        req = SpectrumRequest(p, st.case, st.vessel, ns, count, cases, live, index=st.index)
+        self.jobs.run("spectrum", self._spectrum_work, req)
         self.status.set("busy", "computing roots…")
 
-    def _spectrum_work(self, req: SpectrumRequest, stale) -> None:
-        """The lowest roots first, in the foreground (applied before anything else may run), then the
-        higher roots and the overlaid cases in the background.  Applies its results itself."""
-        need = max(1, self.state.index + 1)
+    async def _roots(self, params: Parameters, case: str, vessel: str, ns, count: int,
+                     priority: int, ranked: bool) -> tuple[dict, dict[int, str]]:
+        """Root sets for every n (in parallel on the engine) and, per n, why one is missing.
+        ``ranked``: the i-th n gets priority - i, so all sessions' first units go first."""
+        results = await asyncio.gather(
+            *(self.engine.modes(params, case, vessel, n, count, priority - (i if ranked else 0))
+              for i, n in enumerate(ns)),
+            return_exceptions=True,
+        )
+        out, errors = {}, {}
+        for n, r in zip(ns, results):
+            if isinstance(r, asyncio.CancelledError):
+                raise r
+            if isinstance(r, ComputationTimeout):
+                errors[n] = str(r)
+            elif isinstance(r, BaseException):
+                errors[n] = f"{type(r).__name__}: {r}"
+            else:
+                out[n] = r
+        return out, errors
+
+    async def _spectrum_work(self, req: SpectrumRequest) -> None:
+        """The lowest roots first (foreground) and shown, then the higher roots and the overlaid
+        cases (background)."""
+        gen = self.jobs.current("spectrum")
+        need = max(1, req.index + 1)
         lowest = req.count if req.live else min(need, req.count)
         final = req.live or (lowest >= req.count and len(req.cases) == 1)
-        with foreground():
-            t0 = time.perf_counter()
-            quick = compute.spectrum(req.params, req.case, req.vessel, req.ns, lowest, stale)
-            trace(f"lowest roots ({'live' if req.live else 'committed'}): "
-                  f"{1e3 * (time.perf_counter() - t0):.0f} ms" + (" (superseded)" if quick is None else ""))
-            if quick is None:
-                return None
-            first = req if final else replace(req, count=lowest, cases=(req.case,), partial=True)
-            self.spec_job._schedule(self._spectrum_apply, first, {req.case: quick}).wait(APPLY_WAIT)
-            if not req.live:  # submits the field job (foreground) before background work may start
-                self.spec_job._schedule(self._after_apply).wait(APPLY_WAIT)
+        t0 = time.perf_counter()
+        quick, errors = await self._roots(req.params, req.case, req.vessel, req.ns, lowest, FOREGROUND, False)
+        trace(f"lowest roots ({'live' if req.live else 'committed'}): "
+              f"{1e3 * (time.perf_counter() - t0):.0f} ms")
+        first = req if final else replace(req, count=lowest, cases=(req.case,), partial=True)
+        self.jobs.apply("spectrum", gen, self._spectrum_apply, first, {req.case: quick}, errors)
+        if not req.live:  # the field of the selected mode, in the foreground, before background work
+            self.jobs.apply("spectrum", gen, self._after_apply)
         if final:
-            return None
-
-        def later() -> bool:  # background: let the field of the new mode go first
-            yield_to_foreground()
-            return stale()
-
+            return
         out = {}
         for case in req.cases:
-            res = compute.spectrum(
-                req.params, case, req.vessel, req.ns, req.count if case == req.case else 1, later
+            out[case], errs = await self._roots(
+                req.params, case, req.vessel, req.ns, req.count if case == req.case else 1, BACKGROUND, True
             )
-            if res is None:
-                return None  # superseded by newer input
-            out[case] = res
-        self.spec_job._schedule(self._spectrum_apply, req, out)
-        self.spec_job._schedule(self._after_apply)
-        return None
+            if case == req.case:
+                errors = errs
+        self.jobs.apply("spectrum", gen, self._spectrum_apply, req, out, errors)
+        self.jobs.apply("spectrum", gen, self._after_apply)
 
-    def _spectrum_apply(self, req: SpectrumRequest, spectra: dict) -> None:
+    def _spectrum_apply(self, req: SpectrumRequest, spectra: dict, errors: dict[int, str]) -> None:
         shown = self.shown
         if shown is not None and req.live and not shown.live and req.params == shown.params:
             return
@@ -215,10 +244,12 @@ class Explorer:
             else {}
         )
         self.spectra = {**keep, **spectra}
+        self.errors = errors
         self.shown = req
-        if not self.spec_job.stale() and not req.partial:
+        if not req.partial:
             self.status.set("busy")
         notes = [f"n={n}: {note}" for n, ms in spectra[req.case].items() for note in ms.notes]
+        notes += [f"n={n}: {message}" for n, message in sorted(errors.items())]
         uncertified = [n for n, ms in spectra[req.case].items() if not ms.certified]
         if uncertified:
             notes.append(f"roots not certified for n = {', '.join(map(str, uncertified))}")
@@ -282,12 +313,11 @@ class Explorer:
 
     def _queue_spectrum(self, live: bool) -> None:
         """The requests of one burst of browser events (a key press sends value and value_throttled)
-        become one submission on the next tick: no solve competes with the event loop for the GIL
-        while it still handles the burst, and no live solve is started only to be superseded."""
+        become one submission on the next tick: no live solve is started only to be superseded."""
         self._queued = "committed" if (not live or self._queued == "committed") else "live"
         if not self._flush_scheduled:
             self._flush_scheduled = True
-            self.spec_job._schedule(self._flush_spectrum)
+            self.jobs.apply("queue", None, self._flush_spectrum)
 
     def _flush_spectrum(self) -> None:
         self._flush_scheduled = False
@@ -324,18 +354,8 @@ class Explorer:
         except Exception:  # noqa: BLE001 - no location outside a server
             pass
 
-    def _failed(self, source: str):
-        def fail(req, message: str) -> None:
+    def _job_failed(self, name: str, message: str) -> None:
+        """A job raised (reported on the page; the log has the details)."""
+        if name == "spectrum":
             self.status.set("busy")
-            self.status.set(source, f"{source} failed: {message}", "error")
-
-        return fail
-
-    # ---- mode shapes (shared by the field and 3-D views) ---------------------------------------
-    def shape(self, params: Parameters, case: str, vessel: str, mode):
-        key = (params, case, vessel, mode.n, mode.index, mode.Omega)
-        if key not in self._shapes:
-            if len(self._shapes) > 16:
-                self._shapes.clear()
-            self._shapes[key] = _fields.mode_shape(params, case, vessel, mode)
-        return self._shapes[key]
+        self.status.set(name, f"{name} failed: {message}", "error")

@@ -7,6 +7,7 @@ from bokeh.models import CustomJSTickFormatter
 
 from solver.params import PRESET_NOTES, PRESETS
 
+from .limits import DEFAULT, Limits
 from .state import ExplorerState
 from .units import SPEC
 
@@ -58,8 +59,8 @@ def _bind(state: ExplorerState, attr: str, widget):
     return widget
 
 
-def build_sidebar(state: ExplorerState) -> list:
-    """The sidebar's objects."""
+def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
+    """The sidebar's objects (integer ranges bounded by the server's ``limits``)."""
     preset = _bind(
         state,
         "preset",
@@ -100,19 +101,20 @@ def build_sidebar(state: ExplorerState) -> list:
         ),
     )
     nrange = pn.widgets.IntRangeSlider(
-        name="range of n", start=0, end=40, value=(state.n_min, state.n_max), sizing_mode="stretch_width"
+        name="range of n", start=0, end=limits.n_max, value=(state.n_min, state.n_max),
+        sizing_mode="stretch_width",
     )
     nrange.param.watch(lambda e: state.param.update(n_min=e.new[0], n_max=e.new[1]), "value_throttled")
     state.param.watch(lambda e: setattr(nrange, "value", (state.n_min, state.n_max)), ["n_min", "n_max"])
-    n = _bind(state, "n", pn.widgets.IntInput(name="selected n", start=0, end=200, value=state.n, width=100))
-    index = _bind(
-        state, "index", pn.widgets.IntInput(name="root index", start=0, end=9, value=state.index, width=100)
-    )
+    n = _bind(state, "n", pn.widgets.IntInput(name="selected n", start=0, end=limits.n_max, value=state.n,
+                                              width=100))
+    index = _bind(state, "index", pn.widgets.IntInput(name="root index", start=0, end=limits.index_max,
+                                                      value=state.index, width=100))
     count = _bind(
         state,
         "count",
         pn.widgets.IntSlider(
-            name="roots per n", start=1, end=6, value=state.count, sizing_mode="stretch_width"
+            name="roots per n", start=1, end=limits.count_max, value=state.count, sizing_mode="stretch_width"
         ),
     )
     overlay = _bind(

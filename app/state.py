@@ -9,6 +9,7 @@ import param
 
 from solver.params import CASES, PRESETS, VESSELS, ParameterError, Parameters, check_n, names
 
+from .limits import DEFAULT, Limits
 from .units import SLIDERS, SPEC
 
 QUANTITY_DEFAULTS = (
@@ -23,7 +24,6 @@ QUANTITY_DEFAULTS = (
     "stress_rr",
     "von_mises",
 )
-DEFAULT_QUERY = {"preset": "paper", "case": "both", "vessel": "rigid", "n": 2, "index": 0}
 
 
 def _num(attr: str, default: float) -> param.Number:
@@ -96,6 +96,13 @@ class ExplorerState(param.Parameterized):
             poisson2=self.poisson2,
         )
 
+    def apply_limits(self, limits: Limits) -> None:
+        """Bound this session's integers by the server's limits (the widgets follow the bounds)."""
+        for name in ("n_min", "n_max", "n"):
+            self.param[name].bounds = (0, limits.n_max)
+        self.param["index"].bounds = (0, limits.index_max)
+        self.param["count"].bounds = (1, limits.count_max)
+
     def ns(self) -> list[int]:
         lo, hi = sorted((self.n_min, self.n_max))
         return list(range(lo, hi + 1))
@@ -143,9 +150,9 @@ def _parse_float(text: str) -> float:
     return v
 
 
-def from_query(state: ExplorerState, args: dict[str, str]) -> list[str]:
+def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFAULT) -> list[str]:
     """Set ``state`` from URL query values (command-line names); returns one message per value that
-    was invalid or out of range (that value keeps its default)."""
+    was invalid (that value keeps its default) or beyond the server's ``limits`` (clamped)."""
     messages: list[str] = []
     updates: dict = {}
     preset = args.get("preset", "paper")
@@ -167,25 +174,29 @@ def from_query(state: ExplorerState, args: dict[str, str]) -> list[str]:
                     f"URL: {key} must be one of {', '.join(allowed)} (got {args[key]!r}); "
                     f"using {getattr(state, key)}"
                 )
-    for key, attr, hi in (
-        ("n", "n", 200),
-        ("index", "index", 9),
-        ("nmin", "n_min", 200),
-        ("nmax", "n_max", 200),
-        ("count", "count", 6),
+    for key, attr, limit in (
+        ("n", "n", "n_max"),
+        ("index", "index", "index_max"),
+        ("nmin", "n_min", "n_max"),
+        ("nmax", "n_max", "n_max"),
+        ("count", "count", "count_max"),
     ):
         if key in args:
+            lo = 1 if key == "count" else 0
             try:
                 v = check_n(_parse_float(args[key]))
-                if v > hi or (key == "count" and v < 1):
+                if v < lo:
                     raise ValueError
-                updates[attr] = v
             except (ValueError, ParameterError):
-                lo = 1 if key == "count" else 0
                 messages.append(
-                    f"URL: {key} must be an integer in {lo}..{hi} (got {args[key]!r}); "
+                    f"URL: {key} must be an integer of at least {lo} (got {args[key]!r}); "
                     f"using the default {getattr(state, attr)}"
                 )
+                continue
+            v, clamped = limits.clamp(limit, v, f"URL: {key}")
+            if clamped:
+                messages.append(clamped)
+            updates[attr] = v
     if "overlay" in args:
         updates["overlay"] = args["overlay"] in ("1", "true", "True", "yes")
     base = PRESETS[preset]
@@ -212,7 +223,7 @@ def from_query(state: ExplorerState, args: dict[str, str]) -> list[str]:
     updates.update(slider_values(p))
     state.param.update(**updates)
     if state.index >= state.count:
-        state.count = state.index + 1
+        state.count = min(state.index + 1, limits.count_max)
     unknown = sorted(
         set(args)
         - set(names())

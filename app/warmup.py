@@ -1,21 +1,21 @@
-"""Fill the root cache for the default page in the background at start-up."""
+"""Fill the engine's cache for the default page at start-up (the whole class then shares it)."""
 
 from __future__ import annotations
 
-import threading
+import asyncio
+import logging
 
 from solver.params import PRESETS
 
-from . import compute
+from .engine import BACKGROUND, Engine
+
+log = logging.getLogger("app")
 
 
-def warm_cache() -> threading.Thread:
-    def run() -> None:
-        try:
-            compute.spectrum(PRESETS["paper"], "both", "rigid", range(0, 11), 3)
-        except Exception:  # noqa: BLE001 - a cold cache only costs time
-            pass
-
-    t = threading.Thread(target=run, name="md-warmup", daemon=True)
-    t.start()
-    return t
+async def warm_cache(engine: Engine, ns: range = range(0, 11), count: int = 3) -> None:
+    """The default page's spectrum (paper preset, both fluids, rigid vessel)."""
+    try:
+        await asyncio.gather(*(engine.modes(PRESETS["paper"], "both", "rigid", n, count, BACKGROUND)
+                               for n in ns))
+    except Exception as exc:  # noqa: BLE001 - a cold cache only costs time
+        log.warning("warm-up failed: %s", exc)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import mpmath as mp
 
-from . import media
+from . import budget, media
 from .system import Stack, layer_radii, placements
 
 DEFAULT_DIGITS = 34
@@ -97,6 +97,7 @@ def matrix_mp(stack: Stack, n: int, Omega) -> mp.matrix:
 
 def _det(M: mp.matrix):
     """mp.det, with 0 for a matrix that has an all-zero column (mpmath's LU fails on it)."""
+    budget.check()
     try:
         return mp.det(M)
     except (TypeError, ZeroDivisionError):

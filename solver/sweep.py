@@ -10,8 +10,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from .modes import Mode, find_modes
 from .params import ParameterError, Parameters
 
@@ -80,6 +78,19 @@ def sweep_values(params: Parameters, name: str, values: Sequence[float]) -> list
     return out
 
 
+def follow_step(params: Parameters | str, value: float, case: str, vessel: str, n: int, index: int = 0,
+                guesses: list[complex] | None = None, count: int | None = None,
+                ) -> tuple[SweepPoint, list[complex] | None]:
+    """One continuation step: root ``index`` of (case, vessel, n) at ``params`` (or the validation
+    message of an impossible value), warm-started from ``guesses``; returns the point and the
+    guesses for the next step."""
+    if isinstance(params, str):
+        return SweepPoint(float(value), None, False, params), None
+    ms = find_modes(params, case, vessel, n, count or index + 1, guesses=guesses, high_precision=False)
+    mode = ms.modes[index] if len(ms.modes) > index else None
+    return SweepPoint(float(value), mode, ms.certified), ms.guesses()
+
+
 def follow(params: Parameters, case: str, vessel: str, n: int, name: str, values: Sequence[float],
            index: int = 0, count: int | None = None,
            should_stop: Callable[[], bool] | None = None,
@@ -87,29 +98,17 @@ def follow(params: Parameters, case: str, vessel: str, n: int, name: str, values
     """Root number ``index`` (by |omega|, 0 = lowest) of (case, vessel, n) along ``name`` = values
     (a parameter or a derived quantity: 'gap', 'ring_thickness', 'E2/E1', 'eta').
 
-    Continuation: the roots of the previous value start the next solve.  ``should_stop()`` is
-    polled between values (returns the points done so far); ``progress(i, total)`` is called
-    after each value."""
-    count = count or index + 1
+    Continuation: the roots of the previous value start the next solve (:func:`follow_step`).
+    ``should_stop()`` is polled between values (returns the points done so far);
+    ``progress(i, total)`` is called after each value."""
     sets = sweep_values(params, name, values)
     points: list[SweepPoint] = []
     guesses = None
     for i, (v, p) in enumerate(zip(values, sets)):
         if should_stop is not None and should_stop():
             break
-        if isinstance(p, str):
-            points.append(SweepPoint(float(v), None, False, p))
-            guesses = None
-        else:
-            ms = find_modes(p, case, vessel, n, count, guesses=guesses, high_precision=False)
-            mode = ms.modes[index] if len(ms.modes) > index else None
-            points.append(SweepPoint(float(v), mode, ms.certified))
-            guesses = ms.guesses()
+        point, guesses = follow_step(p, v, case, vessel, n, index, guesses, count)
+        points.append(point)
         if progress is not None:
             progress(i + 1, len(values))
     return points
-
-
-def log_values(lo: float, hi: float, num: int) -> np.ndarray:
-    """``num`` logarithmically spaced values from lo to hi."""
-    return np.geomspace(lo, hi, num)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import media
+from . import budget, media
 from .layers import layer_block
 from .params import Parameters, check_case
 
@@ -169,7 +169,9 @@ def null_vector(stack: Stack, n: int, Omega: complex) -> tuple[list[np.ndarray],
 
 
 def log_det(stack: Stack, n: int, Omega) -> np.ndarray:
-    """log D(Omega) (complex, defined up to 2 pi j); -inf real part where M is exactly singular."""
+    """log D(Omega) (complex, defined up to 2 pi j); -inf real part where M is exactly singular.
+    Raises :class:`solver.budget.ComputationTimeout` past the caller's time limit."""
+    budget.check()
     M, logscale = assemble(stack, n, Omega)
     sign, logabs = np.linalg.slogdet(M)
     with np.errstate(divide="ignore"):

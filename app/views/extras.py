@@ -7,7 +7,8 @@ from typing import Any
 
 import panel as pn
 
-from ..jobs import LatestJob
+from .. import tasks
+from ..engine import FOREGROUND, work_key
 from ..trace import trace
 
 
@@ -26,9 +27,6 @@ class Extras:
 
             self.field = FieldView(fields_module.QUANTITIES, self.refresh)
             self.field_panel = self.field.panel
-            self.field_job = LatestJob(
-                self._field_work, self._field_apply, self._fail("field"), priority="foreground"
-            )
         from .sweep import SweepView
 
         self.sweep = SweepView(explorer)
@@ -39,12 +37,6 @@ class Extras:
         self.three_d_panel = self.three_d.panel
         if self.field is not None:
             self.three_d.attach_phase(self.field)
-
-    def _fail(self, source: str):
-        def fail(req, message: str) -> None:
-            self.ex.status.set(source, f"{source} view failed: {message}", "error")
-
-        return fail
 
     def context(self):
         ex = self.ex
@@ -66,22 +58,26 @@ class Extras:
                 self._last["field"] = key
                 self.ex.status.set("field", "computing field…")
                 trace("field job submitted")
-                self.field_job.submit((ctx, self.field.request()))
+                self.ex.jobs.run("field", self._field_work, (ctx, self.field.request()))
         elif active == 1:
             self.three_d.refresh(ctx)
         elif active == 2:
             self.sweep.context_changed(ctx)
 
-    def _field_work(self, req, stale) -> dict:
+    async def _field_work(self, req) -> None:
+        """The visible field of the selected mode, computed on the engine (foreground)."""
         (params, case, vessel, mode), (quantity, phase, arrows, stream) = req
-        from .field import compute_field
-
+        gen = self.ex.jobs.current("field")
+        size = min(tasks.FIELD_SIZE, self.ex.limits.field_grid_max)
+        key = work_key("field", params, case, vessel, mode.n, mode.index, mode.Omega, quantity, phase,
+                       arrows, stream, size)
         t0 = time.perf_counter()
-        shape = self.ex.shape(params, case, vessel, mode)
-        t1 = time.perf_counter()
-        data = compute_field(shape, quantity, phase, arrows, stream)
-        trace(f"field: shape {1e3 * (t1 - t0):.0f} ms, grids {1e3 * (time.perf_counter() - t1):.0f} ms")
-        return data
+        data = await self.ex.engine.compute(
+            key, tasks.field_data, params, case, vessel, mode, quantity, phase, arrows, stream, size,
+            self.ex.limits.time_limit_s, priority=FOREGROUND,
+        )
+        trace(f"field: {1e3 * (time.perf_counter() - t0):.0f} ms")
+        self.ex.jobs.apply("field", gen, self._field_apply, req, data)
 
     def _field_apply(self, req, data: dict) -> None:
         self.field.update(data, req[0][3])

@@ -16,56 +16,8 @@ from bokeh.plotting import figure
 
 from solver.fields import NONLINEAR, QUANTITIES
 
-FIELD_SIZE = 160
-ARROW_SIZE = 21
-STREAM_DENSITY, STREAM_GRID = 1.0, 100  # VTK stream tracer: ~40 ms, so on by default
 #: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
 SIGNED = set(QUANTITIES) - NONLINEAR
-
-
-def compute_field(shape, quantity: str, phase: float, arrows: bool, stream: bool) -> dict:
-    """Everything the field view draws, from the solver's :class:`ModeShape` (no numerics here)."""
-    from solver.fields import streamlines
-
-    ph = phase if shape.oscillates else 0.0
-    g = shape.grid(quantity, FIELD_SIZE, ph)
-    out = {
-        "x": g.x,
-        "y": g.y,
-        "values": np.asarray(g.values, float),
-        "region": g.region,
-        "outlines": shape.outlines(0.1, ph),
-        "oscillates": shape.oscillates,
-        "quantity": quantity,
-        "phase": ph,
-        "arrows": None,
-        "streamlines": [],
-    }
-    if arrows:
-        gx = shape.grid("velocity_x", ARROW_SIZE, ph)
-        gy = shape.grid("velocity_y", ARROW_SIZE, ph)
-        out["arrows"] = (gx.x, gx.y, np.asarray(gx.values, float), np.asarray(gy.values, float))
-    if stream:
-        out["streamlines"] = streamlines(shape, ph, density=STREAM_DENSITY, size=STREAM_GRID)
-    out["stream_xy"] = polyline(out["streamlines"])  # in the worker, not on the event loop
-    return out
-
-
-def polyline(lines: list[np.ndarray], stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """Polylines (N, 2) in m -> one NaN-separated x, y pair in µm (float32, every ``stride``-th point
-    and the ends): one binary buffer per coordinate instead of hundreds of lists."""
-    parts = []
-    gap = np.full((1, 2), np.nan)
-    for s in lines:
-        s = np.asarray(s, float)
-        if len(s) < 2:
-            continue
-        keep = s[::stride] if (len(s) - 1) % stride == 0 else np.vstack([s[::stride], s[-1:]])
-        parts += [keep, gap]
-    if not parts:
-        return np.zeros(0, np.float32), np.zeros(0, np.float32)
-    xy = (np.vstack(parts[:-1]) * 1e6).astype(np.float32)
-    return xy[:, 0], xy[:, 1]
 
 
 class FieldView:
@@ -148,10 +100,6 @@ class FieldView:
 
     def request(self) -> tuple[str, float, bool, bool]:
         return self.quantity.value, float(self.phase.value), self.arrows.value, self.stream.value
-
-    def unavailable(self, message: str) -> None:
-        self.caption.object = f"<b>Field view unavailable:</b> {message}"
-        self.image.data = {"image": [], "x": [], "y": [], "dw": [], "dh": []}
 
     def update(self, data: dict, mode) -> None:
         self._data = data

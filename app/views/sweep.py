@@ -16,9 +16,10 @@ from bokeh.models import ColumnDataSource, HoverTool
 from bokeh.plotting import figure
 
 from solver.params import DESCRIPTIONS, UNITS, names
-from solver.sweep import DERIVED, current_value, follow
+from solver.sweep import DERIVED, SweepPoint, current_value, sweep_values
 
-from ..jobs import LatestJob, yield_to_foreground
+from .. import tasks
+from ..engine import BACKGROUND, work_key
 from ..units import magnitude, si
 from .common import FrequencyAxis, si_formatter
 
@@ -31,7 +32,6 @@ CHOICES = {
     "viscosity η of both fluids": "eta",
     **{f"{n}: {DESCRIPTIONS.get(n, n)}": n for n in names()},
 }
-LINEAR = {"poisson1", "poisson2", "a1", "a2", "a3", "a4"}
 
 
 def unit_of(name: str) -> str:
@@ -76,7 +76,6 @@ class SweepView:
         self._defaults_for: Any = None
         self.fig, self.source = self._figure(True, "gap", "nondim")
         self.plot = pn.pane.Bokeh(self.fig, sizing_mode="stretch_width")
-        self.job = LatestJob(self._work, self._apply, self._fail)
         self.panel = pn.Column(
             pn.Row(self.name, self.lo, self.hi, self.num, self.log),
             pn.Row(self.run, self.stop, self.progress),
@@ -143,31 +142,40 @@ class SweepView:
         if ctx is None:
             return
         lo, hi, num = float(self.lo.value), float(self.hi.value), int(self.num.value)
+        num, clamped = self.ex.limits.clamp("sweep_points_max", num, "sweep points")
+        if clamped:
+            self.num.value = num
+        self.ex.status.set("sweep", clamped or "", "warning")
         log = bool(self.log.value and lo > 0 and hi > 0)
         values = np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)
         self.progress.visible, self.progress.value = True, 0
         self.stop.disabled, self.run.disabled = False, True
         self.source.data = {k: [] for k in self.source.data}
-        self.job.submit((ctx, self.name.value, values, self.ex.state.units, log))
+        self.ex.jobs.run("sweep", self._work, (ctx, self.name.value, values, self.ex.state.units, log))
 
     def cancel(self) -> None:
-        self.job.cancel()
+        self.ex.jobs.cancel("sweep")
         self.ex.status.set("sweep", "sweep cancelled")
+        self._done()
 
-    def _work(self, req, stale) -> list:
+    async def _work(self, req) -> None:
+        """Continuation, one point at a time on the engine (background work: the i-th point of a
+        sweep gets priority BACKGROUND - i, so a long sweep never stalls another session's start)."""
         (params, case, vessel, mode), name, values, units, log = req
-
-        def progress(i: int, total: int) -> None:
-            self.job._schedule(lambda: setattr(self.progress, "value", int(100 * i / total)))
-
-        def should_stop() -> bool:
-            yield_to_foreground()  # a sweep is background work
-            return stale()
-
-        return follow(
-            params, case, vessel, mode.n, name, values, index=mode.index, should_stop=should_stop,
-            progress=progress,
-        )
+        jobs, engine, limit = self.ex.jobs, self.ex.engine, self.ex.limits.time_limit_s
+        gen = jobs.current("sweep")
+        points, guesses = [], None
+        for i, (v, p) in enumerate(zip(values, sweep_values(params, name, values))):
+            key = work_key("sweep", p, float(v), case, vessel, mode.n, mode.index)
+            try:
+                point, guesses = await engine.compute(key, tasks.sweep_point, p, float(v), case, vessel,
+                                                      mode.n, mode.index, guesses, limit,
+                                                      priority=BACKGROUND - i)
+            except Exception as exc:  # noqa: BLE001 - e.g. the time limit: this point is reported
+                point, guesses = SweepPoint(float(v), None, False, str(exc) or type(exc).__name__), None
+            points.append(point)
+            jobs.apply("sweep", gen, setattr, self.progress, "value", int(100 * (i + 1) / len(values)))
+        jobs.apply("sweep", gen, self._apply, req, points)
 
     def _apply(self, req, points: list) -> None:
         ctx, name, values, units, log = req
@@ -193,10 +201,6 @@ class SweepView:
         if len(points) < len(values):
             msg += " (cancelled)"
         self.info.object = msg
-        self._done()
-
-    def _fail(self, req, message: str) -> None:
-        self.ex.status.set("sweep", f"sweep failed: {message}", "error")
         self._done()
 
     def _done(self) -> None:

@@ -1,0 +1,267 @@
+"""The compute engine of the explorer: Dask distributed workers for every session's solver work.
+
+One :class:`Engine` per server process.  By default it starts an embedded ``LocalCluster`` (one
+single-threaded worker process per core, :func:`solver.cluster.local_cluster`); ``--scheduler
+ADDRESS`` or ``$MICRODISK_SCHEDULER`` points it at an existing cluster instead, whose workers have
+microdisk installed.  The server's event loop only waits for results (an asynchronous client on
+that loop), so no solver work holds its GIL.
+
+- **Shared results.**  Each unit of work has a key made of its inputs; finished results are kept in
+  one cache for every session (small ones by count, large ones, fields and 3-D frames, while used
+  recently), and a computation in flight is shared: a second session asking for the same key waits
+  for the same Dask future.  The default page costs one computation for the whole class.
+- **Priorities.**  ``FOREGROUND`` work (the lowest roots after an input, the visible field) goes
+  before any ``BACKGROUND`` work (higher roots, sweeps, 3-D frames); background work of one request
+  is ranked (``priority=BACKGROUND - rank``) so every session's first background unit comes before
+  anyone's second.  The scheduler holds queued tasks itself (``worker-saturation`` 1.0), so a new
+  foreground task starts on the next free worker.
+- **Cancellation.**  A future is reference-counted by the requests waiting for it; when none waits
+  (superseded input, closed tab) it is released, which drops it from the scheduler's queue.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import ctypes
+import gc
+import hashlib
+import logging
+import time
+from collections import OrderedDict
+from collections.abc import Callable
+from typing import Any
+
+from solver.cluster import default_workers, local_cluster, scheduler_address
+
+from .limits import DEFAULT, Limits
+from .trace import trace
+
+log = logging.getLogger("app")
+FOREGROUND, BACKGROUND = 100, 0
+RELEASE_DELAY = 0.05   # s: a key given up by one request may be taken by its successor meanwhile
+LARGE = 64 * 1024      # bytes: results above this are kept only while used recently
+LARGE_IDLE = 30.0      # s: a large result unused this long is dropped
+LARGE_BUDGET = 96 * 2**20  # bytes of large results kept at most
+SMALL_KEPT = 20000     # small results (root sets) kept at most
+
+
+def work_key(kind: str, *inputs: Any) -> str:
+    """A Dask key for a unit of work: its kind and a digest of its inputs (their exact repr)."""
+    return f"{kind}-" + hashlib.sha1(repr(inputs).encode()).hexdigest()[:20]
+
+
+def _size(result: Any) -> int:
+    """Rough size in bytes of a result (arrays and bytes counted, the rest nominal)."""
+    if isinstance(result, bytes | bytearray):
+        return len(result)
+    if isinstance(result, dict):
+        return sum(_size(v) for v in result.values()) + 256
+    if isinstance(result, list | tuple):
+        return sum(_size(v) for v in result) + 64
+    nbytes = getattr(result, "nbytes", None)
+    return int(nbytes) if isinstance(nbytes, int) else 512
+
+
+class ResultCache:
+    """Results by key: small ones LRU by count, large ones LRU by bytes and dropped when idle."""
+
+    def __init__(self, small: int = SMALL_KEPT, budget: int = LARGE_BUDGET, idle: float = LARGE_IDLE):
+        self.small: OrderedDict[str, Any] = OrderedDict()
+        self.large: OrderedDict[str, tuple[Any, int, float]] = OrderedDict()
+        self.small_max, self.budget, self.idle = small, budget, idle
+        self.large_bytes = 0
+
+    def get(self, key: str) -> Any:
+        if key in self.small:
+            self.small.move_to_end(key)
+            return self.small[key]
+        if key in self.large:
+            value, size, _ = self.large.pop(key)
+            self.large[key] = (value, size, time.monotonic())
+            return value
+        return None
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.small or key in self.large
+
+    def put(self, key: str, value: Any) -> None:
+        size = _size(value)
+        if size < LARGE:
+            self.small[key] = value
+            self.small.move_to_end(key)
+            while len(self.small) > self.small_max:
+                self.small.popitem(last=False)
+            return
+        if key in self.large:
+            self.large_bytes -= self.large.pop(key)[1]
+        self.large[key] = (value, size, time.monotonic())
+        self.large_bytes += size
+        while self.large_bytes > self.budget and self.large:
+            self.large_bytes -= self.large.popitem(last=False)[1][1]
+
+    def expire(self) -> int:
+        """Drop large results idle longer than ``idle`` seconds; returns how many."""
+        now, dropped = time.monotonic(), 0
+        while self.large:
+            key, (_, size, used) = next(iter(self.large.items()))
+            if now - used <= self.idle:
+                break
+            del self.large[key]
+            self.large_bytes -= size
+            dropped += 1
+        return dropped
+
+    def clear(self) -> None:
+        self.small.clear()
+        self.large.clear()
+        self.large_bytes = 0
+
+
+def release_memory() -> None:
+    """Collect garbage and give freed heap back to the system (glibc ``malloc_trim``)."""
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc
+        pass
+
+
+class _InFlight:
+    __slots__ = ("future", "priority", "refs")
+
+    def __init__(self, future: Any, priority: int) -> None:
+        self.future, self.priority, self.refs = future, priority, 0
+
+
+class Engine:
+    """Dask client, shared result cache and shared futures of one server process."""
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None,
+                 limits: Limits = DEFAULT) -> None:
+        self.address = scheduler_address(scheduler)
+        self.workers = workers or default_workers()
+        self.limits = limits
+        self.cluster: Any = None
+        self.client: Any = None
+        self.cache = ResultCache()
+        self.guesses: OrderedDict[tuple, list[complex]] = OrderedDict()  # warm starts per configuration
+        self._inflight: dict[str, _InFlight] = {}
+        self._connecting: asyncio.Future | None = None
+        self.submitted = 0
+
+    # ---- life cycle ----------------------------------------------------------------------------
+    def start(self) -> str:
+        """Start the embedded cluster (unless a scheduler address was given); returns the address.
+        Call before the server's event loop runs (the cluster has its own thread and processes)."""
+        if self.address is None:
+            self.cluster = local_cluster(self.workers)
+            self.address = self.cluster.scheduler_address
+        return self.address
+
+    async def connect(self) -> Any:
+        """The asynchronous client on the running event loop (connects once)."""
+        if self.client is not None:
+            return self.client
+        if self._connecting is None:
+            self._connecting = asyncio.ensure_future(self._connect())
+        return await asyncio.shield(self._connecting)
+
+    async def _connect(self) -> Any:
+        from distributed import Client
+
+        if self.address is None:
+            self.start()
+        self.client = await Client(self.address, asynchronous=True)
+        log.info("compute engine: %s", self.address)
+        return self.client
+
+    def describe(self) -> str:
+        if self.cluster is None:
+            return f"cluster at {self.address}"
+        return f"embedded LocalCluster at {self.address}, {self.workers} workers"
+
+    async def close(self) -> None:
+        if self.client is not None:
+            await self.client.close()
+            self.client = None
+        if self.cluster is not None:
+            self.cluster.close()
+            self.cluster = None
+
+    def housekeeping(self) -> None:
+        """Periodic (from the server loop): drop idle large results and return memory."""
+        if self.cache.expire():
+            release_memory()
+
+    # ---- work ----------------------------------------------------------------------------------
+    def cached(self, key: str) -> Any:
+        return self.cache.get(key)
+
+    async def compute(self, key: str, fn: Callable, *args: Any, priority: int = BACKGROUND) -> Any:
+        """The result of ``fn(*args)`` (run on a worker), shared by key across sessions.  Cancelling
+        the awaiting task gives the request up; the computation is dropped when nobody waits."""
+        hit = self.cache.get(key)
+        if hit is not None:
+            return hit
+        client = self.client or await self.connect()
+        entry = self._inflight.get(key)
+        if entry is not None and entry.priority < priority and not entry.future.done():
+            key_used = f"{key}-p{priority}"  # queued as background: a foreground copy goes first
+            entry = self._inflight.get(key_used)
+        else:
+            key_used = key
+        if entry is None:
+            future = client.submit(fn, *args, key=key_used, priority=priority, pure=False)
+            entry = self._inflight[key_used] = _InFlight(future, priority)
+            self.submitted += 1
+        entry.refs += 1
+        try:
+            result = await entry.future
+        finally:
+            entry.refs -= 1
+            if entry.refs <= 0:
+                asyncio.get_running_loop().call_later(RELEASE_DELAY, self._release, key_used, entry)
+        self.cache.put(key, result)
+        return result
+
+    def _release(self, key: str, entry: _InFlight) -> None:
+        if entry.refs <= 0 and self._inflight.get(key) is entry:
+            del self._inflight[key]
+            entry.future.release()
+
+    def pending(self) -> int:
+        """Keys in flight (submitted, not yet released)."""
+        return len(self._inflight)
+
+    # ---- the solver's units of work ------------------------------------------------------------
+    def modes_key(self, params, case: str, vessel: str, n: int, count: int) -> str:
+        return work_key("modes", params, case, vessel, n, count)
+
+    def cached_modes(self, params, case: str, vessel: str, n: int, count: int):
+        """A cached root set with at least ``count`` roots, or None."""
+        for c in range(count, count + 4):
+            ms = self.cache.get(self.modes_key(params, case, vessel, n, c))
+            if ms is not None:
+                return ms
+        return None
+
+    async def modes(self, params, case: str, vessel: str, n: int, count: int, priority: int):
+        """The ``count`` lowest roots of (case, vessel, n), warm-started from the last certified
+        solve of the same configuration (any session's)."""
+        from .tasks import solve_modes
+
+        hit = self.cached_modes(params, case, vessel, n, count)
+        if hit is not None:
+            return hit
+        config = (case, vessel, n, count)
+        guesses = self.guesses.get(config)
+        t0 = time.perf_counter()
+        ms = await self.compute(self.modes_key(params, case, vessel, n, count), solve_modes, params, case,
+                                vessel, n, count, guesses, self.limits.time_limit_s, priority=priority)
+        trace(f"  modes n={n} count={count} {1e3 * (time.perf_counter() - t0):.0f} ms")
+        if ms.certified:
+            self.guesses[config] = ms.guesses()
+            self.guesses.move_to_end(config)
+            while len(self.guesses) > 512:
+                self.guesses.popitem(last=False)
+        return ms

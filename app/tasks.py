@@ -1,0 +1,113 @@
+"""The explorer's units of work, run on the compute engine's worker processes (no Panel here).
+
+Every function is pure in its arguments (the engine caches results by them), takes the server's
+time limit (s) and returns plain picklable data: a :class:`~solver.modes.ModeSet`, the arrays a view
+draws, or PNG bytes.  Mode shapes are kept in a small per-worker cache, so the phases of one mode
+(the field's player, the 3-D frames) do not rebuild the null vector."""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from solver.budget import time_limit
+from solver.modes import Mode, ModeSet, find_modes
+from solver.params import Parameters
+from solver.sweep import SweepPoint, follow_step
+
+FIELD_SIZE = 160  # px: the field view's grid (size x size)
+ARROW_SIZE = 21
+STREAM_DENSITY, STREAM_GRID = 1.0, 100  # VTK stream tracer: ~40 ms
+SHAPES_KEPT = 8
+
+_shapes: OrderedDict[tuple, object] = OrderedDict()
+
+
+def solve_modes(params: Parameters, case: str, vessel: str, n: int, count: int,
+                guesses: list[complex] | None, seconds: float | None) -> ModeSet:
+    """The ``count`` lowest certified roots of (case, vessel, n) in double precision (a plot needs
+    no mpmath polish), warm-started from ``guesses`` (nondimensional) when given."""
+    with time_limit(seconds):
+        return find_modes(params, case, vessel, n, count, guesses=guesses, high_precision=False)
+
+
+def mode_shape(params: Parameters, case: str, vessel: str, mode: Mode):
+    """The solver's :class:`~solver.fields.ModeShape`, cached per worker."""
+    from solver import fields
+
+    key = (params, case, vessel, mode.n, mode.index, mode.Omega)
+    shape = _shapes.get(key)
+    if shape is None:
+        shape = _shapes[key] = fields.mode_shape(params, case, vessel, mode)
+        while len(_shapes) > SHAPES_KEPT:
+            _shapes.popitem(last=False)
+    else:
+        _shapes.move_to_end(key)
+    return shape
+
+
+def polyline(lines: list[np.ndarray], stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Polylines (N, 2) in m -> one NaN-separated x, y pair in µm (float32, every ``stride``-th point
+    and the ends): one binary buffer per coordinate instead of hundreds of lists."""
+    parts = []
+    gap = np.full((1, 2), np.nan)
+    for s in lines:
+        s = np.asarray(s, float)
+        if len(s) < 2:
+            continue
+        keep = s[::stride] if (len(s) - 1) % stride == 0 else np.vstack([s[::stride], s[-1:]])
+        parts += [keep, gap]
+    if not parts:
+        return np.zeros(0, np.float32), np.zeros(0, np.float32)
+    xy = (np.vstack(parts[:-1]) * 1e6).astype(np.float32)
+    return xy[:, 0], xy[:, 1]
+
+
+def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity: str, phase: float,
+               arrows: bool, stream: bool, size: int, seconds: float | None) -> dict:
+    """Everything the field view draws: ``quantity`` on a ``size`` x ``size`` grid (m, real at phase
+    ``phase`` rad), outlines, optional velocity arrows and streamlines (µm, float32)."""
+    from solver.fields import streamlines
+
+    with time_limit(seconds):
+        shape = mode_shape(params, case, vessel, mode)
+        ph = phase if shape.oscillates else 0.0
+        g = shape.grid(quantity, size, ph)
+        out = {
+            "x": g.x,
+            "y": g.y,
+            "values": np.asarray(g.values, float),
+            "region": g.region,
+            "outlines": shape.outlines(0.1, ph),
+            "oscillates": shape.oscillates,
+            "quantity": quantity,
+            "phase": ph,
+            "arrows": None,
+            "stream_xy": (np.zeros(0, np.float32), np.zeros(0, np.float32)),
+        }
+        if arrows:
+            gx = shape.grid("velocity_x", ARROW_SIZE, ph)
+            gy = shape.grid("velocity_y", ARROW_SIZE, ph)
+            out["arrows"] = (gx.x, gx.y, np.asarray(gx.values, float), np.asarray(gy.values, float))
+        if stream:
+            out["stream_xy"] = polyline(streamlines(shape, ph, density=STREAM_DENSITY, size=STREAM_GRID))
+    return out
+
+
+def render_frame(params: Parameters, case: str, vessel: str, mode: Mode, phase: float,
+                 seconds: float | None) -> bytes:
+    """The 3-D scene of ``mode`` at ``phase`` (rad) as PNG bytes (off-screen PyVista on the worker)."""
+    from .render3d import render_png
+
+    with time_limit(seconds):
+        shape = mode_shape(params, case, vessel, mode)
+    return render_png(shape, phase)
+
+
+def sweep_point(params: Parameters | str, value: float, case: str, vessel: str, n: int, index: int,
+                guesses: list[complex] | None, seconds: float | None) -> tuple[SweepPoint, list[complex]]:
+    """One step of a continuation sweep (:func:`solver.sweep.follow_step`): the point and the
+    guesses for the next step."""
+    with time_limit(seconds):
+        return follow_step(params, value, case, vessel, n, index, guesses)

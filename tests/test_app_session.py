@@ -1,0 +1,261 @@
+"""In-process tests of the explorer's sessions, jobs, limits and compute engine (no browser).
+
+The session tests use a stand-in engine whose computations wait until the test releases them, so
+the life cycle is checked step by step: no work before the browser connects, superseded and
+destroyed sessions cancel their work, late results never reach a document.  The engine tests run a
+real one-worker Dask LocalCluster."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+pn = pytest.importorskip("panel")
+pytest.importorskip("distributed")
+
+from app.engine import BACKGROUND, FOREGROUND, Engine, ResultCache, work_key  # noqa: E402
+from app.jobs import SessionJobs  # noqa: E402
+from app.limits import Limits  # noqa: E402
+from app.session import Explorer  # noqa: E402
+from app.state import ExplorerState, from_query  # noqa: E402
+from solver.modes import find_modes  # noqa: E402
+from solver.params import PRESETS  # noqa: E402
+
+
+class GatedEngine:
+    """Stands in for :class:`app.engine.Engine`: each computation waits for ``release()``."""
+
+    def __init__(self) -> None:
+        self.limits = Limits()
+        self.calls: list[tuple] = []
+        self.cancelled = 0
+        self.gate = asyncio.Event()
+
+    def release(self) -> None:
+        self.gate.set()
+
+    def cached(self, key):
+        return None
+
+    async def modes(self, params, case, vessel, n, count, priority):
+        self.calls.append((n, count, priority))
+        try:
+            await self.gate.wait()
+        except asyncio.CancelledError:
+            self.cancelled += 1
+            raise
+        return find_modes(params, case, vessel, n, count, high_precision=False)
+
+    async def compute(self, key, fn, *args, priority=BACKGROUND):
+        self.calls.append((key, priority))
+        try:
+            await self.gate.wait()
+        except asyncio.CancelledError:
+            self.cancelled += 1
+            raise
+        return fn(*args)
+
+
+def explorer(engine, args=None, monkeypatch=None) -> tuple[Explorer, list]:
+    """An Explorer whose onload callback is captured (as on a server before the browser connects)."""
+    onload: list = []
+    monkeypatch.setattr(pn.state, "onload", lambda cb, threaded=False: onload.append(cb))
+    ex = Explorer({"nmin": "0", "nmax": "3", **(args or {})}, "3-D disabled in tests", engine=engine)
+    return ex, onload
+
+
+async def settle(steps: int = 20) -> None:
+    for _ in range(steps):
+        await asyncio.sleep(0)
+
+
+def test_no_work_before_the_browser_connects(monkeypatch):
+    async def main():
+        engine = GatedEngine()
+        ex, onload = explorer(engine, monkeypatch=monkeypatch)
+        await settle()
+        assert engine.calls == []           # a plain GET: page built, nothing computed
+        assert ex.jobs.running("spectrum")  # ... but the request is waiting
+        onload[0]()                         # the browser connected
+        await settle()
+        assert {c[0] for c in engine.calls} == {0, 1, 2, 3}
+        assert all(c[2] == FOREGROUND for c in engine.calls)
+        engine.release()
+        for _ in range(200):
+            await asyncio.sleep(0.01)
+            if ex.shown is not None and not ex.shown.partial:
+                break
+        assert ex.selected_mode() is not None
+        assert abs(ex.selected_mode().abs_nd - 0.0406665) < 1e-6  # Table 2, both fluids, n = 2
+        assert "0.0406665" in ex.readout.panel.object
+
+    asyncio.run(main())
+
+
+def test_destroyed_session_cancels_its_jobs_and_drops_late_results(monkeypatch):
+    async def main():
+        engine = GatedEngine()
+        ex, onload = explorer(engine, monkeypatch=monkeypatch)
+        onload[0]()
+        await settle()
+        assert len(engine.calls) == 4
+        ex._destroyed(None)                 # tab closed while the roots are computed
+        await settle()
+        assert engine.cancelled == 4        # every waiting computation was given up
+        engine.release()
+        await settle()
+        assert ex.shown is None and ex.spectra == {}
+        ex.request_spectrum(live=False)     # a late event of the dead session: ignored
+        await settle()
+        assert len(engine.calls) == 4
+
+    asyncio.run(main())
+
+
+def test_late_result_of_a_superseded_job_is_not_applied():
+    async def main():
+        jobs = SessionJobs()
+        jobs.connected()
+        applied = []
+        gate = asyncio.Event()
+
+        async def work(tag):
+            gen = jobs.current("spectrum")
+            await gate.wait()
+            jobs.apply("spectrum", gen, applied.append, tag)
+
+        jobs.run("spectrum", work, "old")
+        await settle()
+        gen_old = jobs.current("spectrum")
+        jobs.run("spectrum", work, "new")   # newer input supersedes the running job
+        await settle()
+        gate.set()
+        await settle()
+        assert applied == ["new"]
+        # a result computed for an old generation is dropped even if it arrives by another path
+        jobs.apply("spectrum", gen_old, applied.append, "stale")
+        assert applied == ["new"]
+        jobs.close()
+        jobs.apply("spectrum", None, applied.append, "after close")
+        assert applied == ["new"]
+
+    asyncio.run(main())
+
+
+def test_job_errors_reach_the_page_not_the_log(caplog):
+    async def main():
+        jobs = SessionJobs()
+        messages = []
+        jobs.on_error = lambda name, message: messages.append((name, message))
+        jobs.connected()
+
+        async def broken():
+            raise ValueError("a2 must be greater than a1")
+
+        jobs.run("field", broken)
+        await settle()
+        assert messages == [("field", "ValueError: a2 must be greater than a1")]
+        assert "Traceback" not in "".join(r.getMessage() for r in caplog.records if r.levelname != "INFO")
+
+    asyncio.run(main())
+
+
+def test_url_values_beyond_the_limits_are_clamped_with_a_message():
+    limits = Limits(n_max=40, count_max=6)
+    st = ExplorerState()
+    st.apply_limits(limits)
+    messages = from_query(st, {"nmin": "0", "nmax": "200", "count": "60", "n": "200", "index": "5"}, limits)
+    assert (st.n_min, st.n_max, st.n, st.count, st.index) == (0, 40, 40, 6, 5)
+    text = " ".join(messages)
+    assert "nmax = 200 is above this server's limit of 40" in text and "--max-n" in text
+    assert "count = 60 is above this server's limit of 6" in text
+    with pytest.raises(ValueError):  # the widgets cannot go beyond either
+        st.n_max = 41
+    bad = from_query(ExplorerState(), {"n": "-3", "count": "0"}, limits)
+    assert any("n must be an integer of at least 0" in m for m in bad)
+    assert any("count must be an integer of at least 1" in m for m in bad)
+
+
+def test_limits_are_validated_and_settable():
+    assert Limits(n_max=80, time_limit_s=120).n_max == 80
+    with pytest.raises(ValueError, match="time_limit_s must be positive"):
+        Limits(time_limit_s=0)
+    from app.__main__ import parser
+
+    a = parser().parse_args(["--max-n", "60", "--time-limit", "90", "--max-sweep-points", "400"])
+    assert (a.n_max, a.time_limit_s, a.sweep_points_max) == (60, 90.0, 400)
+
+
+def test_result_cache_bounds_and_expiry():
+    cache = ResultCache(small=3, budget=300_000, idle=0.05)
+    for i in range(5):
+        cache.put(f"s{i}", i)
+    assert "s0" not in cache and "s1" not in cache and cache.get("s4") == 4
+    big = b"x" * 100_000
+    for i in range(4):
+        cache.put(f"b{i}", big)
+    assert cache.large_bytes <= 300_000 and "b0" not in cache
+    time.sleep(0.06)
+    assert cache.expire() == 3 and cache.large_bytes == 0
+
+
+@pytest.fixture(scope="module")
+def engine():
+    eng = Engine(workers=1)
+    eng.start()
+    yield eng
+    eng.cluster.close()
+
+
+def test_engine_shares_one_computation_between_sessions(engine):
+    async def main():
+        key = work_key("test-share", time.time())
+        before = engine.submitted
+        a, b = await asyncio.gather(engine.compute(key, time.sleep, 0.2),
+                                    engine.compute(key, time.sleep, 0.2))
+        assert engine.submitted == before + 1  # two sessions, one computation
+        assert a is None and b is None
+        p = PRESETS["paper"]
+        ms1, ms2 = await asyncio.gather(engine.modes(p, "both", "rigid", 2, 1, FOREGROUND),
+                                        engine.modes(p, "both", "rigid", 2, 1, FOREGROUND))
+        assert ms1 is ms2 and abs(ms1.modes[0].abs_nd - 0.0406665) < 1e-6
+        n = engine.submitted
+        await engine.modes(p, "both", "rigid", 2, 1, FOREGROUND)  # cached: no new computation
+        assert engine.submitted == n
+        await asyncio.sleep(0.2)
+        assert engine.pending() == 0
+        await engine.client.close()
+        engine.client = engine._connecting = None
+
+    asyncio.run(main())
+
+
+def test_engine_runs_foreground_before_queued_background_and_drops_unwanted_work(engine):
+    async def main():
+        tag = time.time()
+        busy = asyncio.ensure_future(engine.compute(work_key("busy", tag), time.sleep, 0.6))
+        await asyncio.sleep(0.2)  # the only worker is busy
+        background = [asyncio.ensure_future(engine.compute(work_key("bg", tag, i), time.time,
+                                                           priority=BACKGROUND - i)) for i in range(3)]
+        await asyncio.sleep(0.05)
+        foreground = asyncio.ensure_future(engine.compute(work_key("fg", tag), time.time,
+                                                          priority=FOREGROUND))
+        unwanted = asyncio.ensure_future(engine.compute(work_key("gone", tag), time.sleep, 5.0))
+        await asyncio.sleep(0.05)
+        unwanted.cancel()  # its session went away while it was queued
+        t_fg = await foreground
+        t_bg = await asyncio.gather(*background)
+        await busy
+        assert t_fg < min(t_bg)
+        assert t_bg == sorted(t_bg)  # ranked background: first units first
+        await asyncio.sleep(0.3)
+        assert engine.pending() == 0  # nothing held once nobody waits
+        started = time.time()
+        await engine.compute(work_key("after", tag), time.time)
+        assert time.time() - started < 2.0  # the cancelled 5 s task never ran
+        await engine.client.close()
+        engine.client = engine._connecting = None
+
+    asyncio.run(main())
