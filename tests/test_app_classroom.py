@@ -1,0 +1,92 @@
+"""A small classroom on one server, as its users meet it: several browser sessions at once, a tab
+closed while its roots are computed, a reload, plain GETs with no browser behind them, and URL
+values beyond the server's limits (Playwright in Debian's headless Chromium)."""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+import urllib.request
+
+import pytest
+
+pytest.importorskip("panel")
+pytest.importorskip("playwright")
+pytest.importorskip("distributed")
+
+from test_app import CHROMIUM, free_port, shot, start_server, stop_server, wait_readout  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed")
+
+
+@pytest.fixture(scope="module")
+def classroom(tmp_path_factory):
+    """A server of its own, with a trace file (what each session computed) and a captured log."""
+    trace = tmp_path_factory.mktemp("classroom") / "trace.txt"
+    os.environ["MICRODISK_TRACE"] = str(trace)
+    try:
+        port = free_port()
+        proc = start_server(port, "--max-n", "30")
+    finally:
+        del os.environ["MICRODISK_TRACE"]
+    yield f"http://127.0.0.1:{port}/", trace, proc
+    stop_server(proc)
+
+
+def connected_sessions(trace) -> int:
+    return trace.read_text().count("session connected") if trace.exists() else 0
+
+
+def test_plain_gets_compute_nothing(classroom):
+    url, trace, _ = classroom
+    before = connected_sessions(trace)
+    for i in range(5):
+        with urllib.request.urlopen(f"{url}?eta2=0.00{i + 2}", timeout=30) as r:
+            assert r.status == 200 and b"microdisk" in r.read()
+    time.sleep(1.0)
+    assert connected_sessions(trace) == before  # no page connected, so no session computed
+
+
+def test_three_sessions_at_once_then_close_and_reload(classroom, browser):
+    url, trace, proc = classroom
+    viscosities = ["0.002", "0.004", "0.008"]
+    contexts = [browser.new_context(viewport={"width": 1400, "height": 1000}) for _ in viscosities]
+    pages = [c.new_page() for c in contexts]
+    for page, eta in zip(pages, viscosities):
+        page.goto(f"{url}?eta2={eta}")
+    values = [wait_readout(page, 2, timeout=90_000) for page in pages]
+    assert len(set(values)) == 3, values  # each session its own parameters
+    # Omega = omega a1^2 / nu with nu = eta2/rho: ordered like the viscosities for the same mode
+    assert values[0] > values[1] > values[2]
+    shot(pages[0], "classroom-session-0")
+    # a tab closed while a new value computes, another reloaded
+    handle = pages[1].locator(".md-slider-gap_um .noUi-handle").first
+    handle.focus()
+    handle.press("ArrowRight")
+    contexts[1].close()
+    pages[2].reload()
+    assert abs(wait_readout(pages[2], 2, timeout=90_000) - values[2]) < 1e-9 * values[2]
+    for c in (contexts[0], contexts[2]):
+        c.close()
+
+
+def test_url_beyond_the_limits_is_clamped_and_reported(classroom, page):
+    url, _, _ = classroom
+    page.goto(f"{url}?nmin=0&nmax=200&count=60&n=200&index=5")
+    status = page.locator(".md-status div", has_text="limit")
+    status.first.wait_for(timeout=60_000)
+    text = " ".join(page.locator(".md-status div").all_inner_texts())
+    assert "nmax = 200 is above this server's limit of 30" in text, text
+    assert "count = 60 is above this server's limit of 6" in text, text
+    wait_readout(page, 30, timeout=120_000)  # the clamped request is served
+    shot(page, "classroom-limits")
+
+
+def test_no_tracebacks_after_sessions_ended(classroom):
+    """Bokeh discards closed sessions within ~17 s: their late results must not reach the log."""
+    url, trace, proc = classroom
+    time.sleep(20)
+    stop_server(proc)
+    log = proc.stdout.read()
+    assert not re.search(r"Traceback|update failed|UnsetValueError", log), log[-3000:]
