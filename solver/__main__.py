@@ -72,6 +72,26 @@ def _common(sub: argparse.ArgumentParser) -> None:
     sub.add_argument("--json", action="store_true", help="machine-readable output")
 
 
+def _engine(sub: argparse.ArgumentParser) -> None:
+    sub.add_argument("--scheduler", default="local",
+                     help="Dask scheduler address (tcp://host:8786), 'local' for an embedded cluster of "
+                     "worker processes (default; $MICRODISK_SCHEDULER overrides it), or 'none' to run "
+                     "in this process")
+    sub.add_argument("--workers", type=int, default=None,
+                     help="worker processes of the embedded cluster (default: one per core)")
+
+
+def _client(args):
+    """The Dask client the batch command runs on (None: in this process)."""
+    if args.scheduler == "none":
+        return None
+    from .cluster import connect
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"workers must be at least 1 (got --workers {args.workers})")
+    return connect(None if args.scheduler == "local" else args.scheduler, args.workers)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="python -m solver", description=__doc__.splitlines()[0])
     subs = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -103,6 +123,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--count", type=int, default=2, help="roots per sample")
     s.add_argument("--out", default="stress-out")
+    _engine(s)
+    w = subs.add_parser("sweep", help="follow roots through a parameter range by continuation (Figs 3, 4)")
+    w.add_argument("--case", default="both", choices=CASES)
+    w.add_argument("--vessel", default="rigid", choices=VESSELS)
+    w.add_argument("--n", default="2", help="2, 0-10 or 1,3,5: one continuation per n, in parallel")
+    w.add_argument("--index", type=int, default=0, help="root number for each n (0 = lowest |omega|)")
+    w.add_argument("--name", default="gap",
+                   help="parameter (a3, E2, eta2, ...) or derived quantity (gap, ring_thickness, E2/E1, eta)")
+    w.add_argument("--from", dest="lo", type=float, required=True, help="first value (SI)")
+    w.add_argument("--to", dest="hi", type=float, required=True, help="last value (SI)")
+    w.add_argument("--points", type=int, default=25)
+    w.add_argument("--linear", action="store_true", help="linear spacing (default: logarithmic)")
+    _common(w)
+    _engine(w)
     b = subs.add_parser("bench", help="run time against error of every method (table + Pareto plot)")
     b.add_argument("--out", default="bench-out")
     return parser
@@ -256,10 +290,71 @@ def cmd_stress(args) -> int:
         if i % max(1, total // 20) == 0 or i == total:
             print(f"  {i}/{total}", file=sys.stderr, flush=True)
 
-    _, summary = stress.run(args.samples, args.seed, args.count, Path(args.out), progress)
+    client = _client(args)
+    try:
+        _, summary = stress.run(args.samples, args.seed, args.count, Path(args.out), progress, client)
+    finally:
+        if client is not None:
+            from .cluster import close
+
+            close(client)
     print(stress.format_summary(summary), end="")
     print(f"-> {args.out}/stress.csv, {args.out}/summary.txt")
     return 0 if summary["silent_failures"] == 0 else 1
+
+
+def cmd_sweep(args) -> int:
+    import numpy as np
+
+    from .sweep import follow, sweep_values
+
+    p = parse_sets(args.preset, args.set)
+    ns = parse_n(args.n)
+    if not 2 <= args.points <= 10000:
+        raise UsageError(f"points must be between 2 and 10000 (got --points {args.points})")
+    if not 0 <= args.index <= 20:
+        raise UsageError(f"index must be between 0 and 20 (got --index {args.index})")
+    if not args.linear and not (args.lo > 0 and args.hi > 0):
+        raise UsageError("a logarithmic sweep needs positive --from and --to (or use --linear)")
+    values = np.linspace(args.lo, args.hi, args.points) if args.linear else \
+        np.geomspace(args.lo, args.hi, args.points)
+    sweep_values(p, args.name, values[:1])  # an unknown quantity fails here, with the known ones
+    t0 = time.perf_counter()
+    client = _client(args)
+    try:
+        if client is None:
+            curves = {n: follow(p, args.case, args.vessel, n, args.name, values, args.index) for n in ns}
+        else:
+            futures = {n: client.submit(follow, p, args.case, args.vessel, n, args.name, values, args.index,
+                                        pure=False) for n in ns}
+            curves = {n: f.result() for n, f in futures.items()}
+    finally:
+        if client is not None:
+            from .cluster import close
+
+            close(client)
+    elapsed = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps({
+            "name": args.name, "case": args.case, "vessel": args.vessel, "index": args.index,
+            "parameters": p.as_dict(), "timing_s": elapsed,
+            "curves": {str(n): [{"value": pt.value, "error": pt.error, "certified": pt.certified,
+                                 **(pt.mode.as_dict() if pt.mode is not None else {})} for pt in pts]
+                       for n, pts in curves.items()}}, indent=1, default=str))
+        return 0
+    print(f"sweep of {args.name} ({args.case}, {args.vessel} vessel), root {args.index}: |omega| a1^2/nu")
+    print(f"{'value':>12}  " + "  ".join(f"{'n=' + str(n):>12}" for n in ns))
+    for i, v in enumerate(values):
+        cells = []
+        for n in ns:
+            pt = curves[n][i]
+            cells.append(f"{pt.mode.abs_nd:12.6g}" if pt.mode is not None else f"{'-':>12}")
+        print(f"{v:12.5g}  " + "  ".join(cells))
+    bad = sorted({pt.error for pts in curves.values() for pt in pts if pt.error})
+    for message in bad:
+        print(f"impossible: {message}")
+    print(f"({elapsed:.2f} s)")
+    return 0
 
 
 def cmd_bench(args) -> int:
@@ -283,6 +378,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_field(args)
         if args.command == "stress":
             return cmd_stress(args)
+        if args.command == "sweep":
+            return cmd_sweep(args)
         if args.command == "bench":
             return cmd_bench(args)
         return cmd_table2(args)

@@ -15,8 +15,11 @@ import csv
 import math
 import time
 import traceback
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
+from itertools import islice
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -84,11 +87,69 @@ class Row:
     parameters: str
 
 
+def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: int) -> list[Row]:
+    """The rows of sample ``s``: each double-precision root against the mpmath reference, the
+    root count against the collocation (pure: runs on a cluster worker as well as here)."""
+    rows: list[Row] = []
+    params = ";".join(f"{k}={v:.6g}" for k, v in p.as_dict().items())
+    t0 = time.perf_counter()
+    try:
+        ms = find_modes(p, case, vessel, n, count, high_precision=False)
+        dt = time.perf_counter() - t0
+        stack = build_stack(p, case, vessel)
+        col = _collocation_count(p, case, vessel, n, ms.search_radius / p.time_scale)
+        zs = [m.Omega for m in ms.modes]
+        for m in ms.modes:
+            ref, digits = polish_root_mp(stack, n, m.Omega, 30)
+            err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
+            flagged = (not m.certified) or m.error_estimate > TOLERANCE
+            dup = sum(abs(z - m.Omega) <= 1e-8 * abs(m.Omega) for z in zs) > 1
+            rows.append(Row(s, case, vessel, n, m.index, m.Omega.real, m.Omega.imag, m.kind,
+                            m.certified, m.error_estimate, err, digits, flagged,
+                            (not flagged) and not err <= TOLERANCE, dup, ms.roots_in_disk, col,
+                            dt / max(len(zs), 1), "", params))
+        if len(ms.modes) < count:
+            rows.append(Row(s, case, vessel, n, len(ms.modes), math.nan, math.nan, "", False, math.nan,
+                            math.nan, 0, True, False, False, ms.roots_in_disk, col, dt,
+                            "fewer roots than asked", params))
+    except (ParameterError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
+                        True, False, False, -1, -1, time.perf_counter() - t0,
+                        f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300], params))
+    except Exception as exc:   # noqa: BLE001 - a stress test records every failure
+        rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
+                        True, False, False, -1, -1, time.perf_counter() - t0,
+                        traceback.format_exception_only(exc)[-1].strip()[:300], params))
+    return rows
+
+
+def _results(samples: list[tuple], count: int, client: Any) -> Iterator[list[Row]]:
+    """Rows of every sample, in order here or as they complete on the cluster (a bounded number
+    of samples in flight, so 100,000 samples do not all sit in the scheduler at once)."""
+    if client is None:
+        for args in samples:
+            yield check_sample(*args, count)
+        return
+    from distributed import as_completed
+
+    window = 4 * max(1, sum(client.nthreads().values()))
+    todo = iter(samples)
+    running = as_completed([client.submit(check_sample, *a, count, pure=False) for a in islice(todo, window)])
+    for future in running:
+        yield future.result()
+        future.release()
+        for a in islice(todo, 1):
+            running.add(client.submit(check_sample, *a, count, pure=False))
+
+
 def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
-        progress=None) -> tuple[list[Row], dict]:
+        progress=None, client: Any = None) -> tuple[list[Row], dict]:
     """Run the stress test; write ``stress.csv`` (row by row, so an interrupted run keeps what it
-    did) and ``summary.txt`` to ``out`` if given."""
+    did) and ``summary.txt`` to ``out`` if given.  ``client``: a Dask distributed client
+    (:func:`solver.cluster.connect`) to spread the samples over its workers; None runs here.
+    The samples are drawn here from ``seed``, so both give the same rows (in another order)."""
     rng = np.random.default_rng(seed)
+    drawn = [(s, *random_case(rng)) for s in range(samples)]
     rows: list[Row] = []
     writer = None
     if out is not None:
@@ -96,44 +157,15 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
         fh = open(out / "stress.csv", "w", newline="")   # noqa: SIM115 - closed below
         writer = csv.DictWriter(fh, fieldnames=list(Row.__dataclass_fields__))
         writer.writeheader()
-    for s in range(samples):
-        done = len(rows)
-        p, case, vessel, n = random_case(rng)
-        params = ";".join(f"{k}={v:.6g}" for k, v in p.as_dict().items())
-        t0 = time.perf_counter()
-        try:
-            ms = find_modes(p, case, vessel, n, count, high_precision=False)
-            dt = time.perf_counter() - t0
-            stack = build_stack(p, case, vessel)
-            col = _collocation_count(p, case, vessel, n, ms.search_radius / p.time_scale)
-            zs = [m.Omega for m in ms.modes]
-            for m in ms.modes:
-                ref, digits = polish_root_mp(stack, n, m.Omega, 30)
-                err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
-                flagged = (not m.certified) or m.error_estimate > TOLERANCE
-                dup = sum(abs(z - m.Omega) <= 1e-8 * abs(m.Omega) for z in zs) > 1
-                rows.append(Row(s, case, vessel, n, m.index, m.Omega.real, m.Omega.imag, m.kind,
-                                m.certified, m.error_estimate, err, digits, flagged,
-                                (not flagged) and not err <= TOLERANCE, dup, ms.roots_in_disk, col,
-                                dt / max(len(zs), 1), "", params))
-            if len(ms.modes) < count:
-                rows.append(Row(s, case, vessel, n, len(ms.modes), math.nan, math.nan, "", False, math.nan,
-                                math.nan, 0, True, False, False, ms.roots_in_disk, col, dt,
-                                "fewer roots than asked", params))
-        except (ParameterError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
-                            True, False, False, -1, -1, time.perf_counter() - t0,
-                            f"{type(exc).__name__}: {exc}".replace("\n", " ")[:300], params))
-        except Exception as exc:   # noqa: BLE001 - a stress test records every failure
-            rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
-                            True, False, False, -1, -1, time.perf_counter() - t0,
-                            traceback.format_exception_only(exc)[-1].strip()[:300], params))
+    for done, sample_rows in enumerate(_results(drawn, count, client), 1):
+        rows += sample_rows
         if writer is not None:
-            for r in rows[done:]:
+            for r in sample_rows:
                 writer.writerow(asdict(r))
             fh.flush()
         if progress:
-            progress(s + 1, samples)
+            progress(done, samples)
+    rows.sort(key=lambda r: (r.sample, r.index))
     summary = summarize(rows, samples)
     if out is not None:
         fh.close()
