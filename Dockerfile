@@ -9,7 +9,8 @@ RUN apt-get update \
 ENV PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow \
-    MICRODISK_ALLOW_WEBSOCKET_ORIGIN=localhost:5006
+    MICRODISK_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 \
+    MICRODISK_SCHEDULER=
 
 RUN useradd --create-home --uid 1000 microdisk
 WORKDIR /home/microdisk/src
@@ -20,6 +21,11 @@ RUN pip install ".[app]"
 
 USER microdisk
 EXPOSE 5006
+# Solver work runs on Dask distributed: an embedded LocalCluster (one worker process per core of the
+# container) unless MICRODISK_SCHEDULER names an existing scheduler, e.g. tcp://dask-scheduler:8786
+# (its workers need microdisk installed: pip install ".[cluster]").  /health answers 503 without workers.
+HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
+    CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:5006/health', timeout=4)"
 # Bound to all interfaces inside the container; the websocket origins (the host:port the browser uses)
 # come from MICRODISK_ALLOW_WEBSOCKET_ORIGIN, comma-separated, e.g. "localhost:5006,myhost:8080".
 CMD ["microdisk-explorer", "--address", "0.0.0.0", "--port", "5006"]

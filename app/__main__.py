@@ -48,6 +48,23 @@ def create_app(engine, limits: Limits, gl_message: str | None = None) -> None:
         template.server_doc(doc=doc, title="microdisk explorer", location=True)
 
 
+def health_handler(engine):
+    """``GET /health``: 200 and JSON while the compute engine has workers, else 503 (for a
+    container's HEALTHCHECK or a load balancer; no session is created)."""
+    import json
+
+    from tornado.web import RequestHandler
+
+    class Health(RequestHandler):
+        async def get(self) -> None:
+            info = await engine.health()
+            self.set_status(200 if info["ok"] else 503)
+            self.set_header("Content-Type", "application/json")
+            self.write(json.dumps(info))
+
+    return Health
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="microdisk-explorer", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -108,6 +125,7 @@ def main(argv: list[str] | None = None) -> None:
         title="microdisk explorer",
         threaded=False,
         start=False,
+        extra_patterns=[(r"/health", health_handler(engine))],
     )
 
     async def startup() -> None:

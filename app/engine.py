@@ -180,6 +180,19 @@ class Engine:
             return f"cluster at {self.address}"
         return f"embedded LocalCluster at {self.address}, {self.workers} workers"
 
+    async def health(self) -> dict:
+        """Engine state for ``/health``: ok while connected to a scheduler with workers."""
+        workers = 0
+        if self.client is not None:
+            try:
+                identity = await asyncio.wait_for(self.client.scheduler.identity(n_workers=-1), 3.0)
+                workers = len(identity.get("workers", {}))
+            except Exception:  # noqa: BLE001 - a lost scheduler is reported, not raised
+                workers = 0
+        return {"ok": workers > 0, "engine": self.describe(), "workers": workers,
+                "in_flight": len(self._inflight), "cached_small": len(self.cache.small),
+                "cached_large_mb": round(self.cache.large_bytes / 2**20, 1)}
+
     async def close(self) -> None:
         if self.client is not None:
             await self.client.close()

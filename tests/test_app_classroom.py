@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import re
 import time
+import urllib.error
 import urllib.request
 
 import pytest
@@ -90,3 +91,31 @@ def test_no_tracebacks_after_sessions_ended(classroom):
     stop_server(proc)
     log = proc.stdout.read()
     assert not re.search(r"Traceback|update failed|UnsetValueError", log), log[-3000:]
+
+
+def test_server_on_an_existing_cluster(page):
+    """``--scheduler ADDRESS``: the department's cluster does the work; /health reports it."""
+    import json
+
+    from solver.cluster import local_cluster
+
+    cluster = local_cluster(1)
+    port = free_port()
+    proc = start_server(port, "--scheduler", cluster.scheduler_address)
+    try:
+        url = f"http://127.0.0.1:{port}/"
+        info, deadline = {}, time.time() + 30
+        while not info.get("ok") and time.time() < deadline:  # 503 until the engine has connected
+            try:
+                with urllib.request.urlopen(url + "health", timeout=10) as r:
+                    info = json.loads(r.read())
+            except urllib.error.HTTPError as exc:
+                assert exc.code == 503
+                time.sleep(0.5)
+        assert info["ok"] and info["workers"] == 1
+        assert info["engine"] == f"cluster at {cluster.scheduler_address}"
+        page.goto(url + "?n=3")
+        assert abs(wait_readout(page, 3, timeout=90_000) - 0.2354) < 1e-4  # Table 2, both fluids, n = 3
+    finally:
+        stop_server(proc)
+        cluster.close()

@@ -50,6 +50,14 @@ def test_fresh_venv_install_serves_page(tmp_path):
             except OSError:
                 time.sleep(0.5)
         assert "microdisk explorer" in body
+        health, deadline = b"", time.time() + 60  # the Dockerfile's HEALTHCHECK: 503 until workers are up
+        while b'"ok": true' not in health and time.time() < deadline:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=10) as r:
+                    health = r.read()
+            except OSError:
+                time.sleep(0.5)
+        assert b'"ok": true' in health
     finally:
         proc.terminate()
         proc.wait(10)
