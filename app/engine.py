@@ -40,8 +40,8 @@ log = logging.getLogger("app")
 FOREGROUND, BACKGROUND = 100, 0
 RELEASE_DELAY = 0.05   # s: a key given up by one request may be taken by its successor meanwhile
 LARGE = 64 * 1024      # bytes: results above this are kept only while used recently
-LARGE_IDLE = 30.0      # s: a large result unused this long is dropped
-LARGE_BUDGET = 96 * 2**20  # bytes of large results kept at most
+LARGE_IDLE = 15.0      # s: a large result unused this long is dropped (sessions share them at once)
+LARGE_BUDGET = 32 * 2**20  # bytes of large results kept at most
 SMALL_KEPT = 20000     # small results (root sets) kept at most
 
 
@@ -258,16 +258,18 @@ class Engine:
                 return ms
         return None
 
-    async def modes(self, params, case: str, vessel: str, n: int, count: int, priority: int):
-        """The ``count`` lowest roots of (case, vessel, n), warm-started from the last certified
-        solve of the same configuration (any session's)."""
+    async def modes(self, params, case: str, vessel: str, n: int, count: int, priority: int,
+                    guesses: list[complex] | None = None):
+        """The ``count`` lowest roots of (case, vessel, n), warm-started from ``guesses`` (a
+        session's own previous roots) or else from the last certified solve of the same
+        configuration by any session."""
         from .tasks import solve_modes
 
         hit = self.cached_modes(params, case, vessel, n, count)
         if hit is not None:
             return hit
         config = (case, vessel, n, count)
-        guesses = self.guesses.get(config)
+        guesses = guesses or self.guesses.get(config)
         t0 = time.perf_counter()
         ms = await self.compute(self.modes_key(params, case, vessel, n, count), solve_modes, params, case,
                                 vessel, n, count, guesses, self.limits.time_limit_s, priority=priority)

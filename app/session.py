@@ -94,6 +94,7 @@ class Explorer:
         self.roots = RootsView()
         self.spectra: dict[str, dict] = {}
         self.errors: dict[int, str] = {}  # n -> why its roots are missing (time limit, ...)
+        self._guesses: dict[tuple, list[complex]] = {}  # (case, vessel, n) -> last certified roots
         self.shown: SpectrumRequest | None = None
         self._roots_args: tuple | None = None
         self._queued: str | None = None  # 'live' | 'committed': a spectrum request waiting for the next tick
@@ -177,12 +178,15 @@ class Explorer:
         """Root sets for every n (in parallel on the engine) and, per n, why one is missing.
         ``ranked``: the i-th n gets priority - i, so all sessions' first units go first."""
         results = await asyncio.gather(
-            *(self.engine.modes(params, case, vessel, n, count, priority - (i if ranked else 0))
+            *(self.engine.modes(params, case, vessel, n, count, priority - (i if ranked else 0),
+                                self._guesses.get((case, vessel, n)))
               for i, n in enumerate(ns)),
             return_exceptions=True,
         )
         out, errors = {}, {}
         for n, r in zip(ns, results):
+            if not isinstance(r, BaseException) and r.certified:
+                self._guesses[(case, vessel, n)] = r.guesses()  # this session's next warm start
             if isinstance(r, asyncio.CancelledError):
                 raise r
             if isinstance(r, ComputationTimeout):

@@ -77,8 +77,8 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
         out = {
             "x": g.x,
             "y": g.y,
-            "values": np.asarray(g.values, float),
-            "region": g.region,
+            "values": np.asarray(g.values, np.float32),  # display data: half the bytes to ship and keep
+            "region": np.asarray(g.region, np.int8),
             "outlines": shape.outlines(0.1, ph),
             "oscillates": shape.oscillates,
             "quantity": quantity,

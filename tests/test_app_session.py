@@ -39,7 +39,7 @@ class GatedEngine:
     def cached(self, key):
         return None
 
-    async def modes(self, params, case, vessel, n, count, priority):
+    async def modes(self, params, case, vessel, n, count, priority, guesses=None):
         self.calls.append((n, count, priority))
         try:
             await self.gate.wait()
