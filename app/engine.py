@@ -148,6 +148,7 @@ class Engine:
         self._inflight: dict[str, _InFlight] = {}
         self._connecting: asyncio.Future | None = None
         self.submitted = 0
+        self.sessions_ended = 0
 
     # ---- life cycle ----------------------------------------------------------------------------
     def start(self) -> str:
@@ -202,9 +203,15 @@ class Engine:
             self.cluster = None
 
     def housekeeping(self) -> None:
-        """Periodic (from the server loop): drop idle large results and return memory."""
-        if self.cache.expire():
+        """Periodic (from the server loop): drop idle large results and, after sessions ended or
+        results were dropped, return the freed memory to the system."""
+        if self.cache.expire() or self.sessions_ended:
+            self.sessions_ended = 0
             release_memory()
+
+    def session_ended(self) -> None:
+        """A session was destroyed: its documents' memory is given back at the next housekeeping."""
+        self.sessions_ended += 1
 
     # ---- work ----------------------------------------------------------------------------------
     def cached(self, key: str) -> Any:

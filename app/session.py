@@ -148,6 +148,7 @@ class Explorer:
         """Tab closed, reload, or a page that never connected: cancel everything of this session."""
         self.jobs.close()
         self.spectra, self._roots_args = {}, None
+        self.engine.session_ended()
 
     # ---- spectrum ------------------------------------------------------------------------------
     def params(self) -> Parameters | None:

@@ -39,6 +39,9 @@ class GatedEngine:
     def cached(self, key):
         return None
 
+    def session_ended(self) -> None:
+        self.ended = True
+
     async def modes(self, params, case, vessel, n, count, priority, guesses=None):
         self.calls.append((n, count, priority))
         try:
@@ -104,6 +107,7 @@ def test_destroyed_session_cancels_its_jobs_and_drops_late_results(monkeypatch):
         ex._destroyed(None)                 # tab closed while the roots are computed
         await settle()
         assert engine.cancelled == 4        # every waiting computation was given up
+        assert engine.ended                 # the engine gives the session's memory back
         engine.release()
         await settle()
         assert ex.shown is None and ex.spectra == {}
