@@ -223,26 +223,41 @@ class Engine:
         hit = self.cache.get(key)
         if hit is not None:
             return hit
-        client = self.client or await self.connect()
-        entry = self._inflight.get(key)
-        if entry is not None and entry.priority < priority and not entry.future.done():
-            key_used = f"{key}-p{priority}"  # queued as background: a foreground copy goes first
-            entry = self._inflight.get(key_used)
-        else:
-            key_used = key
-        if entry is None:
-            future = client.submit(fn, *args, key=key_used, priority=priority, pure=False)
-            entry = self._inflight[key_used] = _InFlight(future, priority)
-            self.submitted += 1
-        entry.refs += 1
-        try:
-            result = await entry.future
-        finally:
-            entry.refs -= 1
-            if entry.refs <= 0:
-                asyncio.get_running_loop().call_later(RELEASE_DELAY, self._release, key_used, entry)
+        for attempt in range(3):
+            entry, slot = await self._entry(key, fn, args, priority)
+            entry.refs += 1
+            try:
+                result = await entry.future
+                break
+            except asyncio.CancelledError:
+                task = asyncio.current_task()
+                if (task is not None and task.cancelling()) or attempt == 2:
+                    raise  # this request was given up
+                # the future was cancelled under us (scheduler restarted, key lost): submit again
+                self._inflight.pop(slot, None)
+            finally:
+                entry.refs -= 1
+                if entry.refs <= 0:
+                    asyncio.get_running_loop().call_later(RELEASE_DELAY, self._release, slot, entry)
         self.cache.put(key, result)
         return result
+
+    async def _entry(self, key: str, fn: Callable, args: tuple, priority: int) -> tuple[_InFlight, str]:
+        """The in-flight computation of ``key`` (submitted now if there is none).  Queued at a lower
+        priority than asked, a second copy is submitted at the higher one.  Every submission gets a
+        Dask key of its own: a key released moments ago is never reused (the scheduler may still be
+        forgetting it)."""
+        client = self.client or await self.connect()
+        entry = self._inflight.get(key)
+        slot = key
+        if entry is not None and entry.priority < priority and not entry.future.done():
+            slot = f"{key}-p{priority}"
+            entry = self._inflight.get(slot)
+        if entry is None:
+            self.submitted += 1
+            future = client.submit(fn, *args, key=f"{slot}-{self.submitted}", priority=priority, pure=False)
+            entry = self._inflight[slot] = _InFlight(future, priority)
+        return entry, slot
 
     def _release(self, key: str, entry: _InFlight) -> None:
         if entry.refs <= 0 and self._inflight.get(key) is entry:

@@ -26,17 +26,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from conftest import CHROMIUM_ARGS as ARGS  # noqa: E402
 from test_app import CHROMIUM, free_port, start_server, stop_server  # noqa: E402
-
-ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 
 # Installs window.__md: records when readout / spectrum / field first show a new root.
 WATCH_JS = """

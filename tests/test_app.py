@@ -22,7 +22,8 @@ pytest.importorskip("playwright")
 Image = pytest.importorskip("PIL.Image")
 ImageChops = pytest.importorskip("PIL.ImageChops")
 
-CHROMIUM = "/usr/bin/chromium"
+from conftest import CHROMIUM  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 SHOTS = ROOT / "artifacts" / "screenshots"
 PAPER_N2 = 0.0406665          # both fluids, rigid vessel, n = 2: Table 2 prints 0.04(067)

@@ -263,3 +263,22 @@ def test_engine_runs_foreground_before_queued_background_and_drops_unwanted_work
         engine.client = engine._connecting = None
 
     asyncio.run(main())
+
+
+def test_engine_recomputes_a_key_given_up_moments_ago(engine):
+    """A request superseded and asked for again right after its future was released (every
+    session stepping a slider to the same value) gets its result: no reused Dask key is lost."""
+    async def main():
+        tag = time.time()
+        for i in range(4):
+            key = work_key("again", tag, i)
+            first = asyncio.ensure_future(engine.compute(key, time.sleep, 0.3))
+            await asyncio.sleep(0.1)
+            first.cancel()
+            await asyncio.sleep(0.06 + 0.02 * i)  # around the release delay
+            assert await asyncio.wait_for(engine.compute(key, time.sleep, 0.3), 10) is None
+        await asyncio.sleep(0.2)
+        await engine.client.close()
+        engine.client = engine._connecting = None
+
+    asyncio.run(main())

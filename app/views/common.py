@@ -4,11 +4,22 @@ from __future__ import annotations
 
 import math
 
+import panel as pn
 from bokeh.models import BasicTickFormatter, CustomJSTickFormatter, LogTickFormatter
 
 from solver.modes import Mode
 
 from ..units import FREQUENCY_UNITS, complex_in, magnitude, si
+
+
+class LiveHTML(pn.pane.HTML):
+    """An HTML pane for text that changes often (readout, status, captions): an update sends only
+    the new text.  Panel's own update re-sends the pane's stylesheets as new models, and every new
+    model makes Bokeh walk the session's whole model graph (about 400 models) once more."""
+
+    def _update(self, ref, model) -> None:
+        model.update(text=self._get_properties(model.document)["text"])
+
 
 #: ticks with an SI prefix and the unit, e.g. '12.5 kHz', '300 µHz' (the hover and readout use si())
 _SI_JS = """

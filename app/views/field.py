@@ -16,6 +16,8 @@ from bokeh.plotting import figure
 
 from solver.fields import NONLINEAR, QUANTITIES
 
+from .common import LiveHTML
+
 #: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
 SIGNED = set(QUANTITIES) - NONLINEAR
 
@@ -77,7 +79,7 @@ class FieldView:
         self.arrow_src = ColumnDataSource({"x0": [], "y0": [], "x1": [], "y1": []})
         self.fig.segment("x0", "y0", "x1", "y1", source=self.arrow_src, color="black", line_width=1.2)
         self.fig.scatter("x1", "y1", source=self.arrow_src, size=3, color="black")
-        self.caption = pn.pane.HTML(
+        self.caption = LiveHTML(
             "", styles={"font-size": "0.85em"}, sizing_mode="stretch_width", css_classes=["md-field-caption"]
         )
         self.download = pn.widgets.FileDownload(

@@ -5,11 +5,10 @@ from __future__ import annotations
 import html
 import math
 
-import panel as pn
-
 from solver.modes import Mode
 
 from ..units import fmt_complex, si
+from .common import LiveHTML
 
 
 def readout_html(mode: Mode | None, certified: bool = True) -> str:
@@ -34,7 +33,7 @@ def readout_html(mode: Mode | None, certified: bool = True) -> str:
 
 class ReadoutView:
     def __init__(self) -> None:
-        self.panel = pn.pane.HTML(
+        self.panel = LiveHTML(
             readout_html(None),
             css_classes=["md-readout"],
             sizing_mode="stretch_width",
@@ -55,7 +54,7 @@ class StatusView:
 
     def __init__(self) -> None:
         self.messages: dict[str, tuple[str, str]] = {}
-        self.panel = pn.pane.HTML(
+        self.panel = LiveHTML(
             "<span>ready</span>",
             css_classes=["md-status"],
             sizing_mode="stretch_width",

@@ -13,7 +13,7 @@ from solver.modes import ModeSet
 from solver.params import PRESETS
 from solver.reference import TABLE2
 
-from .common import TOOLTIPS, FrequencyAxis, axis_label, empty_rows, rows
+from .common import TOOLTIPS, FrequencyAxis, LiveHTML, axis_label, empty_rows, rows
 
 CASE_COLORS = {"vacuum": "#7f7f7f", "outer": "#2ca02c", "both": "#1f77b4"}
 CASE_LABELS = {"vacuum": "vacuum", "outer": "outer fluid", "both": "both fluids"}
@@ -101,7 +101,7 @@ class SpectrumView:
         self.y_axis.set("nondim")
         for src in (self.lowest, self.higher):
             src.selected.on_change("indices", self._tapped(src))
-        self.caption = pn.pane.HTML("", styles={"font-size": "0.85em"}, css_classes=["md-spectrum-caption"])
+        self.caption = LiveHTML("", styles={"font-size": "0.85em"}, css_classes=["md-spectrum-caption"])
         self.panel = pn.Column(
             pn.pane.Bokeh(self.fig, sizing_mode="stretch_width"),
             self.caption,

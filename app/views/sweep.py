@@ -21,7 +21,7 @@ from solver.sweep import DERIVED, SweepPoint, current_value, sweep_values
 from .. import tasks
 from ..engine import BACKGROUND, work_key
 from ..units import magnitude, si
-from .common import FrequencyAxis, si_formatter
+from .common import FrequencyAxis, LiveHTML, si_formatter
 
 DERIVED_UNITS = {name: unit for name, (_, _, unit) in DERIVED.items()}
 #: the select's options: the paper's sweeps first, then the other derived quantities, then parameters
@@ -64,12 +64,13 @@ class SweepView:
         self.name = pn.widgets.Select(name="quantity", options=CHOICES, value="gap", width=260)
         self.lo = pn.widgets.FloatInput(name="from (SI)", value=0.1e-6, width=120)
         self.hi = pn.widgets.FloatInput(name="to (SI)", value=15e-6, width=120)
-        self.num = pn.widgets.IntInput(name="points", value=25, start=3, end=200, width=90)
+        self.num = pn.widgets.IntInput(name="points", value=25, start=3, end=explorer.limits.sweep_points_max,
+                                       width=90)
         self.log = pn.widgets.Checkbox(name="log scale", value=True)
         self.run = pn.widgets.Button(name="Run sweep", button_type="primary", width=120)
         self.stop = pn.widgets.Button(name="Cancel", button_type="warning", width=100, disabled=True)
         self.progress = pn.indicators.Progress(value=0, max=100, width=300, visible=False)
-        self.info = pn.pane.HTML("", styles={"font-size": "0.85em"}, css_classes=["md-sweep-info"])
+        self.info = LiveHTML("", styles={"font-size": "0.85em"}, css_classes=["md-sweep-info"])
         self.name.param.watch(lambda e: self.set_defaults(), "value")
         self.run.on_click(lambda e: pn.state.execute(self.start, schedule=True))  # under the doc lock
         self.stop.on_click(lambda e: pn.state.execute(self.cancel, schedule=True))

@@ -14,6 +14,7 @@ from .. import tasks
 from ..engine import BACKGROUND, work_key
 from ..render3d import SIZE
 from ..trace import trace
+from .common import LiveHTML
 
 FRAMES = 24  # phase steps per period, as the field view's player
 
@@ -23,7 +24,7 @@ class ThreeDView:
         self.ex = explorer
         self.message = gl_message or (None if fields_module is not None else "solver.fields is not available")
         self.image = pn.pane.PNG(None, width=SIZE[0], height=SIZE[1])
-        self.caption = pn.pane.HTML(
+        self.caption = LiveHTML(
             "<b>3-D view disabled:</b> " + self.message if self.message else "", css_classes=["md-3d-caption"]
         )
         self.download = pn.widgets.FileDownload(
