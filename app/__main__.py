@@ -116,6 +116,7 @@ def main(argv: list[str] | None = None) -> None:
     # A plain GET (crawler, link preview, reload) gets the page rendered from one cached session;
     # a session of its own is created only when its browser opens the websocket.
     pn.config.reuse_sessions = True
+    pn.extension("tabulator")  # the roots table joins the page later (lazy tabs): load its JS up front
     server = pn.serve(
         {"/": lambda: create_app(engine, limits, gl_message)},
         port=a.port,

@@ -107,11 +107,14 @@ class Explorer:
         messages = from_query(self.state, args or {}, self.limits)
         for i, m in enumerate(messages):
             self.status.set(f"url{i}", m, "error")
+        # the hidden tabs' contents join the page when first shown: a new session builds and sends
+        # about a quarter fewer Bokeh models (page creation runs on the server's event loop)
+        self._tab_contents = [self.extras.field_panel, self.extras.three_d_panel, self.extras.sweep_panel,
+                              self.roots.panel]
+        self._tab_slots = [pn.Column(self._tab_contents[0], sizing_mode="stretch_width")] + [
+            pn.Column(sizing_mode="stretch_width") for _ in self._tab_contents[1:]]
         self.tabs = pn.Tabs(
-            ("Mode field", self.extras.field_panel),
-            ("3-D", self.extras.three_d_panel),
-            ("Sweep", self.extras.sweep_panel),
-            ("Roots table", self.roots.panel),
+            *zip(("Mode field", "3-D", "Sweep", "Roots table"), self._tab_slots),
             dynamic=False,
             sizing_mode="stretch_width",
         )
@@ -300,6 +303,9 @@ class Explorer:
 
     # ---- events --------------------------------------------------------------------------------
     def _tab_changed(self, event) -> None:
+        slot = self._tab_slots[event.new]
+        if not slot.objects:
+            slot.objects = [self._tab_contents[event.new]]
         if event.new == TAB_ROOTS and self.roots.stale and self._roots_args is not None:
             self.roots.update(*self._roots_args)
         self.extras.refresh()
