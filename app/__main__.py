@@ -65,6 +65,30 @@ def health_handler(engine):
     return Health
 
 
+def quiet_closed_websockets() -> None:
+    """A tab closed while a message to it was being written leaves tornado's write task with a
+    ``WebSocketClosedError`` nobody retrieves; asyncio would log it as a traceback.  It is routine
+    (the session is discarded anyway): log one debug line instead, leave every other error alone."""
+    import asyncio
+
+    from tornado.iostream import StreamClosedError
+    from tornado.websocket import WebSocketClosedError
+
+    loop = asyncio.get_running_loop()
+    default = loop.get_exception_handler()
+
+    def handler(loop, context) -> None:
+        if isinstance(context.get("exception"), WebSocketClosedError | StreamClosedError):
+            logging.getLogger("app").debug("write to a closed websocket dropped")
+            return
+        if default is not None:
+            default(loop, context)
+        else:
+            loop.default_exception_handler(context)
+
+    loop.set_exception_handler(handler)
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="microdisk-explorer", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -130,6 +154,7 @@ def main(argv: list[str] | None = None) -> None:
     )
 
     async def startup() -> None:
+        quiet_closed_websockets()
         await engine.connect()
         await warm_cache(engine)
 

@@ -127,10 +127,19 @@ def release_memory() -> None:
 
 
 class _InFlight:
-    __slots__ = ("future", "priority", "refs")
+    """One submitted computation: its Dask future, the task that fetches its result (never
+    cancelled by a request: see :meth:`Engine.compute`) and the number of requests waiting."""
 
-    def __init__(self, future: Any, priority: int) -> None:
-        self.future, self.priority, self.refs = future, priority, 0
+    __slots__ = ("fetch", "future", "priority", "refs")
+
+    def __init__(self, future: Any, priority: int, fetch: asyncio.Task) -> None:
+        self.future, self.priority, self.fetch, self.refs = future, priority, fetch, 0
+
+
+def _retrieved(task: asyncio.Task) -> None:
+    """Done callback: a fetch nobody waits for any more must not log 'exception never retrieved'."""
+    if not task.cancelled():
+        task.exception()
 
 
 class Engine:
@@ -219,7 +228,12 @@ class Engine:
 
     async def compute(self, key: str, fn: Callable, *args: Any, priority: int = BACKGROUND) -> Any:
         """The result of ``fn(*args)`` (run on a worker), shared by key across sessions.  Cancelling
-        the awaiting task gives the request up; the computation is dropped when nobody waits."""
+        the awaiting task gives the request up; the computation is dropped when nobody waits.
+
+        Requests wait on the entry's fetch task through ``asyncio.shield``: a cancelled request must
+        never cancel a coroutine inside Dask's gather, which other gathers may have attached to
+        (a gather cancelled before it started would leave the client's batched gather broken for
+        every later result)."""
         hit = self.cache.get(key)
         if hit is not None:
             return hit
@@ -227,20 +241,19 @@ class Engine:
             entry, slot = await self._entry(key, fn, args, priority)
             entry.refs += 1
             try:
-                result = await entry.future
-                break
+                return await asyncio.shield(entry.fetch)
             except asyncio.CancelledError:
                 task = asyncio.current_task()
                 if (task is not None and task.cancelling()) or attempt == 2:
                     raise  # this request was given up
                 # the future was cancelled under us (scheduler restarted, key lost): submit again
-                self._inflight.pop(slot, None)
+                if self._inflight.get(slot) is entry:
+                    del self._inflight[slot]
             finally:
                 entry.refs -= 1
                 if entry.refs <= 0:
                     asyncio.get_running_loop().call_later(RELEASE_DELAY, self._release, slot, entry)
-        self.cache.put(key, result)
-        return result
+        raise AssertionError("unreachable")  # pragma: no cover
 
     async def _entry(self, key: str, fn: Callable, args: tuple, priority: int) -> tuple[_InFlight, str]:
         """The in-flight computation of ``key`` (submitted now if there is none).  Queued at a lower
@@ -256,13 +269,27 @@ class Engine:
         if entry is None:
             self.submitted += 1
             future = client.submit(fn, *args, key=f"{slot}-{self.submitted}", priority=priority, pure=False)
-            entry = self._inflight[slot] = _InFlight(future, priority)
+            fetch = asyncio.ensure_future(self._fetch(key, future))
+            fetch.add_done_callback(_retrieved)
+            entry = self._inflight[slot] = _InFlight(future, priority, fetch)
         return entry, slot
 
+    async def _fetch(self, key: str, future: Any) -> Any:
+        """The result of ``future``, into the cache (also when its requests have gone meanwhile)."""
+        result = await future
+        self.cache.put(key, result)
+        return result
+
     def _release(self, key: str, entry: _InFlight) -> None:
-        if entry.refs <= 0 and self._inflight.get(key) is entry:
-            del self._inflight[key]
+        """Drop a computation nobody waits for: queued or running, Dask forgets it now; finished,
+        once its result is fetched (a fetch in progress is never interrupted)."""
+        if entry.refs > 0 or self._inflight.get(key) is not entry:
+            return
+        del self._inflight[key]
+        if entry.fetch.done() or not entry.future.done():
             entry.future.release()
+        else:
+            entry.fetch.add_done_callback(lambda _: entry.future.release())
 
     def pending(self) -> int:
         """Keys in flight (submitted, not yet released)."""

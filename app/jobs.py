@@ -85,8 +85,8 @@ class SessionJobs:
         except asyncio.CancelledError:
             trace(f"{name}: cancelled")
         except Exception as exc:  # noqa: BLE001 - reported on the page, never a traceback in the log
-            log.info("%s job failed: %s", name, traceback.format_exc(limit=3))
             message = f"{type(exc).__name__}: {exc}"
+            log.warning("%s job failed: %s", name, message)  # one line; the page says it too
             if self.on_error is not None:
                 self.apply(name, gen, self.on_error, name, message)
         finally:
