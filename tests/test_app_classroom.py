@@ -72,6 +72,26 @@ def test_three_sessions_at_once_then_close_and_reload(classroom, browser):
         c.close()
 
 
+def test_a_class_on_the_default_url_steps_together(classroom):
+    """Eight sessions on the same page move the gap slider to the same values at once, so they
+    share every computation and supersede each other's requests: every step reaches every page
+    (light clients: Bokeh's Python client, benchmarks/light_client.py)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from light_client import LightClient, run_clients
+
+    url, _, _ = classroom
+    clients = [LightClient(url, {}, label=str(i), steps=3, timeout=90, step_timeout=30, hold_max=0)
+               for i in range(8)]
+    results = run_clients(clients, budget=200)
+    failed = [f"{r.label}: {r.error}" for r in results if not r.ok]
+    assert not failed, failed
+    assert {tuple(r.step_values) for r in results} == {tuple(results[0].step_values)}
+    assert len(set(results[0].step_values)) == 3
+
+
 def test_url_beyond_the_limits_is_clamped_and_reported(classroom, page):
     url, _, _ = classroom
     page.goto(f"{url}?nmin=0&nmax=200&count=60&n=200&index=5")

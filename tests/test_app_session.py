@@ -282,3 +282,28 @@ def test_engine_recomputes_a_key_given_up_moments_ago(engine):
         engine.client = engine._connecting = None
 
     asyncio.run(main())
+
+
+def test_engine_survives_requests_cancelled_while_results_arrive(engine):
+    """Requests shared by several sessions and cancelled at any moment, also while Dask gathers
+    their results: later requests still get theirs."""
+    import random
+
+    async def main():
+        rng = random.Random(3)
+        tag = time.time()
+        for round_ in range(12):
+            keys = [work_key("race", tag, round_, i) for i in range(16)]
+            waiters = [asyncio.ensure_future(engine.compute(k, bytes, 400_000 + i, priority=FOREGROUND))
+                       for i, k in enumerate(keys) for _ in range(3)]  # three sessions per result
+            await asyncio.sleep(0.02 + rng.random() * 0.1)
+            for w in rng.sample(waiters, len(waiters) // 2):
+                w.cancel()
+            await asyncio.gather(*waiters, return_exceptions=True)
+        fresh = [engine.compute(work_key("after-race", tag, i), bytes, i) for i in range(12)]
+        assert await asyncio.wait_for(asyncio.gather(*fresh), 20) == [bytes(i) for i in range(12)]
+        await asyncio.sleep(0.2)
+        await engine.client.close()
+        engine.client = engine._connecting = None
+
+    asyncio.run(main())
