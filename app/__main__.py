@@ -57,7 +57,9 @@ def health_handler(engine):
 
     class Health(RequestHandler):
         async def get(self) -> None:
-            info = await engine.health()
+            from .session import LIVE
+
+            info = {**await engine.health(), "sessions": len(LIVE)}
             self.set_status(200 if info["ok"] else 503)
             self.set_header("Content-Type", "application/json")
             self.write(json.dumps(info))

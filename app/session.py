@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+import weakref
 from dataclasses import dataclass, replace
 
 import panel as pn
@@ -74,6 +75,10 @@ def _inputs(req: SpectrumRequest) -> tuple:
     return req.params, req.case, req.vessel, req.ns
 
 
+#: the sessions alive in this process (for /health; a closed tab's session leaves once collected)
+LIVE: weakref.WeakSet = weakref.WeakSet()
+
+
 class Explorer:
     """The page of one browser session: its state, views and jobs (``sidebar``, ``main``).
 
@@ -83,6 +88,7 @@ class Explorer:
     def __init__(self, args: dict[str, str] | None = None, gl_message: str | None = None,
                  engine: Engine | None = None, limits: Limits | None = None) -> None:
         self.engine = engine if engine is not None else Engine()
+        LIVE.add(self)
         self.limits = limits or self.engine.limits or DEFAULT
         self.jobs = SessionJobs(pn.state.curdoc)
         self.jobs.on_error = self._job_failed
