@@ -69,6 +69,27 @@ def explorer(engine, args=None, monkeypatch=None) -> tuple[Explorer, list]:
     return ex, onload
 
 
+def run(main) -> None:
+    """``asyncio.run(main())`` on a thread of its own: pytest-playwright's sync API keeps an event
+    loop running on the main thread once a browser test has run."""
+    import threading
+
+    failure: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            asyncio.run(main())
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the test's thread
+            failure.append(exc)
+
+    t = threading.Thread(target=target)
+    t.start()
+    t.join(300)
+    if failure:
+        raise failure[0]
+    assert not t.is_alive(), "test coroutine did not finish"
+
+
 async def settle(steps: int = 20) -> None:
     for _ in range(steps):
         await asyncio.sleep(0)
@@ -94,7 +115,7 @@ def test_no_work_before_the_browser_connects(monkeypatch):
         assert abs(ex.selected_mode().abs_nd - 0.0406665) < 1e-6  # Table 2, both fluids, n = 2
         assert "0.0406665" in ex.readout.panel.object
 
-    asyncio.run(main())
+    run(main)
 
 
 def test_destroyed_session_cancels_its_jobs_and_drops_late_results(monkeypatch):
@@ -115,7 +136,7 @@ def test_destroyed_session_cancels_its_jobs_and_drops_late_results(monkeypatch):
         await settle()
         assert len(engine.calls) == 4
 
-    asyncio.run(main())
+    run(main)
 
 
 def test_late_result_of_a_superseded_job_is_not_applied():
@@ -145,7 +166,7 @@ def test_late_result_of_a_superseded_job_is_not_applied():
         jobs.apply("spectrum", None, applied.append, "after close")
         assert applied == ["new"]
 
-    asyncio.run(main())
+    run(main)
 
 
 def test_job_errors_reach_the_page_not_the_log(caplog):
@@ -163,7 +184,7 @@ def test_job_errors_reach_the_page_not_the_log(caplog):
         assert messages == [("field", "ValueError: a2 must be greater than a1")]
         assert "Traceback" not in "".join(r.getMessage() for r in caplog.records if r.levelname != "INFO")
 
-    asyncio.run(main())
+    run(main)
 
 
 def test_url_values_beyond_the_limits_are_clamped_with_a_message():
@@ -233,7 +254,7 @@ def test_engine_shares_one_computation_between_sessions(engine):
         await engine.client.close()
         engine.client = engine._connecting = None
 
-    asyncio.run(main())
+    run(main)
 
 
 def test_engine_runs_foreground_before_queued_background_and_drops_unwanted_work(engine):
@@ -262,7 +283,7 @@ def test_engine_runs_foreground_before_queued_background_and_drops_unwanted_work
         await engine.client.close()
         engine.client = engine._connecting = None
 
-    asyncio.run(main())
+    run(main)
 
 
 def test_engine_recomputes_a_key_given_up_moments_ago(engine):
@@ -281,7 +302,7 @@ def test_engine_recomputes_a_key_given_up_moments_ago(engine):
         await engine.client.close()
         engine.client = engine._connecting = None
 
-    asyncio.run(main())
+    run(main)
 
 
 def test_engine_survives_requests_cancelled_while_results_arrive(engine):
@@ -306,4 +327,4 @@ def test_engine_survives_requests_cancelled_while_results_arrive(engine):
         await engine.client.close()
         engine.client = engine._connecting = None
 
-    asyncio.run(main())
+    run(main)
