@@ -51,7 +51,7 @@ def local_cluster(workers: int | None = None, asynchronous: bool = False) -> Any
         n_workers=workers or default_workers(),
         threads_per_worker=1,
         processes=True,
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",  # the scheduler's HTTP routes: loopback only, any free port
         scheduler_kwargs={"dashboard": False},
         silence_logs=logging.WARNING,
         asynchronous=asynchronous,
