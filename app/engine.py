@@ -40,7 +40,8 @@ log = logging.getLogger("app")
 FOREGROUND, BACKGROUND = 100, 0
 RELEASE_DELAY = 0.05   # s: a key given up by one request may be taken by its successor meanwhile
 LARGE = 64 * 1024      # bytes: results above this are kept only while used recently
-LARGE_IDLE = 15.0      # s: a large result unused this long is dropped (sessions share them at once)
+LARGE_IDLE = 30.0      # s: a large result unused this long is dropped (a looping 3-D player, 24 frames
+#                        at 0.7 s, comes back to each frame within 17 s)
 LARGE_BUDGET = 32 * 2**20  # bytes of large results kept at most
 SMALL_KEPT = 20000     # small results (root sets) kept at most
 

@@ -14,7 +14,7 @@ from solver.params import PRESETS, ParameterError, Parameters
 
 from .engine import BACKGROUND, FOREGROUND, Engine
 from .jobs import SessionJobs
-from .limits import DEFAULT, Limits
+from .limits import Limits
 from .sidebar import build_sidebar
 from .state import ExplorerState, apply_parameters, from_query, to_query
 from .trace import trace
@@ -89,7 +89,7 @@ class Explorer:
                  engine: Engine | None = None, limits: Limits | None = None) -> None:
         self.engine = engine if engine is not None else Engine()
         LIVE.add(self)
-        self.limits = limits or self.engine.limits or DEFAULT
+        self.limits = limits or self.engine.limits
         self.jobs = SessionJobs(pn.state.curdoc)
         self.jobs.on_error = self._job_failed
         self.state = ExplorerState()
@@ -99,7 +99,6 @@ class Explorer:
         self.plane = ComplexPlaneView(self.select)
         self.roots = RootsView()
         self.spectra: dict[str, dict] = {}
-        self.errors: dict[int, str] = {}  # n -> why its roots are missing (time limit, ...)
         self._guesses: dict[tuple, list[complex]] = {}  # (case, vessel, n) -> last certified roots
         self.shown: SpectrumRequest | None = None
         self._roots_args: tuple | None = None
@@ -258,7 +257,6 @@ class Explorer:
             else {}
         )
         self.spectra = {**keep, **spectra}
-        self.errors = errors
         self.shown = req
         if not req.partial:
             self.status.set("busy")

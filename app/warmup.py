@@ -8,14 +8,16 @@ import logging
 from solver.params import PRESETS
 
 from .engine import BACKGROUND, Engine
+from .state import ExplorerState
 
 log = logging.getLogger("app")
 
 
-async def warm_cache(engine: Engine, ns: range = range(0, 11), count: int = 3) -> None:
-    """The default page's spectrum (paper preset, both fluids, rigid vessel)."""
+async def warm_cache(engine: Engine) -> None:
+    """The spectrum of the page a new session opens with (:class:`ExplorerState`'s defaults)."""
+    st = ExplorerState()
     try:
-        await asyncio.gather(*(engine.modes(PRESETS["paper"], "both", "rigid", n, count, BACKGROUND)
-                               for n in ns))
+        await asyncio.gather(*(engine.modes(PRESETS[st.preset], st.case, st.vessel, n, st.count, BACKGROUND)
+                               for n in st.ns()))
     except Exception as exc:  # noqa: BLE001 - a cold cache only costs time
         log.warning("warm-up failed: %s", exc)
