@@ -14,6 +14,10 @@ from dataclasses import fields
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# Bokeh re-validates every model of a document whenever a session is created or pulled (7 % of the
+# server's time with 30 sessions); the page is checked once in the tests instead
+# (tests/test_app_session.py::test_page_models_pass_bokehs_integrity_checks).
+os.environ.setdefault("BOKEH_VALIDATE_DOC", "false")
 
 from .limits import DEFAULT, Limits  # noqa: E402
 
@@ -42,6 +46,10 @@ def create_app(engine, limits: Limits, gl_message: str | None = None) -> None:
         sidebar_width=330,
         accent="#1f77b4",
         theme_toggle=False,
+        # Panel's busy indicator follows the process-wide ``state.busy``: every widget event of any
+        # session re-rendered the spinner of every open session (O(sessions^2) patches; 25 % of the
+        # server's time with 30 sessions).  The status area shows this session's own work instead.
+        busy_indicator=None,
     )
     doc = pn.state.curdoc
     with doc.models.freeze():
@@ -89,6 +97,17 @@ def quiet_closed_websockets() -> None:
             loop.default_exception_handler(context)
 
     loop.set_exception_handler(handler)
+
+
+def tune_gc() -> None:
+    """After start-up: move the objects alive now (modules, classes, the cached page) out of the
+    collector's reach and collect less often.  Building a page allocates ~10^5 objects, and with
+    CPython's default thresholds the collector then took about a third of the build time."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(20_000, 20, 20)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -159,6 +178,7 @@ def main(argv: list[str] | None = None) -> None:
         quiet_closed_websockets()
         await engine.connect()
         await warm_cache(engine)
+        tune_gc()
 
     server.io_loop.add_callback(startup)
     from tornado.ioloop import PeriodicCallback

@@ -97,7 +97,7 @@ class Explorer:
         self.readout = ReadoutView()
         self.spectrum = SpectrumView(self.select)
         self.plane = ComplexPlaneView(self.select)
-        self.roots = RootsView()
+        self.roots: RootsView | None = None  # built when its tab is first shown
         self.spectra: dict[str, dict] = {}
         self._guesses: dict[tuple, list[complex]] = {}  # (case, vessel, n) -> last certified roots
         self.shown: SpectrumRequest | None = None
@@ -112,11 +112,11 @@ class Explorer:
         messages = from_query(self.state, args or {}, self.limits)
         for i, m in enumerate(messages):
             self.status.set(f"url{i}", m, "error")
-        # the hidden tabs' contents join the page when first shown: a new session builds and sends
-        # about a quarter fewer Bokeh models (page creation runs on the server's event loop)
-        self._tab_contents = [self.extras.field_panel, self.extras.three_d_panel, self.extras.sweep_panel,
-                              self.roots.panel]
-        self._tab_slots = [pn.Column(self._tab_contents[0], sizing_mode="stretch_width")] + [
+        # the hidden tabs' views are built, and join the page, when first shown: a new session builds
+        # and sends about a quarter fewer Bokeh models (page creation runs on the server's event loop)
+        self._tab_contents = [lambda: self.extras.field_panel, lambda: self.extras.three_d_panel,
+                              lambda: self.extras.sweep.panel, lambda: self._roots_view().panel]
+        self._tab_slots = [pn.Column(self._tab_contents[0](), sizing_mode="stretch_width")] + [
             pn.Column(sizing_mode="stretch_width") for _ in self._tab_contents[1:]]
         self.tabs = pn.Tabs(
             *zip(("Mode field", "3-D", "Sweep", "Roots table"), self._tab_slots),
@@ -288,10 +288,16 @@ class Explorer:
         self.plane.update(main, st.units, sel)
         self._roots_args = (req.params, req.case, req.vessel, main)
         if self.tabs.active == TAB_ROOTS:
-            self.roots.update(*self._roots_args)
-        else:
+            self._roots_view().update(*self._roots_args)
+        elif self.roots is not None:
             self.roots.stale = True
         self.readout.update(self.selected_mode(), self._selected_certified())
+
+    def _roots_view(self) -> RootsView:
+        if self.roots is None:
+            self.roots = RootsView()
+            self.roots.stale = True  # nothing drawn yet
+        return self.roots
 
     def selected_mode(self):
         if self.shown is None:
@@ -309,7 +315,7 @@ class Explorer:
     def _tab_changed(self, event) -> None:
         slot = self._tab_slots[event.new]
         if not slot.objects:
-            slot.objects = [self._tab_contents[event.new]]
+            slot.objects = [self._tab_contents[event.new]()]
         if event.new == TAB_ROOTS and self.roots.stale and self._roots_args is not None:
             self.roots.update(*self._roots_args)
         self.extras.refresh()

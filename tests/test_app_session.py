@@ -18,7 +18,7 @@ pytest.importorskip("distributed")
 from app.engine import BACKGROUND, FOREGROUND, Engine, ResultCache, work_key  # noqa: E402
 from app.jobs import SessionJobs  # noqa: E402
 from app.limits import Limits  # noqa: E402
-from app.session import Explorer  # noqa: E402
+from app.session import LIVE, Explorer  # noqa: E402
 from app.state import ExplorerState, from_query  # noqa: E402
 from solver.modes import find_modes  # noqa: E402
 from solver.params import PRESETS  # noqa: E402
@@ -183,6 +183,35 @@ def test_job_errors_reach_the_page_not_the_log(caplog):
         await settle()
         assert messages == [("field", "ValueError: a2 must be greater than a1")]
         assert "Traceback" not in "".join(r.getMessage() for r in caplog.records if r.levelname != "INFO")
+
+    run(main)
+
+
+def test_page_models_pass_bokehs_integrity_checks_and_hidden_tabs_are_built_when_shown(monkeypatch):
+    """The server skips Bokeh's per-session document validation (BOKEH_VALIDATE_DOC=false): the
+    page is checked here instead, with every tab built."""
+    from bokeh.core.validation.check import check_integrity
+    from bokeh.document import Document
+
+    from app.__main__ import create_app
+
+    async def main():
+        monkeypatch.setattr(pn.state, "onload", lambda cb, threaded=False: None)
+        doc = Document()
+        token = pn.state._curdoc.set(doc)
+        try:
+            create_app(GatedEngine(), Limits(), "3-D disabled in tests")
+            ex = next(e for e in LIVE if e.jobs.doc is doc)
+            assert ex.roots is None and ex.extras._sweep is None  # hidden tabs: not built yet
+            before = len(doc.models)
+            for tab in (1, 2, 3):
+                ex.tabs.active = tab
+            assert ex.roots is not None and ex.extras._sweep is not None
+            assert len(doc.models) > before
+            report = check_integrity(list(doc.models))
+            assert report.error == [] and report.warning == []
+        finally:
+            pn.state._curdoc.reset(token)
 
     run(main)
 

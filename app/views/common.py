@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import panel as pn
-from bokeh.models import BasicTickFormatter, CustomJSTickFormatter, LogTickFormatter
+from bokeh.core.properties import value
+from bokeh.models import BasicTickFormatter, CustomJSTickFormatter, Legend, LegendItem, LogTickFormatter
 
 from solver.modes import Mode
 
@@ -19,6 +20,27 @@ class LiveHTML(pn.pane.HTML):
 
     def _update(self, ref, model) -> None:
         model.update(text=self._get_properties(model.document)["text"])
+
+
+def add_glyph(fig, glyph, source, legend: str | None = None, selectable: bool = False):
+    """Draw ``glyph`` (a Bokeh glyph model) from ``source`` on ``fig``; return the renderer.
+
+    ``figure.line`` and ``figure.scatter`` build three glyph models per renderer (the glyph, its
+    non-selection and its muted copy); here BokehJS derives those from "auto", so a new page builds
+    fewer models.  ``selectable``: a tap selection does not dim the other points.  ``legend``: the
+    label of an entry of the figure's legend (created on first use, right of the plot; renderers
+    with the same label share one entry)."""
+    renderer = fig.add_glyph(source, glyph, nonselection_glyph=glyph if selectable else "auto")
+    if legend is not None:
+        if not fig.legend:
+            fig.add_layout(Legend(), "right")
+        box = fig.legend[0]
+        item = next((i for i in box.items if i.label == value(legend)), None)
+        if item is None:
+            box.items.append(LegendItem(label=value(legend), renderers=[renderer]))
+        else:
+            item.renderers.append(renderer)
+    return renderer
 
 
 #: ticks with an SI prefix and the unit, e.g. '12.5 kHz', '300 µHz' (the hover and readout use si())

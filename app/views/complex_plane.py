@@ -5,13 +5,13 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import panel as pn
-from bokeh.models import ColumnDataSource, HoverTool, LinearColorMapper, TapTool
+from bokeh.models import ColumnDataSource, HoverTool, LinearColorMapper, Scatter, TapTool
 from bokeh.palettes import Turbo256
 from bokeh.plotting import figure
 
 from solver.modes import ModeSet
 
-from .common import TOOLTIPS, FrequencyAxis, empty_rows, rows
+from .common import TOOLTIPS, FrequencyAxis, add_glyph, empty_rows, rows
 
 LABELS = {
     "nondim": ("Re ω a1²/ν", "Im ω a1²/ν"),
@@ -32,19 +32,12 @@ class ComplexPlaneView:
         self.fig.toolbar.logo = None
         self.source = ColumnDataSource(empty_rows())
         self.mapper = LinearColorMapper(palette=Turbo256, low=0, high=10)
-        r = self.fig.scatter(
-            "re",
-            "im",
-            source=self.source,
-            size=10,
-            nonselection_alpha=1.0,
-            color={"field": "n", "transform": self.mapper},
-            line_color="black",
-        )
+        r = add_glyph(self.fig, Scatter(x="re", y="im", size=10, line_color="black",
+                                        fill_color={"field": "n", "transform": self.mapper}),
+                      self.source, selectable=True)
         self.selected = ColumnDataSource({"re": [], "im": []})
-        self.fig.scatter(
-            "re", "im", source=self.selected, size=20, fill_alpha=0, line_color="red", line_width=3
-        )
+        add_glyph(self.fig, Scatter(x="re", y="im", size=20, fill_alpha=0, line_color="red", line_width=3),
+                  self.selected)
         self.fig.add_tools(HoverTool(renderers=[r], tooltips=TOOLTIPS))
         self.fig.select_one(TapTool).renderers = [r]
         self.source.selected.on_change("indices", self._tapped)

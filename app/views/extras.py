@@ -27,16 +27,22 @@ class Extras:
 
             self.field = FieldView(fields_module.QUANTITIES, self.refresh)
             self.field_panel = self.field.panel
-        from .sweep import SweepView
-
-        self.sweep = SweepView(explorer)
-        self.sweep_panel = self.sweep.panel
+        self._sweep = None  # built when its tab is first shown
         from .three_d import ThreeDView
 
         self.three_d = ThreeDView(explorer, fields_module, gl_message)
         self.three_d_panel = self.three_d.panel
         if self.field is not None:
             self.three_d.attach_phase(self.field)
+
+    @property
+    def sweep(self):
+        """The sweep view (built on first use)."""
+        if self._sweep is None:
+            from .sweep import SweepView
+
+            self._sweep = SweepView(self.ex)
+        return self._sweep
 
     def context(self):
         ex = self.ex

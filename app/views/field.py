@@ -10,13 +10,22 @@ from collections.abc import Callable
 
 import numpy as np
 import panel as pn
-from bokeh.models import ColorBar, ColumnDataSource, LinearColorMapper
+from bokeh.models import (
+    ColorBar,
+    ColumnDataSource,
+    Image,
+    Line,
+    LinearColorMapper,
+    MultiLine,
+    Scatter,
+    Segment,
+)
 from bokeh.palettes import RdBu11, Viridis256
 from bokeh.plotting import figure
 
 from solver.fields import NONLINEAR, QUANTITIES
 
-from .common import LiveHTML
+from .common import LiveHTML, add_glyph
 
 #: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
 SIGNED = set(QUANTITIES) - NONLINEAR
@@ -70,15 +79,19 @@ class FieldView:
         self.fig.toolbar.logo = None
         self.image = ColumnDataSource({"image": [], "x": [], "y": [], "dw": [], "dh": []})
         self.mapper = LinearColorMapper(palette=Viridis256, nan_color=(0, 0, 0, 0))
-        self.fig.image("image", x="x", y="y", dw="dw", dh="dh", source=self.image, color_mapper=self.mapper)
+        add_glyph(self.fig, Image(image="image", x="x", y="y", dw="dw", dh="dh", color_mapper=self.mapper),
+                  self.image)
         self.fig.add_layout(ColorBar(color_mapper=self.mapper, width=12), "right")
         self.lines = ColumnDataSource({"xs": [], "ys": [], "color": []})
-        self.fig.multi_line("xs", "ys", source=self.lines, line_color="color", line_width=2.5)
+        add_glyph(self.fig, MultiLine(xs="xs", ys="ys", line_color="color", line_width=2.5), self.lines)
         self.stream_src = ColumnDataSource({"x": np.zeros(0, np.float32), "y": np.zeros(0, np.float32)})
-        self.fig.line("x", "y", source=self.stream_src, line_color="white", line_width=1, alpha=0.8)
+        add_glyph(self.fig, Line(x="x", y="y", line_color="white", line_width=1, line_alpha=0.8),
+                  self.stream_src)
         self.arrow_src = ColumnDataSource({"x0": [], "y0": [], "x1": [], "y1": []})
-        self.fig.segment("x0", "y0", "x1", "y1", source=self.arrow_src, color="black", line_width=1.2)
-        self.fig.scatter("x1", "y1", source=self.arrow_src, size=3, color="black")
+        add_glyph(self.fig, Segment(x0="x0", y0="y0", x1="x1", y1="y1", line_color="black", line_width=1.2),
+                  self.arrow_src)
+        add_glyph(self.fig, Scatter(x="x1", y="y1", size=3, fill_color="black", line_color="black"),
+                  self.arrow_src)
         self.caption = LiveHTML(
             "", styles={"font-size": "0.85em"}, sizing_mode="stretch_width", css_classes=["md-field-caption"]
         )

@@ -6,14 +6,14 @@ import math
 from collections.abc import Callable
 
 import panel as pn
-from bokeh.models import ColumnDataSource, HoverTool, TapTool
+from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter, TapTool
 from bokeh.plotting import figure
 
 from solver.modes import ModeSet
 from solver.params import PRESETS
 from solver.reference import TABLE2
 
-from .common import TOOLTIPS, FrequencyAxis, LiveHTML, axis_label, empty_rows, rows
+from .common import TOOLTIPS, FrequencyAxis, LiveHTML, add_glyph, axis_label, empty_rows, rows
 
 CASE_COLORS = {"vacuum": "#7f7f7f", "outer": "#2ca02c", "both": "#1f77b4"}
 CASE_LABELS = {"vacuum": "vacuum", "outer": "outer fluid", "both": "both fluids"}
@@ -43,57 +43,26 @@ class SpectrumView:
         self.fig.toolbar.logo = None
         self.overlays = {c: ColumnDataSource(empty_rows()) for c in CASE_COLORS}
         for case, src in self.overlays.items():
-            self.fig.line(
-                "n",
-                "y",
-                source=src,
-                color=CASE_COLORS[case],
-                line_dash="dashed",
-                alpha=0.7,
-                legend_label=f"{CASE_LABELS[case]} (lowest)",
-                visible=True,
-            )
+            add_glyph(self.fig, Line(x="n", y="y", line_color=CASE_COLORS[case], line_dash="dashed",
+                                     line_alpha=0.7), src, legend=f"{CASE_LABELS[case]} (lowest)")
         self.lowest = ColumnDataSource(empty_rows(), name="md-lowest")  # name: benchmarks/bench_app.py
         self.higher = ColumnDataSource(empty_rows(), name="md-higher")
         self.table2 = ColumnDataSource({"n": [], "y": []})
         self.selected = ColumnDataSource({"n": [], "y": []})
-        self.line = self.fig.line("n", "y", source=self.lowest, line_width=2, legend_label="lowest root")
-        r1 = self.fig.scatter(
-            "n", "y", source=self.lowest, size=11, legend_label="lowest root", nonselection_alpha=1.0
-        )
-        r2 = self.fig.scatter(
-            "n",
-            "y",
-            source=self.higher,
-            size=7,
-            color="#ff7f0e",
-            alpha=0.8,
-            legend_label="higher roots",
-            nonselection_alpha=0.8,
-        )
-        self.fig.scatter(
-            "n",
-            "y",
-            source=self.table2,
-            marker="x",
-            size=12,
-            line_width=2,
-            color="black",
-            legend_label="paper Table 2",
-        )
-        self.fig.scatter(
-            "n",
-            "y",
-            source=self.selected,
-            size=20,
-            fill_alpha=0,
-            line_color="red",
-            line_width=3,
-            legend_label="selected",
-        )
+        blue, orange = "#1f77b4", "#ff7f0e"
+        self.line = add_glyph(self.fig, Line(x="n", y="y", line_width=2, line_color=blue), self.lowest,
+                              legend="lowest root")
+        r1 = add_glyph(self.fig, Scatter(x="n", y="y", size=11, fill_color=blue, line_color=blue),
+                       self.lowest, legend="lowest root", selectable=True)
+        r2 = add_glyph(self.fig, Scatter(x="n", y="y", size=7, fill_color=orange, line_color=orange,
+                                         fill_alpha=0.8, line_alpha=0.8),
+                       self.higher, legend="higher roots", selectable=True)
+        add_glyph(self.fig, Scatter(x="n", y="y", marker="x", size=12, line_width=2, line_color="black"),
+                  self.table2, legend="paper Table 2")
+        add_glyph(self.fig, Scatter(x="n", y="y", size=20, fill_alpha=0, line_color="red", line_width=3),
+                  self.selected, legend="selected")
         self.fig.add_tools(HoverTool(renderers=[r1, r2], tooltips=TOOLTIPS))
         self.fig.select_one(TapTool).renderers = [r1, r2]
-        self.fig.add_layout(self.fig.legend[0], "right")
         self.fig.legend.click_policy = "hide"
         self.fig.legend.label_text_font_size = "9pt"
         self.items = {item.label["value"]: item for item in self.fig.legend[0].items}

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import panel as pn
-from bokeh.models import ColumnDataSource, HoverTool
+from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter
 from bokeh.plotting import figure
 
 from solver.params import DESCRIPTIONS, UNITS, names
@@ -21,7 +21,7 @@ from solver.sweep import DERIVED, SweepPoint, current_value, sweep_values
 from .. import tasks
 from ..engine import BACKGROUND, work_key
 from ..units import magnitude, si
-from .common import FrequencyAxis, LiveHTML, si_formatter
+from .common import FrequencyAxis, LiveHTML, add_glyph, si_formatter
 
 DERIVED_UNITS = {name: unit for name, (_, _, unit) in DERIVED.items()}
 #: the select's options: the paper's sweeps first, then the other derived quantities, then parameters
@@ -102,8 +102,8 @@ class SweepView:
             fig.xaxis.formatter = si_formatter(unit_of(name))
         FrequencyAxis(fig.yaxis[0], log=True).set(units)
         source = ColumnDataSource({"x": [], "y": [], "xs": [], "ys": [], "zeta": [], "kind": []})
-        fig.line("x", "y", source=source, line_width=2)
-        fig.scatter("x", "y", source=source, size=6)
+        add_glyph(fig, Line(x="x", y="y", line_width=2, line_color="#1f77b4"), source)
+        add_glyph(fig, Scatter(x="x", y="y", size=6, fill_color="#1f77b4", line_color="#1f77b4"), source)
         fig.select_one(HoverTool).tooltips = [
             ("value", "@xs"),
             ("|ω|", "@ys"),
