@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> None:
 
     from .engine import Engine
     from .gl import probe
-    from .warmup import warm_cache
+    from .warmup import warm_cache, warm_page
 
     gl_message = "disabled by --no-3d" if a.no_3d else probe()
     engine = Engine(a.scheduler, a.workers, limits)
@@ -178,6 +178,8 @@ def main(argv: list[str] | None = None) -> None:
         quiet_closed_websockets()
         await engine.connect()
         await warm_cache(engine)
+        local = "127.0.0.1" if a.address in ("", "0.0.0.0", "::") else a.address
+        await warm_page(f"http://{local}:{a.port}/")
         tune_gc()
 
     server.io_loop.add_callback(startup)

@@ -1,4 +1,5 @@
-"""Fill the engine's cache for the default page at start-up (the whole class then shares it)."""
+"""Start-up: fill the engine's cache for the default page (the whole class then shares it) and
+build the page once."""
 
 from __future__ import annotations
 
@@ -21,3 +22,15 @@ async def warm_cache(engine: Engine) -> None:
                                for n in st.ns()))
     except Exception as exc:  # noqa: BLE001 - a cold cache only costs time
         log.warning("warm-up failed: %s", exc)
+
+
+async def warm_page(url: str) -> None:
+    """GET the page once: Panel builds its cached page for plain GETs, and every module a session
+    needs is imported now, not in the first student's session (and the server's memory at rest
+    already includes them)."""
+    from tornado.httpclient import AsyncHTTPClient
+
+    try:
+        await AsyncHTTPClient().fetch(url, request_timeout=60)
+    except Exception as exc:  # noqa: BLE001 - a cold page only costs time
+        log.warning("page warm-up failed: %s", exc)
