@@ -9,7 +9,8 @@ from dataclasses import dataclass, fields
 @dataclass(frozen=True)
 class Limits:
     """Per-request limits of the explorer.  The defaults keep a 2-core server responsive for a
-    classroom: the solver is validated up to n = 30 by the stress test, and certified to n = 60."""
+    classroom: the solver is validated up to n = 30 by the stress test, and checked against mpmath to
+    n = 80 (``solver.params.N_MAX``, the most a server may allow)."""
 
     n_max: int = 40                # largest circumferential number n (spectrum range and selection)
     count_max: int = 6             # roots per n
@@ -23,6 +24,11 @@ class Limits:
             v = getattr(self, f.name)
             if not v > 0 and not (f.name in ("n_max", "index_max") and v == 0):
                 raise ValueError(f"limit {f.name} must be positive (got {v!r})")
+        from solver.params import N_MAX
+
+        if self.n_max > N_MAX:
+            raise ValueError(f"limit n_max must be at most {N_MAX}, the solver's verified range "
+                             f"(got {self.n_max})")
         if self.count_max > 20:
             raise ValueError(f"limit count_max must be at most 20 (got {self.count_max})")
 

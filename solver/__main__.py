@@ -171,6 +171,10 @@ def cmd_modes(args) -> int:
         print(f"{m.n:3d} {m.index:2d} {m.Omega.real:14.8g} {m.Omega.imag:14.8g} {m.abs_nd:12.7g} "
               f"{m.frequency_hz:11.4g} {m.damping_ratio:8.4f} {m.kind:>11} "
               f"{'yes' if m.certified else 'NO':>4} {m.error_estimate:7.1e}")
+    for m in modes:
+        if m.digits:
+            print(f"n={m.n} #{m.index}: Omega = {m.digits}  ({m.precision}: two mpmath runs agree to "
+                  f"{m.precision[2:]} digits)")
     for s in sets:
         for note in s.notes:
             print(f"note n={s.n}: {note}")

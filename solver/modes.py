@@ -42,6 +42,7 @@ class Mode:
     certified: bool
     error_estimate: float     # estimated relative error of omega
     precision: str            # 'double' or 'mp<digits>'
+    digits: str = ""          # after an mpmath polish: the root to all its agreeing digits
 
     @property
     def abs_nd(self) -> float:
@@ -72,7 +73,8 @@ class Mode:
                 "abs_nd": self.abs_nd, "frequency_hz": self.frequency_hz,
                 "kind": self.kind, "damping_ratio": self.damping_ratio,
                 "residual": self.residual, "certified": self.certified,
-                "error_estimate": self.error_estimate, "precision": self.precision}
+                "error_estimate": self.error_estimate, "precision": self.precision,
+                "omega_nd_digits": self.digits}
 
 
 @dataclass
@@ -221,18 +223,35 @@ def _origin_circle(logf, scale: float, zeros: int):
     return circles[-1], False, evals
 
 
-def _spurious_near_origin(stack: system.Stack, n: int, roots: list[complex], scale: float) -> list[complex]:
-    """Roots within 1e-3 of the frequency scale, or with Im omega < 0, that the independent
-    mpmath determinant does not confirm (round-off of D close to its zeros at Omega = 0)."""
-    from .mp import polish_root_mp
+def _check_near_origin(stack: system.Stack, n: int, roots: list[complex], scale: float):
+    """Roots within 1e-3 of the frequency scale, or with Im omega < 0, checked with the
+    independent mpmath determinant (double-precision D is round-off close to its zeros at
+    Omega = 0).  Genuine tiny roots can need 100-300 digits, so the precision rises to 340.
+    Returns (refuted, unconfirmed, corrected): no mpmath run at any precision finds a root near a
+    refuted one (a round-off zero: dropped); an unconfirmed one is found, but two runs do not
+    agree to 6 digits (kept, not certified); ``corrected`` maps a root on the imaginary axis to
+    the mpmath root found within a factor 100 of it when the double-precision one is off."""
+    from .mp import confirm_axis_root_mp, polish_root_mp
 
-    out = []
+    refuted, unconfirmed, corrected = [], [], {}
     for z in roots:
         if abs(z) < 1e-3 * scale or z.imag < 0:
-            w, _ = polish_root_mp(stack, n, z, 30, want=8, max_digits=90)
-            if w is None or abs(w - z) > 1e-6 * abs(z):
-                out.append(z)
-    return out
+            w, agree = polish_root_mp(stack, n, z, 30, want=8, max_digits=340)
+            if w is not None and abs(w - z) <= 1e-6 * abs(z) and agree >= 6:
+                continue
+            if z.real == 0 and z.imag > 0:
+                # the double-precision root may be far off here (D is round-off): look for a sign
+                # change of D on the axis within a factor 100, at rising precision
+                t, agree = confirm_axis_root_mp(stack, n, z.imag)
+                if t is not None and agree >= 6:
+                    corrected[z] = complex(0.0, t)
+                    continue
+                w = None if t is None else complex(0.0, t)
+            if w is None or abs(w - z) > 1e-2 * abs(z):
+                refuted.append(z)
+            else:
+                unconfirmed.append(z)
+    return refuted, unconfirmed, corrected
 
 
 def _count_with_mirrors(zs: list[complex]) -> int:
@@ -280,41 +299,62 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
                 if extra:
                     positive, quality, more = _finalize(stack, n, positive + extra, count, case == "vacuum")
             if not more and _count_with_mirrors(positive) == in_disk:
-                result = positive, quality, True, radius, in_disk, evals, []
+                result = positive, quality, True, radius, in_disk, evals, [], math.inf
     if result is None:
-        found, certified, radius, in_disk, evals, more = _cold(logf, scale, count, key, limit)
+        found, certified, radius, in_disk, evals, more, complete_to = _cold(logf, scale, count, key, limit)
         positive, quality, more2 = _finalize(stack, n, found, count, case == "vacuum")
         certified &= not more2 and _count_with_mirrors(positive) == in_disk
-        result = positive, quality, certified, radius, in_disk, evals, more + more2
-    positive, quality, certified, radius, in_disk, evals, more = result
+        if more2:
+            complete_to = 0.0
+        result = positive, quality, certified, radius, in_disk, evals, more + more2, complete_to
+    positive, quality, certified, radius, in_disk, evals, more, complete_to = result
     notes += more
-    spurious = _spurious_near_origin(stack, n, positive, scale)
-    if spurious:
-        certified = False
-        notes.append(f"{len(spurious)} zero(s) of the double-precision determinant near Omega = 0 "
-                     f"({', '.join(f'{z:.3g}' for z in spurious)}) not confirmed by the mpmath "
-                     "determinant: round-off, dropped; the count is not certified")
-        positive = [z for z in positive if z not in spurious]
+    refuted, unconfirmed, corrected = _check_near_origin(stack, n, positive, scale)
+    if corrected:
+        notes.append("root(s) near Omega = 0 located by the mpmath determinant on the imaginary axis "
+                     "(double precision is round-off there): "
+                     + ", ".join(f"{z.imag:.3g}j -> {w.imag:.6g}j" for z, w in corrected.items()))
+        positive = sorted((corrected.get(z, z) for z in positive), key=abs)
         positive, quality, _ = _finalize(stack, n, positive, count, case == "vacuum")
+    if refuted:
+        certified = False
+        notes.append(f"{len(refuted)} zero(s) of the double-precision determinant near Omega = 0 "
+                     f"({', '.join(f'{z:.3g}' for z in refuted)}) not found by the mpmath "
+                     "determinant up to 340 digits: round-off, dropped; the count is not certified")
+        positive = [z for z in positive if z not in refuted]
+        positive, quality, _ = _finalize(stack, n, positive, count, case == "vacuum")
+        complete_to = 0.0
+    if unconfirmed:
+        certified = False
+        complete_to = 0.0
+        notes.append(f"{len(unconfirmed)} root(s) near Omega = 0 "
+                     f"({', '.join(f'{z:.3g}' for z in unconfirmed)}) not confirmed to 6 digits by the "
+                     "mpmath determinant up to 340 digits: kept, not certified")
     lower = [z for z in positive if z.imag < -1e-9 * abs(z)]
     if lower:
         certified = False
         notes.append(f"{len(lower)} root(s) with Im omega < 0 (growing): check the parameters")
+        complete_to = 0.0
     chosen = positive[:count]
     modes = []
     for i, (z, (residual, err)) in enumerate(zip(chosen, quality)):
-        precision = "double"
+        precision, text = "double", ""
         want_hp = high_precision if high_precision is not None else err > HIGH_PRECISION_THRESHOLD
         if want_hp:
-            from .mp import polish_root_mp
-            z_hp, agree = polish_root_mp(stack, n, z, digits)
-            if z_hp is not None and abs(z_hp - z) <= 1e-6 * abs(z):
-                err = 10.0 ** (-agree)
+            from .mp import digits_text, polish_root_mp
+            z_mp, agree = polish_root_mp(stack, n, z, digits, as_mp=True)
+            z_hp = None if z_mp is None else complex(z_mp)
+            if z_hp is not None and abs(z_hp - z) <= 1e-6 * abs(z) and 10.0 ** (-agree) < err:
                 on_axis = z.real == 0 or abs(z_hp.real) < 10.0 ** (2 - agree) * abs(z_hp)
-                z = complex(0.0, z_hp.imag) if on_axis else z_hp
+                if on_axis:
+                    z_hp, z_mp = complex(0.0, z_hp.imag), 1j * z_mp.imag
+                z = z_hp
+                text = digits_text(z_mp, agree)
+                err = max(10.0 ** (-agree), EPS)  # Omega is a double: rounded to 1e-16 at best
                 precision = f"mp{agree}"
             else:
-                notes.append(f"high-precision polish of root {i} did not confirm it; kept double")
+                notes.append(f"high-precision polish of root {i} did not improve it (two mpmath runs "
+                             f"agree to {agree} digits); kept double")
         if z.real == 0 and z.imag > 0:
             kind = "overdamped"
         elif z.imag == 0:
@@ -324,7 +364,8 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
         omega = complex(stack.omega(z))
         modes.append(Mode(n=n, index=i, Omega=z, omega=omega, kind=kind,
                           damping_ratio=omega.imag / abs(omega), residual=residual,
-                          certified=certified, error_estimate=err, precision=precision))
+                          certified=certified or abs(z) < complete_to, error_estimate=err,
+                          precision=precision, digits=text))
     if len(modes) < count:
         certified = False
         notes.append(f"only {len(modes)} of {count} roots found")
@@ -344,10 +385,12 @@ def singular_radius(stack: system.Stack) -> float:
 
 def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
     """Expanding circles from the origin until ``count`` roots (Re >= 0) are found, within
-    ``limit`` (nondimensional radius)."""
+    ``limit`` (nondimensional radius).  Returns (roots, certified, radius, count in the disk,
+    evaluations, notes, radius below which every root is located even when not all are)."""
     notes: list[str] = []
     zeros = structural_origin_zeros(*key)
     origin, certified, evals = _origin_circle(logf, scale, zeros)
+    complete_to = math.inf if certified else 0.0   # every root below this radius is located
     if not certified:
         notes.append("no circle around Omega = 0 resolves the zero-frequency zeros")
     found: list[complex] = []
@@ -363,12 +406,21 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
         if not outer.resolved and R > 1e-3 * scale:
             outer, ev = rootfind.resolved_circle(logf, R)
             evals += ev
+            # too many roots, or a root too close, for one circle (near the singular radius,
+            # where compressional roots accumulate): a circle between the last one and R
+            tries = 0
+            while not outer.resolved and tries < 6 and R > 1.2 * inner.radius:
+                R = math.sqrt(R * inner.radius)
+                outer, ev = rootfind.resolved_circle(logf, R)
+                evals += ev
+                tries += 1
         if not outer.resolved:
             # round-off can make a band of small circles unresolvable (e.g. near rigid-body
             # zeros): step over it; the winding of the next resolved circle still counts all
             skipped += 1
             if skipped > 10 or R >= limit:
                 certified = False
+                complete_to = min(complete_to, inner.radius)
                 notes.append(f"circle |Omega| = {R:.3g} could not be resolved")
                 break
             R *= 4.0
@@ -378,6 +430,7 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
         evals += ev
         if not cert:
             certified = False
+            complete_to = min(complete_to, inner.radius)
             notes.append(f"roots in {inner.radius:.3g} <= |Omega| < {R:.3g} not all located")
         found.extend(new)
         inner = outer
@@ -385,13 +438,14 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
             break
         if R >= limit:
             certified = False
+            complete_to = min(complete_to, inner.radius)
             notes.append(f"search stopped at |Omega| = {R:.4g}: the fluid's longitudinal modulus "
                          "rho c^2 + (4/3) j omega eta vanishes at omega = 3j rho c^2/(4 eta) "
                          f"(|Omega| = {limit / 0.7:.4g}), where compressional roots accumulate; "
                          "roots beyond are not certified")
             break
         R *= 4.0
-    return found, certified, inner.radius, inner.winding - origin.winding, evals, notes
+    return found, certified, inner.radius, inner.winding - origin.winding, evals, notes, complete_to
 
 
 def _roots_beyond(logf, known: list[complex], radius: float, origin_zeros: int):

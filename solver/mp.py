@@ -111,45 +111,69 @@ def det_mp(stack: Stack, n: int, Omega, digits: int = DEFAULT_DIGITS):
 
 
 def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
-                   on_axis: bool | None = None, want: int = 16, max_digits: int = 160):
+                   on_axis: bool | None = None, want: int = 16, max_digits: int | None = None,
+                   as_mp: bool = False):
     """Refine a root ``z`` (nondimensional) with the mpmath determinant.
 
-    Runs at ``digits``, then at more digits (+10, +30, +60, ...) until two successive runs agree
-    to ``want`` significant digits (the determinant can lose many digits to cancellation: thin
-    gaps, large n).  Returns (root as complex, agreeing digits), or (None, 0) when the iteration
-    does not converge.  Roots on the imaginary axis (``on_axis``, default: Re z == 0) are refined
-    as real functions on the axis."""
-    digits = digits or DEFAULT_DIGITS
+    Runs at ``digits`` (default 34), then at more digits (+10, +30, +70, ...) until two successful
+    runs agree to ``want`` significant digits (the determinant can lose many digits to
+    cancellation: thin gaps, large n, tiny roots).  ``max_digits`` (default ``max(160, digits +
+    120)``) bounds the precision; there is always room for at least two runs.  Returns (root as
+    complex, agreeing digits): the digits are those two independent runs share, capped 10 below the
+    lower run's precision, and 0 when fewer than two runs succeeded (then the root is that of the
+    single run, or None when none did); ``as_mp``: the root as an mpmath number (all its digits).
+    Roots on the imaginary axis (``on_axis``, default:
+    Re z == 0) are refined as real functions on the axis."""
+    digits = int(digits or DEFAULT_DIGITS)
+    if max_digits is None:
+        max_digits = max(160, digits + 120)
+    max_digits = max(int(max_digits), digits + 10)   # room for two runs
     on_axis = (z.real == 0) if on_axis is None else on_axis
-    previous = None
+    previous, previous_dps, last = None, 0, None
     agree = 0
-    dps = digits
-    step = 10
+    dps, step = digits, 10
     while dps <= max_digits:
         # every precision starts from the double-precision root: a run started at the previous
         # root can stop at once when its determinant is still noise, and "agree" falsely
         root = _polish_once(stack, n, z, dps, on_axis)
-        if root is None:            # not enough digits for the cancellation here: more
-            previous, agree = None, 0
-            dps += step
-            step *= 2
-            continue
-        if previous is not None:
-            with mp.workdps(dps):
-                diff = abs(root - previous) / abs(root)
-                agree = int(min(dps - 10, -mp.log10(diff) if diff > 0 else dps - 10))
-            if agree >= want:
-                break
-        previous = root
+        if root is not None:
+            last = root
+            if previous is not None:
+                with mp.workdps(dps):
+                    scale = max(abs(root), abs(previous))
+                    diff = abs(root - previous) / scale if scale else mp.mpf(0)
+                    agree = int(min(previous_dps - 10, -mp.log10(diff) if diff > 0 else previous_dps - 10))
+                if agree >= want:
+                    break
+            previous, previous_dps = root, dps
         dps += step
         step *= 2
-    if root is None and previous is None:
+    if last is None:
         return None, 0
-    return complex(root if agree >= want or previous is None else previous), agree
+    return (last if as_mp else complex(last)), max(agree, 0)
+
+
+def digits_text(z, digits: int) -> str:
+    """``z`` (mpc) as 're+imj', each part to the digits it has when z has ``digits`` relative."""
+    parts = []
+    size = abs(z)
+    for part in (mp.re(z), mp.im(z)):
+        if part == 0 or size == 0:
+            parts.append("0")
+            continue
+        d = max(1, digits + int(mp.floor(mp.log10(abs(part) / size))))
+        parts.append(mp.nstr(part, d, min_fixed=-mp.inf, max_fixed=mp.inf) if d < 20 else mp.nstr(part, d))
+    im = parts[1]
+    return f"{parts[0]}{'' if im.startswith('-') else '+'}{im}j"
 
 
 def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
-    """Secant iteration on det M at ``dps`` digits from z (complex or mpc); None if it fails."""
+    """Secant iteration on det M at ``dps`` digits from z (complex or mpc); None if it fails.
+
+    mpmath's ``findroot`` tests |f| and the step against absolute tolerances, so it runs here on
+    O(1) quantities: the unknown is the relative offset u of the root, w = z (1 + u), and D is
+    divided by its size 1e-3 away from z.  Unscaled, a tiny root (D ~ 1e-40 there) "converged"
+    after one step, the same at 44 and 64 digits, and the two runs falsely agreed."""
     with mp.workdps(dps):
         try:
             delta = mp.mpf(10) ** -8      # second point of the secant / bracket half-width
@@ -159,23 +183,84 @@ def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
                 # root (a sign change) and refine it inside the bracket, so it cannot jump
                 t = mp.im(z)
                 d0 = _det(matrix_mp(stack, n, mp.mpc(0, t * (1 + mp.mpf(10) ** -3))))
-                phase = mp.conj(d0) / abs(d0)
+                if d0 == 0:
+                    return None
+                phase = mp.conj(d0) / abs(d0) ** 2
 
-                def f(s):
-                    return mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, s))))
+                def f(u):
+                    return mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, t * (1 + u)))))
                 width = delta
                 while width < mp.mpf(10) ** -2:
-                    a, b = t * (1 - width), t * (1 + width)
-                    fa, fb = f(a), f(b)
-                    if fa * fb <= 0:
-                        s = mp.findroot(f, (a, b), solver="anderson")
-                        return mp.mpc(0, s) if a <= s <= b else None
+                    if f(-width) * f(width) <= 0:
+                        u = mp.findroot(f, (-width, width), solver="anderson")
+                        return mp.mpc(0, t * (1 + u)) if -width <= u <= width else None
                     width *= 100
                 return None
 
-            def g(w):
-                return _det(matrix_mp(stack, n, w))
-            root = mp.findroot(g, (z, z * (1 + delta)), solver="secant")
-            return root if abs(root - z) <= mp.mpf(10) ** -5 * abs(z) else None
+            d0 = abs(_det(matrix_mp(stack, n, z * (1 + mp.mpf(10) ** -3))))
+            if d0 == 0:
+                return None
+
+            def g(u):
+                return _det(matrix_mp(stack, n, z * (1 + u))) / d0
+            u = mp.findroot(g, (mp.mpc(0), mp.mpc(delta)), solver="secant")
+            return z * (1 + u) if abs(u) <= mp.mpf(10) ** -5 else None
         except (ValueError, ZeroDivisionError):
             return None
+
+
+def axis_roots_mp(stack: Stack, n: int, t_lo: float, t_hi: float, dps: int, points: int = 48) -> list:
+    """Roots j t of D on the imaginary axis with t_lo < t < t_hi, at ``dps`` digits: D is a
+    constant phase times a real function there, so its sign changes on a log-spaced grid bracket
+    them (independent of any double-precision estimate); each is refined inside its bracket.
+    Returns the t values (mpf)."""
+    with mp.workdps(dps):
+        lo, hi = mp.mpf(t_lo), mp.mpf(t_hi)
+        ts = [lo * (hi / lo) ** (mp.mpf(i) / (points - 1)) for i in range(points)]
+        d0 = _det(matrix_mp(stack, n, mp.mpc(0, ts[0] * (1 + mp.mpf(10) ** -3))))
+        if d0 == 0:
+            return []
+        phase = mp.conj(d0) / abs(d0)
+        values = [mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, t)))) for t in ts]
+        found = []
+        for a, b, fa, fb in zip(ts[:-1], ts[1:], values[:-1], values[1:]):
+            if fa == 0:
+                found.append(a)
+            elif fa * fb < 0:
+                scale = max(abs(fa), abs(fb))
+
+                def f(u, a=a, b=b, scale=scale):   # u in [0, 1] across the bracket, f of order 1
+                    t = a + (b - a) * u
+                    return mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, t)))) / scale
+                try:
+                    u = mp.findroot(f, (mp.mpf(0), mp.mpf(1)), solver="anderson")
+                except (ValueError, ZeroDivisionError):
+                    continue
+                if 0 <= u <= 1:
+                    found.append(a + (b - a) * u)
+        return found
+
+
+def confirm_axis_root_mp(stack: Stack, n: int, t: float, want: int = 8, max_digits: int = 340):
+    """The root of D on the imaginary axis nearest (in log |t|) to j t, found by
+    :func:`axis_roots_mp` in [t/100, 100 t] at rising precision (30, 40, 60, 100, 180, 340 digits)
+    until two precisions agree to ``want`` digits.  Returns (t as float, agreeing digits) or
+    (None, 0)."""
+    previous, previous_dps = None, 0
+    dps, step = 30, 10
+    best = None
+    while dps <= max_digits:
+        roots = axis_roots_mp(stack, n, t / 100, t * 100, dps)
+        if roots:
+            with mp.workdps(dps):
+                root = min(roots, key=lambda s: abs(mp.log(s / t)))
+                if previous is not None:
+                    diff = abs(root - previous) / abs(root)
+                    agree = int(min(previous_dps - 10, -mp.log10(diff) if diff > 0 else previous_dps - 10))
+                    best = (float(root), max(agree, 0))
+                    if agree >= want:
+                        return best
+                previous, previous_dps = root, dps
+        dps += step
+        step *= 2
+    return best if best is not None else (None, 0)

@@ -138,15 +138,21 @@ def check_case(case: str, vessel: str) -> None:
         raise ParameterError(f"vessel must be one of {', '.join(VESSELS)} (got {vessel!r})")
 
 
+#: the largest circumferential number accepted: the double-precision basis is verified against the
+#: mpmath determinant up to here (all six configurations, paper and water presets, 3 roots each);
+#: beyond n ~ 100 it loses the roots.
+N_MAX = 80
+
+
 def check_n(n: Any) -> int:
-    """The circumferential wave number: an integer 0 <= n <= 200."""
+    """The circumferential wave number: an integer 0 <= n <= N_MAX (80)."""
     if isinstance(n, bool) or not isinstance(n, (int, float)) or isinstance(n, float) and not n.is_integer():
         raise ParameterError(f"n must be a non-negative integer (got {n!r})")
     n = int(n)
     if n < 0:
         raise ParameterError(f"n must be a non-negative integer (got n={n})")
-    if n > 200:
-        raise ParameterError(f"n must be at most 200 (got n={n})")
+    if n > N_MAX:
+        raise ParameterError(f"n must be at most {N_MAX}, the range the solver is verified on (got n={n})")
     return n
 
 

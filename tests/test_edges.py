@@ -1,0 +1,82 @@
+"""The edges of the parameter space where the solver once was silently wrong (issue 9): each case
+is checked against a reference computed along a different path than the one the solver takes."""
+
+import mpmath as mp
+import pytest
+
+from solver import system
+from solver.modes import find_modes
+from solver.mp import _polish_once, axis_roots_mp, matrix_mp, polish_root_mp
+from solver.params import N_MAX, PAPER, ParameterError, check_n
+
+
+def _reference_on_axis(stack, n, t, dps):
+    """A root j t of D refined at ``dps`` digits by mpmath's own secant on the imaginary part, with
+    D normalised at the start (independent of the solver's bracketing in relative coordinates)."""
+    with mp.workdps(dps):
+        d0 = mp.det(matrix_mp(stack, n, mp.mpc(0, mp.mpf(t) * 1.001)))
+
+        def f(s):
+            return mp.re(mp.det(matrix_mp(stack, n, mp.mpc(0, s))) * mp.conj(d0) / abs(d0) ** 2)
+        return mp.findroot(f, (mp.mpf(t), mp.mpf(t) * (1 + mp.mpf(10) ** -6)), solver="secant")
+
+
+def test_high_precision_above_150_digits_keeps_the_oscillatory_root():
+    """``--precision 155`` once printed the root 16.523 + 11.783j as 11.783j, 'overdamped':
+    the polish ran once below its 160-digit cap, 'agreed' with nothing and snapped to the axis."""
+    stack = system.build_stack(PAPER, "both", "rigid")
+    z = complex(16.523001523014637, 11.783337907805603)
+    w, agree = polish_root_mp(stack, 2, z, 155, as_mp=True)
+    assert agree >= 16
+    with mp.workdps(40):
+        ref = mp.findroot(lambda v: mp.det(matrix_mp(stack, 2, v)), mp.mpc(z), solver="muller")
+        assert abs(w - ref) / abs(ref) < mp.mpf(10) ** -30
+    assert abs(complex(w).real - 16.523001523) < 1e-8
+
+
+def test_tiny_root_error_estimate_is_not_a_false_precision_claim():
+    """Gap a3 = a2 (1 + 1e-3): the lowest root (1.3e-10) was reported 'mp24' with a true error of
+    7e-12 (mpmath's findroot, unscaled, stopped on |D| < tol after one step at 44 and 64 digits)."""
+    p = PAPER.replace(a3=5.5055e-6)
+    ms = find_modes(p, "both", "rigid", 2, 1)
+    m = ms.modes[0]
+    stack = system.build_stack(p, "both", "rigid")
+    ref = _reference_on_axis(stack, 2, m.Omega.imag, 200)
+    true_error = float(abs(ref - m.Omega.imag) / ref)
+    assert true_error <= m.error_estimate
+    assert true_error < 1e-15
+    # the polish at 34 and 44 digits does not pretend: it fails, and 64 digits find the root
+    assert _polish_once(stack, 2, m.Omega, 34, True) is None
+
+
+def test_genuine_root_near_zero_of_a_thin_vessel_is_kept():
+    """Vessel a4 = a3 (1 + 1e-6): double precision puts the slowest root at 9e-14 j, 48 times off;
+    it was thrown away as round-off.  It is located on the imaginary axis in mpmath instead."""
+    p = PAPER.replace(a4=PAPER.a3 * (1 + 1e-6))
+    ms = find_modes(p, "both", "elastic", 2, 3)
+    assert len(ms.modes) == 3
+    assert ms.modes[0].kind == "overdamped" and ms.modes[0].Omega.imag < 1e-13
+    stack = system.build_stack(p, "both", "elastic")
+    ref = _reference_on_axis(stack, 2, ms.modes[0].Omega.imag, 200)
+    assert float(abs(ref - ms.modes[0].Omega.imag) / ref) <= max(ms.modes[0].error_estimate, 1e-12)
+    # and D changes sign across it at 200 digits
+    assert len(axis_roots_mp(stack, 2, float(ref) / 2, float(ref) * 2, 200, points=8)) == 1
+
+
+def test_many_roots_per_n_are_found_and_the_lower_ones_certified():
+    """``--count 50`` (both/elastic, n = 7) returned 28 roots: the circle at 0.7 times the singular
+    radius, where compressional roots accumulate, could not be resolved.  Circles in between now
+    are, and roots below the first unlocated annulus stay certified one by one."""
+    ms = find_modes(PAPER, "both", "elastic", 7, 50)
+    assert len(ms.modes) == 50
+    certified = [m for m in ms.modes if m.certified]
+    assert len(certified) >= 30
+    assert all(m.certified for m in ms.modes[: len(certified)])  # a prefix of the spectrum
+
+
+def test_n_beyond_the_verified_range_is_refused_with_the_rule():
+    assert check_n(N_MAX) == N_MAX
+    with pytest.raises(ParameterError, match=f"at most {N_MAX}"):
+        check_n(N_MAX + 1)
+    ms = find_modes(PAPER, "both", "rigid", N_MAX, 1)
+    assert ms.certified and len(ms.modes) == 1
