@@ -7,7 +7,7 @@ from urllib.parse import urlencode
 
 import param
 
-from solver.params import CASES, PRESETS, VESSELS, ParameterError, Parameters, check_n, names
+from solver.params import CASES, N_MAX, PRESETS, VESSELS, ParameterError, Parameters, names
 
 from .limits import DEFAULT, Limits
 from .units import SLIDERS, SPEC
@@ -38,9 +38,9 @@ class ExplorerState(param.Parameterized):
     preset = param.Selector(default="paper", objects=list(PRESETS))
     case = param.Selector(default="both", objects=list(CASES))
     vessel = param.Selector(default="rigid", objects=list(VESSELS))
-    n_min = param.Integer(0, bounds=(0, 200))
-    n_max = param.Integer(10, bounds=(0, 200))
-    n = param.Integer(2, bounds=(0, 200), doc="selected circumferential number")
+    n_min = param.Integer(0, bounds=(0, N_MAX))
+    n_max = param.Integer(10, bounds=(0, N_MAX))
+    n = param.Integer(2, bounds=(0, N_MAX), doc="selected circumferential number")
     index = param.Integer(0, bounds=(0, 9), doc="selected root (0 = lowest |omega|)")
     count = param.Integer(3, bounds=(1, 6), doc="roots per n")
     units = param.Selector(default="nondim", objects=["nondim", "Hz", "rad/s"])
@@ -184,9 +184,10 @@ def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFA
         if key in args:
             lo = 1 if key == "count" else 0
             try:
-                v = check_n(_parse_float(args[key]))
-                if v < lo:
+                x = _parse_float(args[key])
+                if not (math.isfinite(x) and x.is_integer() and x >= lo):
                     raise ValueError
+                v = int(x)   # beyond the server's limit: clamped below
             except (ValueError, ParameterError):
                 messages.append(
                     f"URL: {key} must be an integer of at least {lo} (got {args[key]!r}); "

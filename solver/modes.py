@@ -141,7 +141,8 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
         x, y = vh[-1].conj(), u[:, -1]
         sens = abs(y.conj() @ ((M[k + i] - M[2 * k + i]) / (2 * h[i])) @ x)
         err = 2 * math.sqrt(M.shape[1]) * EPS / max(sens, 1e-300) / abs(chosen[i])
-        quality.append((float(s[-1] / s[0]), float(min(err, 1.0))))
+        # never below the rounding of Omega itself (a complex double)
+        quality.append((float(s[-1] / s[0]), float(min(max(err, EPS), 1.0))))
     roots = list(mirrored)
     if axis:
         sign, _ = np.linalg.slogdet(M[3 * k:])

@@ -187,10 +187,15 @@ def _collocation_count(p, case, vessel, n, radius_omega) -> int:
             return -1
 
 
+EPS = float(np.finfo(float).eps)
+
+
 def summarize(rows: list[Row], samples: int) -> dict:
     roots = [r for r in rows if r.index >= 0 and not r.exception]
     errs = np.array([r.true_error for r in roots if math.isfinite(r.true_error)])
     worst = max(roots, key=lambda r: r.true_error if math.isfinite(r.true_error) else -1, default=None)
+    ratios = np.array([r.error_estimate / max(r.true_error, EPS) for r in roots
+                       if math.isfinite(r.true_error) and math.isfinite(r.error_estimate)])
     return {
         "samples": samples,
         "roots": len(roots),
@@ -200,6 +205,11 @@ def summarize(rows: list[Row], samples: int) -> dict:
         "worst_where": (f"sample {worst.sample}: {worst.case}/{worst.vessel} n={worst.n} index {worst.index} "
                         f"Omega={complex(worst.omega_nd_re, worst.omega_nd_im):.6g} ({worst.parameters})")
         if worst else "",
+        # calibration of the error estimate: true errors below 2 eps are the double's own rounding
+        "estimate_below_error": sum(1 for r in roots if math.isfinite(r.true_error)
+                                    and r.true_error > 2 * EPS and r.error_estimate < r.true_error),
+        "estimate_ratio_median": float(np.median(ratios)) if ratios.size else math.nan,
+        "estimate_ratio_min": float(ratios.min()) if ratios.size else math.nan,
         "flagged": sum(r.flagged for r in rows),
         "silent_failures": sum(r.silent_failure for r in rows),
         "duplicates": sum(r.duplicate for r in rows),

@@ -16,7 +16,7 @@ def test_time_limit_stops_a_long_search():
     started = time.monotonic()
     with pytest.raises(ComputationTimeout, match="time limit of 0.2 s"):
         with time_limit(0.2):
-            find_modes(preset("paper"), "both", "elastic", 150, 6, high_precision=False)
+            find_modes(preset("paper"), "both", "elastic", 7, 50, high_precision=False)  # ~8 s
     assert time.monotonic() - started < 2.0
     with time_limit(60):  # a generous limit changes nothing
         assert find_modes(preset("paper"), "both", "rigid", 2, 1).certified
