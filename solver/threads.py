@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from typing import TypeVar
@@ -20,6 +21,17 @@ F = TypeVar("F", bound=Callable)
 _lock = threading.Lock()
 _users = 0
 _saved = None
+_controller: tuple[int, ThreadpoolController] | None = None
+
+
+def _blas_controller() -> ThreadpoolController:
+    """A controller of the BLAS libraries loaded so far.  Building one reads /proc/self/maps
+    (0.6 ms, a tenth of a warm-started root), so it is kept until a module is imported (a new
+    extension may have loaded another BLAS)."""
+    global _controller
+    if _controller is None or _controller[0] != len(sys.modules):
+        _controller = (len(sys.modules), ThreadpoolController())
+    return _controller[1]
 
 
 @contextlib.contextmanager
@@ -29,8 +41,7 @@ def single_threaded_blas() -> Iterator[None]:
     global _users, _saved
     with _lock:
         if _users == 0:
-            # a new controller sees every BLAS loaded so far (numpy's, scipy's)
-            _saved = ThreadpoolController().limit(limits=1, user_api="blas")
+            _saved = _blas_controller().limit(limits=1, user_api="blas")
         _users += 1
     try:
         yield
