@@ -75,6 +75,32 @@ class SessionJobs:
         task = self._tasks.get(name)
         return (task is not None and not task.done()) or name in self._waiting
 
+    async def flush(self, timeout: float = 2.0) -> None:
+        """Wait until the document updates scheduled so far (:meth:`apply`) have run."""
+        doc = self.doc
+        if self.closed or doc is None or doc.session_context is None:
+            return
+        done = asyncio.get_running_loop().create_future()
+        try:
+            doc.add_next_tick_callback(lambda: done.done() or done.set_result(None))
+        except Exception:  # noqa: BLE001 - the session is being destroyed
+            return
+        try:
+            await asyncio.wait_for(done, timeout)
+        except TimeoutError:
+            pass
+
+    async def settled(self, name: str, timeout: float) -> None:
+        """Wait until job ``name`` has finished, at most ``timeout`` s; never cancels it."""
+        task = self._tasks.get(name)
+        if task is None or task.done():
+            return
+        try:
+            await asyncio.wait_for(asyncio.shield(task), timeout)
+        except (TimeoutError, asyncio.CancelledError):
+            if asyncio.current_task() is not None and asyncio.current_task().cancelling():
+                raise
+
     def current(self, name: str) -> int:
         """The generation of job ``name``: a job passes it to :meth:`apply` to be dropped once stale."""
         return self._generation.get(name, 0)

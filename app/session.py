@@ -75,6 +75,9 @@ def _inputs(req: SpectrumRequest) -> tuple:
     return req.params, req.case, req.vessel, req.ns
 
 
+#: at most this long (s) a session's background roots wait for its visible field
+FIELD_FIRST_S = 2.0
+
 #: the sessions alive in this process (for /health; a closed tab's session leaves once collected)
 LIVE: weakref.WeakSet = weakref.WeakSet()
 
@@ -223,6 +226,11 @@ class Explorer:
             self.jobs.apply("spectrum", gen, self._after_apply)
         if final:
             return
+        if not req.live:
+            # the field job starts in that tick: let it take a worker before this session's own
+            # background work does (Dask does not preempt a running task; the field waited ~350 ms)
+            await self.jobs.flush()
+            await self.jobs.settled("field", FIELD_FIRST_S)
         out = {}
         for case in req.cases:
             out[case], errs = await self._roots(
