@@ -153,6 +153,7 @@ class Engine:
         self.limits = limits
         self.cluster: Any = None
         self.client: Any = None
+        self._seen_workers = 0
         self.cache = ResultCache()
         self.guesses: OrderedDict[tuple, list[complex]] = OrderedDict()  # warm starts per configuration
         self._inflight: dict[str, _InFlight] = {}
@@ -184,6 +185,7 @@ class Engine:
             self.start()
         self.client = await Client(self.address, asynchronous=True)
         log.info("compute engine: %s", self.address)
+        await self.health()   # the number of workers
         return self.client
 
     def describe(self) -> str:
@@ -200,6 +202,7 @@ class Engine:
                 workers = len(identity.get("workers", {}))
             except Exception:  # noqa: BLE001 - a lost scheduler is reported, not raised
                 workers = 0
+            self._seen_workers = workers
         return {"ok": workers > 0, "engine": self.describe(), "workers": workers,
                 "in_flight": len(self._inflight), "cached_small": len(self.cache.small),
                 "cached_large_mb": round(self.cache.large_bytes / 2**20, 1)}
@@ -308,6 +311,60 @@ class Engine:
                 return ms
         return None
 
+    def worker_count(self) -> int:
+        """Workers of the cluster: the embedded cluster's size, or an existing cluster's as last
+        reported (at connection and by :meth:`health`), at least 1."""
+        if self.cluster is not None:
+            return max(1, self.workers)
+        return max(1, self._seen_workers)
+
+    async def modes_many(self, params, case: str, vessel: str, ns, count: int, priority: int,
+                         guesses: dict | None = None) -> dict:
+        """Root sets of several n, n -> ModeSet (or the exception of that n), computed in one task
+        per worker instead of one per n: the scheduler round trips, not the solves, were most of
+        the time of a spectrum's first phase (11 tasks of ~6 ms of solving took ~145 ms)."""
+        from .tasks import solve_modes_many
+
+        out: dict = {}
+        todo = []
+        for n in ns:
+            hit = self.cached_modes(params, case, vessel, n, count)
+            if hit is not None:
+                out[n] = hit
+            else:
+                todo.append(n)
+        if not todo:
+            return out
+        chunks = min(len(todo), self.worker_count())
+        groups = [tuple(todo[i::chunks]) for i in range(chunks)]   # interleaved: similar costs
+        given = guesses or {}
+        t0 = time.perf_counter()
+        results = await asyncio.gather(*(
+            self.compute(work_key("modes-many", params, case, vessel, g, count), solve_modes_many,
+                         params, case, vessel, g, count,
+                         [given.get(n) or self.guesses.get((case, vessel, n, count)) for n in g],
+                         self.limits.time_limit_s, priority=priority)
+            for g in groups))
+        trace(f"  modes n={','.join(map(str, todo))} count={count} in {chunks} task(s) "
+              f"{1e3 * (time.perf_counter() - t0):.0f} ms")
+        for g, res in zip(groups, results):
+            for n, ms in zip(g, res):
+                out[n] = ms
+                if isinstance(ms, BaseException):
+                    continue
+                self.cache.put(self.modes_key(params, case, vessel, n, count), ms)
+                if ms.certified:
+                    self._remember(case, vessel, n, count, ms)
+        return out
+
+    def _remember(self, case: str, vessel: str, n: int, count: int, ms) -> None:
+        """The last certified roots of a configuration: any session's next warm start."""
+        config = (case, vessel, n, count)
+        self.guesses[config] = ms.guesses()
+        self.guesses.move_to_end(config)
+        while len(self.guesses) > 512:
+            self.guesses.popitem(last=False)
+
     async def modes(self, params, case: str, vessel: str, n: int, count: int, priority: int,
                     guesses: list[complex] | None = None):
         """The ``count`` lowest roots of (case, vessel, n), warm-started from ``guesses`` (a
@@ -325,8 +382,5 @@ class Engine:
                                 vessel, n, count, guesses, self.limits.time_limit_s, priority=priority)
         trace(f"  modes n={n} count={count} {1e3 * (time.perf_counter() - t0):.0f} ms")
         if ms.certified:
-            self.guesses[config] = ms.guesses()
-            self.guesses.move_to_end(config)
-            while len(self.guesses) > 512:
-                self.guesses.popitem(last=False)
+            self._remember(case, vessel, n, count, ms)
         return ms

@@ -189,12 +189,18 @@ class Explorer:
                      priority: int, ranked: bool) -> tuple[dict, dict[int, str]]:
         """Root sets for every n (in parallel on the engine) and, per n, why one is missing.
         ``ranked``: the i-th n gets priority - i, so all sessions' first units go first."""
-        results = await asyncio.gather(
-            *(self.engine.modes(params, case, vessel, n, count, priority - (i if ranked else 0),
-                                self._guesses.get((case, vessel, n)))
-              for i, n in enumerate(ns)),
-            return_exceptions=True,
-        )
+        if ranked:
+            results = await asyncio.gather(
+                *(self.engine.modes(params, case, vessel, n, count, priority - i,
+                                    self._guesses.get((case, vessel, n)))
+                  for i, n in enumerate(ns)),
+                return_exceptions=True,
+            )
+        else:  # foreground: all n in as few tasks as there are workers
+            many = await self.engine.modes_many(
+                params, case, vessel, ns, count, priority,
+                {n: self._guesses.get((case, vessel, n)) for n in ns})
+            results = [many[n] for n in ns]
         out, errors = {}, {}
         for n, r in zip(ns, results):
             if not isinstance(r, BaseException) and r.certified:

@@ -32,6 +32,19 @@ def solve_modes(params: Parameters, case: str, vessel: str, n: int, count: int,
         return find_modes(params, case, vessel, n, count, guesses=guesses, high_precision=False)
 
 
+def solve_modes_many(params: Parameters, case: str, vessel: str, ns: tuple[int, ...], count: int,
+                     guesses: list[list[complex] | None], seconds: float | None) -> list:
+    """:func:`solve_modes` for several n in one task (one scheduler round trip instead of one per
+    n); an n that fails gives its exception in its place, the others are still solved."""
+    out: list = []
+    for n, g in zip(ns, guesses):
+        try:
+            out.append(solve_modes(params, case, vessel, n, count, g, seconds))
+        except Exception as exc:  # noqa: BLE001 - returned to the caller, per n
+            out.append(exc)
+    return out
+
+
 def mode_shape(params: Parameters, case: str, vessel: str, mode: Mode):
     """The solver's :class:`~solver.fields.ModeShape`, cached per worker."""
     from solver import fields

@@ -472,6 +472,8 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     g = np.array(sorted(guesses, key=abs), dtype=complex)
     mags = np.abs(g)
     R = 1.5 * mags[-1] if len(mags) <= count else math.sqrt(mags[count - 1] * mags[count])
+    # only the guesses inside the circle matter (a root that moved in is caught by the count)
+    g = g[: max(count, int(np.sum(mags < R)))]
     batch = rootfind.BatchedLogF(logf)
     batch.prefetch(np.concatenate([rootfind.circle_points(R), rootfind.newton_points(g)]))
     z, conv, evals = rootfind.polish(batch, g)

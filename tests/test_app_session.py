@@ -51,6 +51,11 @@ class GatedEngine:
             raise
         return find_modes(params, case, vessel, n, count, high_precision=False)
 
+    async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None):
+        results = await asyncio.gather(*(self.modes(params, case, vessel, n, count, priority) for n in ns),
+                                       return_exceptions=True)
+        return dict(zip(ns, results))
+
     async def compute(self, key, fn, *args, priority=BACKGROUND):
         self.calls.append((key, priority))
         try:
@@ -261,6 +266,26 @@ def engine():
     eng.start()
     yield eng
     eng.cluster.close()
+
+
+def test_engine_solves_many_n_in_one_task_per_worker_and_caches_each(engine):
+    async def main():
+        p = PRESETS["paper"].replace(eta2=0.0123)   # nothing cached
+        before = engine.submitted
+        out = await engine.modes_many(p, "both", "rigid", [0, 1, 2, 3], 1, FOREGROUND)
+        assert engine.submitted == before + engine.worker_count()  # not one task per n
+        assert sorted(out) == [0, 1, 2, 3] and all(ms.certified for ms in out.values())
+        for n in range(4):   # the same roots as one n at a time, each cached on its own
+            assert engine.cached_modes(p, "both", "rigid", n, 1) is out[n]
+            ref = find_modes(p, "both", "rigid", n, 1, high_precision=False)
+            assert abs(out[n].modes[0].Omega - ref.modes[0].Omega) <= 1e-12 * abs(ref.modes[0].Omega)
+        n = engine.submitted
+        again = await engine.modes_many(p, "both", "rigid", [2, 3], 1, FOREGROUND)
+        assert engine.submitted == n and again[2] is out[2]
+        await engine.client.close()
+        engine.client = engine._connecting = None
+
+    run(main)
 
 
 def test_engine_shares_one_computation_between_sessions(engine):
