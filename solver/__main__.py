@@ -102,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--count", type=int, default=1, help="roots per n (lowest |omega| first)")
     m.add_argument("--precision", type=int, default=None,
                    help="polish every root with an mpmath determinant at this many digits")
+    m.add_argument("--tol", type=float, default=1e-11,
+                   help="relative error wanted (default 1e-11); a root whose double-precision error "
+                   "estimate exceeds it is polished in mpmath (a plot needs ~1e-6)")
     _common(m)
     t = subs.add_parser("table2", help="the paper's Table 2 beside the computed values")
     t.add_argument("--json", action="store_true")
@@ -149,15 +152,18 @@ def cmd_modes(args) -> int:
         raise UsageError(f"count must be between 1 and 50 (got --count {args.count})")
     if args.precision is not None and not 17 <= args.precision <= 200:
         raise UsageError(f"precision must be between 17 and 200 digits (got --precision {args.precision})")
+    if not 1e-30 <= args.tol < 1e-2:
+        raise UsageError(f"tol must be between 1e-30 and 1e-2 (got --tol {args.tol:g})")
     t0 = time.perf_counter()
     sets = [find_modes(p, args.case, args.vessel, n, args.count,
-                       high_precision=True if args.precision else None, digits=args.precision)
+                       high_precision=True if args.precision else None, digits=args.precision,
+                       tol=args.tol)
             for n in ns]
     elapsed = time.perf_counter() - t0
     modes = [m for s in sets for m in s.modes]
     if args.json:
         out = {"parameters": p.as_dict(), "case": args.case, "vessel": args.vessel,
-               "preset": args.preset, "timing_s": elapsed,
+               "preset": args.preset, "timing_s": elapsed, "tol": args.tol,
                "certified": all(s.certified for s in sets),
                "notes": [f"n={s.n}: {note}" for s in sets for note in s.notes],
                "modes": [m.as_dict() for m in modes]}

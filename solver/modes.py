@@ -262,20 +262,23 @@ def _count_with_mirrors(zs: list[complex]) -> int:
 @single_threaded
 def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 3,
                *, guesses: list[complex] | None = None, high_precision: bool | None = None,
-               digits: int | None = None) -> ModeSet:
+               digits: int | None = None, tol: float = HIGH_PRECISION_THRESHOLD) -> ModeSet:
     """The ``count`` lowest-|omega| physical eigenfrequencies of configuration (case, vessel, n).
 
     ``guesses`` (nondimensional roots with Re >= 0, e.g. ``previous.guesses()`` from a nearby
     parameter set) warm-start the search: they are polished and certified by one circle; if the
     count disagrees the cold search (expanding circles from the origin) runs.
-    ``high_precision`` forces (True) or forbids (False) the mpmath polish; by default it runs
-    when the double-precision error estimate exceeds 1e-11, at ``digits`` (default 34).
+    ``tol``: the relative error wanted (a plot needs ~1e-6, a table 1e-10).  A root whose
+    double-precision error estimate exceeds it is polished with the mpmath determinant at
+    ``digits`` (default 34); ``high_precision`` forces (True) or forbids (False) the polish.
     """
     t_start = time.perf_counter()
     check_case(case, vessel)
     n = check_n(n)
     if not isinstance(count, int) or count < 1:
         raise ValueError(f"count must be a positive integer (got {count!r})")
+    if not (isinstance(tol, (int, float)) and 0 < tol < 1):
+        raise ValueError(f"tol must be a relative error between 0 and 1 (got {tol!r})")
     stack = system.build_stack(params, case, vessel)
 
     def logf(z):
@@ -340,7 +343,7 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
     modes = []
     for i, (z, (residual, err)) in enumerate(zip(chosen, quality)):
         precision, text = "double", ""
-        want_hp = high_precision if high_precision is not None else err > HIGH_PRECISION_THRESHOLD
+        want_hp = high_precision if high_precision is not None else err > tol
         if want_hp:
             from .mp import digits_text, polish_root_mp
             z_mp, agree = polish_root_mp(stack, n, z, digits, as_mp=True)

@@ -36,6 +36,26 @@ def test_modes_json_contract():
     assert modes[0]["omega_im"] == pytest.approx(modes[0]["omega_nd_im"] * scale, rel=1e-12)
 
 
+def test_tolerance_decides_the_mpmath_polish():
+    """Both fluids, elastic vessel, n = 2: the double-precision estimates of these roots are
+    ~1e-10, above the default 1e-11, so they are polished in mpmath ('mp24'); a plot's 1e-6 needs
+    none, and the roots agree to the estimate."""
+    base = ["modes", "--case", "both", "--vessel", "elastic", "--n", "2", "--count", "2", "--json"]
+    code, out, _ = run(*base)
+    strict = json.loads(out)["modes"]
+    code2, out2, _ = run(*base, "--tol", "1e-6")
+    loose = json.loads(out2)["modes"]
+    assert code == code2 == 0
+    assert any(m["precision"].startswith("mp") for m in strict)
+    assert all(m["precision"] == "double" for m in loose)
+    for a, b in zip(strict, loose):
+        assert abs(complex(a["omega_nd_re"], a["omega_nd_im"]) - complex(b["omega_nd_re"], b["omega_nd_im"])) \
+            <= b["error_estimate"] * b["abs_nd"]
+        assert b["error_estimate"] <= 1e-6
+        if a["precision"].startswith("mp"):
+            assert a["omega_nd_digits"]
+
+
 def test_n_syntax():
     assert parse_n("2") == [2]
     assert parse_n("0-3") == [0, 1, 2, 3]
@@ -54,6 +74,9 @@ def test_n_syntax():
     (["modes", "--case", "inside"], "case"),
     (["modes", "--preset", "honey"], "preset must be one of"),
     (["modes", "--count", "0"], "count must be"),
+    (["modes", "--n", "81"], "n must be at most 80"),
+    (["modes", "--tol", "0.5"], "tol must be between"),
+    (["modes", "--precision", "500"], "precision must be between"),
     (["bogus"], "invalid choice"),
 ])
 def test_bad_input_exit_2_one_line(args, needle, capsys):
