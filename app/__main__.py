@@ -99,6 +99,16 @@ def quiet_closed_websockets() -> None:
     loop.set_exception_handler(handler)
 
 
+def skip_mathjax() -> None:
+    """Panel sends BokehJS's MathJax bundle (1.8 MB, the largest script of the page) to every page
+    that has an HTML pane, in case it holds LaTeX; the explorer's never do.  Bokeh's own test (a
+    model with TeX text) still applies."""
+    from panel.io import resources
+
+    if hasattr(resources, "_panel_use_mathjax"):
+        resources._panel_use_mathjax = lambda roots: False
+
+
 def tune_gc() -> None:
     """After start-up: move the objects alive now (modules, classes, the cached page) out of the
     collector's reach and collect less often.  Building a page allocates ~10^5 objects, and with
@@ -161,6 +171,7 @@ def main(argv: list[str] | None = None) -> None:
     # A plain GET (crawler, link preview, reload) gets the page rendered from one cached session;
     # a session of its own is created only when its browser opens the websocket.
     pn.config.reuse_sessions = True
+    skip_mathjax()
     pn.extension("tabulator")  # the roots table joins the page later (lazy tabs): load its JS up front
     server = pn.serve(
         {"/": lambda: create_app(engine, limits, gl_message)},
