@@ -12,7 +12,8 @@ import panel as pn
 from solver.budget import ComputationTimeout
 from solver.params import PRESETS, ParameterError, Parameters
 
-from .engine import BACKGROUND, FOREGROUND, Engine
+from . import tasks
+from .engine import BACKGROUND, FOREGROUND, Engine, work_key
 from .jobs import SessionJobs
 from .limits import Limits
 from .sidebar import build_sidebar
@@ -75,6 +76,10 @@ def _inputs(req: SpectrumRequest) -> tuple:
     return req.params, req.case, req.vessel, req.ns
 
 
+#: the selected root is refined in mpmath, in the background, when its double-precision error
+#: estimate is above this (what a table needs; a plot needs far less)
+REFINE_ABOVE = 1e-11
+
 #: at most this long (s) a session's background roots wait for its visible field
 FIELD_FIRST_S = 2.0
 
@@ -108,6 +113,7 @@ class Explorer:
         self._queued: str | None = None  # 'live' | 'committed': a spectrum request waiting for the next tick
         self._flush_scheduled = False
         self._url_dirty = False
+        self._refining: str | None = None  # the key of the selected root's mpmath polish
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
@@ -306,6 +312,46 @@ class Explorer:
         elif self.roots is not None:
             self.roots.stale = True
         self.readout.update(self.selected_mode(), self._selected_certified())
+        self._refine_selected()
+
+    # ---- the selected root in high precision ---------------------------------------------------
+    def _refine_selected(self) -> None:
+        """Start the background mpmath polish of the selected root if its estimate needs it."""
+        req, mode = self.shown, self.selected_mode()
+        if (req is None or req.live or req.partial or mode is None or mode.precision != "double"
+                or mode.error_estimate <= REFINE_ABOVE):
+            return
+        key = work_key("refine", req.params, req.case, req.vessel, mode.n, mode.index, mode.Omega)
+        if self._refining == key and self.jobs.running("refine"):
+            return
+        self._refining = key
+        self.status.set("refine", f"refining n = {mode.n}, root {mode.index} with the mpmath determinant "
+                        f"(double precision: {mode.error_estimate:.0e})…")
+        self.jobs.run("refine", self._refine_work, req, mode, key)
+
+    async def _refine_work(self, req: SpectrumRequest, mode, key: str) -> None:
+        gen = self.jobs.current("refine")
+        try:
+            better = await self.engine.compute(key, tasks.refine, req.params, req.case, req.vessel, mode,
+                                               self.limits.time_limit_s, priority=BACKGROUND)
+        except ComputationTimeout as exc:
+            self.jobs.apply("refine", gen, self.status.set, "refine", f"high-precision polish: {exc}",
+                            "warning")
+            return
+        self.jobs.apply("refine", gen, self._refine_apply, req, mode, better)
+
+    def _refine_apply(self, req: SpectrumRequest, old, better) -> None:
+        self.status.set("refine")
+        ms = self.spectra.get(req.case, {}).get(old.n)
+        if self.shown is None or _inputs(self.shown) != _inputs(req) or ms is None:
+            return
+        if old.index >= len(ms.modes) or ms.modes[old.index] != old:
+            return
+        modes = list(ms.modes)
+        modes[old.index] = better
+        self.spectra[req.case][old.n] = replace(ms, modes=modes)  # a copy: the cached set is shared
+        if self.selected_mode() is better:
+            self.readout.update(better, self._selected_certified())
 
     def _roots_view(self) -> RootsView:
         if self.roots is None:

@@ -12,7 +12,7 @@ from collections import OrderedDict
 import numpy as np
 
 from solver.budget import time_limit
-from solver.modes import Mode, ModeSet, find_modes
+from solver.modes import Mode, ModeSet, find_modes, refine_mode
 from solver.params import Parameters
 from solver.sweep import SweepPoint, follow_step
 
@@ -124,3 +124,10 @@ def sweep_point(params: Parameters | str, value: float, case: str, vessel: str, 
     guesses for the next step."""
     with time_limit(seconds):
         return follow_step(params, value, case, vessel, n, index, guesses)
+
+
+def refine(params: Parameters, case: str, vessel: str, mode: Mode, seconds: float | None) -> Mode:
+    """``mode`` polished with the mpmath determinant (the readout refines a root shown in double
+    precision whose error estimate is above what a table needs)."""
+    with time_limit(seconds):
+        return refine_mode(params, case, vessel, mode)

@@ -345,37 +345,62 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
         precision, text = "double", ""
         want_hp = high_precision if high_precision is not None else err > tol
         if want_hp:
-            from .mp import digits_text, polish_root_mp
-            z_mp, agree = polish_root_mp(stack, n, z, digits, as_mp=True)
-            z_hp = None if z_mp is None else complex(z_mp)
-            if z_hp is not None and abs(z_hp - z) <= 1e-6 * abs(z) and 10.0 ** (-agree) < err:
-                on_axis = z.real == 0 or abs(z_hp.real) < 10.0 ** (2 - agree) * abs(z_hp)
-                if on_axis:
-                    z_hp, z_mp = complex(0.0, z_hp.imag), 1j * z_mp.imag
-                z = z_hp
-                text = digits_text(z_mp, agree)
-                err = max(10.0 ** (-agree), EPS)  # Omega is a double: rounded to 1e-16 at best
-                precision = f"mp{agree}"
+            polished = _polish_mp(stack, n, z, err, digits)
+            if polished is None:
+                notes.append(f"high-precision polish of root {i} did not improve it; kept double")
             else:
-                notes.append(f"high-precision polish of root {i} did not improve it (two mpmath runs "
-                             f"agree to {agree} digits); kept double")
-        if z.real == 0 and z.imag > 0:
-            kind = "overdamped"
-        elif z.imag == 0:
-            kind = "undamped"
-        else:
-            kind = "oscillatory"
-        omega = complex(stack.omega(z))
-        modes.append(Mode(n=n, index=i, Omega=z, omega=omega, kind=kind,
-                          damping_ratio=omega.imag / abs(omega), residual=residual,
-                          certified=certified or abs(z) < complete_to, error_estimate=err,
-                          precision=precision, digits=text))
+                z, err, precision, text = polished
+        modes.append(_mode(stack, n, i, z, residual, certified or abs(z) < complete_to, err,
+                           precision, text))
     if len(modes) < count:
         certified = False
         notes.append(f"only {len(modes)} of {count} roots found")
     return ModeSet(n=n, case=case, vessel=vessel, modes=modes, search_radius=radius,
                    roots_in_disk=in_disk, certified=certified, evaluations=evals,
                    seconds=time.perf_counter() - t_start, notes=notes, roots=positive)
+
+
+def _kind(z: complex) -> str:
+    if z.real == 0 and z.imag > 0:
+        return "overdamped"
+    return "undamped" if z.imag == 0 else "oscillatory"
+
+
+def _mode(stack: system.Stack, n: int, index: int, z: complex, residual: float, certified: bool,
+          err: float, precision: str, text: str = "") -> Mode:
+    omega = complex(stack.omega(z))
+    return Mode(n=n, index=index, Omega=z, omega=omega, kind=_kind(z),
+                damping_ratio=omega.imag / abs(omega), residual=residual, certified=certified,
+                error_estimate=err, precision=precision, digits=text)
+
+
+def _polish_mp(stack: system.Stack, n: int, z: complex, err: float, digits: int | None):
+    """The mpmath polish of root z (double-precision error estimate ``err``): (root, error
+    estimate, 'mp<digits>', all agreeing digits as text), or None when it does not improve z."""
+    from .mp import digits_text, polish_root_mp
+
+    z_mp, agree = polish_root_mp(stack, n, z, digits, as_mp=True)
+    z_hp = None if z_mp is None else complex(z_mp)
+    if z_hp is None or abs(z_hp - z) > 1e-6 * abs(z) or 10.0 ** (-agree) >= err:
+        return None
+    if z.real == 0 or abs(z_hp.real) < 10.0 ** (2 - agree) * abs(z_hp):
+        z_hp, z_mp = complex(0.0, z_hp.imag), 1j * z_mp.imag   # on the imaginary axis
+    # Omega is a double: rounded to 1e-16 at best
+    return z_hp, max(10.0 ** (-agree), EPS), f"mp{agree}", digits_text(z_mp, agree)
+
+
+@single_threaded
+def refine_mode(params: Parameters, case: str, vessel: str, mode: Mode, digits: int | None = None) -> Mode:
+    """``mode`` polished with the mpmath determinant (as ``find_modes(..., high_precision=True)``
+    does): for a root found in double precision and shown at once, refined later.  Returns
+    ``mode`` itself when the polish does not improve it."""
+    check_case(case, vessel)
+    stack = system.build_stack(params, case, vessel)
+    polished = _polish_mp(stack, mode.n, mode.Omega, mode.error_estimate, digits)
+    if polished is None:
+        return mode
+    z, err, precision, text = polished
+    return _mode(stack, mode.n, mode.index, z, mode.residual, mode.certified, err, precision, text)
 
 
 def singular_radius(stack: system.Stack) -> float:

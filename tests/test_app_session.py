@@ -382,3 +382,26 @@ def test_engine_survives_requests_cancelled_while_results_arrive(engine):
         engine.client = engine._connecting = None
 
     run(main)
+
+
+def test_selected_root_is_refined_in_the_background_when_its_estimate_needs_it(monkeypatch):
+    """Both fluids, elastic vessel, n = 2: the lowest root's double-precision estimate is ~4e-11,
+    above what a table needs; it is shown at once and then replaced by its mpmath polish."""
+    async def main():
+        engine = GatedEngine()
+        ex, onload = explorer(engine, {"vessel": "elastic", "nmin": "2", "nmax": "2"}, monkeypatch)
+        onload[0]()
+        engine.release()
+        for _ in range(3000):
+            await asyncio.sleep(0.01)
+            m = ex.selected_mode()
+            if m is not None and m.precision.startswith("mp"):
+                break
+        m = ex.selected_mode()
+        assert m.precision.startswith("mp") and m.error_estimate < 1e-15
+        refine_calls = [c for c in engine.calls if isinstance(c[0], str) and c[0].startswith("refine")]
+        assert len(refine_calls) == 1 and refine_calls[0][1] == BACKGROUND
+        assert "mpmath" in ex.readout.panel.object
+        assert "refine" not in ex.status.messages   # the progress message is gone
+
+    run(main)

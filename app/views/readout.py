@@ -26,6 +26,11 @@ def readout_html(mode: Mode | None, certified: bool = True) -> str:
         parts.append(f"f = {si(mode.frequency_hz, 'Hz')}")
     parts.append(f"decay time {si(mode.decay_time, 's')}" if math.isfinite(mode.decay_time) else "undamped")
     parts.append(f"damping ratio {mode.damping_ratio:.4g}")
+    if mode.precision.startswith("mp"):
+        parts.append(f"<span class='md-precision' title='{html.escape(mode.digits)}'>error ≤ "
+                     f"{mode.error_estimate:.0e} (mpmath, {mode.precision[2:]} digits)</span>")
+    else:
+        parts.append(f"<span class='md-precision'>error ≤ {mode.error_estimate:.0e}</span>")
     if not certified:
         parts.append("<span style='color:#b00'>not certified</span>")
     return " · ".join(parts)
