@@ -49,8 +49,9 @@ def test_tolerance_decides_the_mpmath_polish():
     assert any(m["precision"].startswith("mp") for m in strict)
     assert all(m["precision"] == "double" for m in loose)
     for a, b in zip(strict, loose):
-        assert abs(complex(a["omega_nd_re"], a["omega_nd_im"]) - complex(b["omega_nd_re"], b["omega_nd_im"])) \
-            <= b["error_estimate"] * b["abs_nd"]
+        za = complex(a["omega_nd_re"], a["omega_nd_im"])
+        zb = complex(b["omega_nd_re"], b["omega_nd_im"])
+        assert abs(za - zb) <= b["error_estimate"] * b["abs_nd"]
         assert b["error_estimate"] <= 1e-6
         if a["precision"].startswith("mp"):
             assert a["omega_nd_digits"]
