@@ -224,10 +224,17 @@ def _origin_circle(logf, scale: float, zeros: int):
     return circles[-1], False, evals
 
 
-def _check_near_origin(stack: system.Stack, n: int, roots: list[complex], scale: float):
-    """Roots within 1e-3 of the frequency scale, or with Im omega < 0, checked with the
-    independent mpmath determinant (double-precision D is round-off close to its zeros at
-    Omega = 0).  Genuine tiny roots can need 100-300 digits, so the precision rises to 340.
+#: a root near Omega = 0 whose double-precision error estimate is below this is a resolved zero
+#: of D, not round-off (a round-off zero has no sensitivity): the mpmath check is skipped
+NEAR_ORIGIN_TRUSTED = 1e-8
+
+
+def _check_near_origin(stack: system.Stack, n: int, roots: list[complex], scale: float,
+                       quality: list[tuple[float, float]]):
+    """Roots with Im omega < 0, and the reported roots (``quality``: their (residual, error
+    estimate)) within 1e-3 of the frequency scale whose estimate exceeds ``NEAR_ORIGIN_TRUSTED``,
+    checked with the independent mpmath determinant (double-precision D is round-off close to its
+    zeros at Omega = 0).  Genuine tiny roots can need 100-300 digits: the precision rises to 340.
     Returns (refuted, unconfirmed, corrected): no mpmath run at any precision finds a root near a
     refuted one (a round-off zero: dropped); an unconfirmed one is found, but two runs do not
     agree to 6 digits (kept, not certified); ``corrected`` maps a root on the imaginary axis to
@@ -235,9 +242,10 @@ def _check_near_origin(stack: system.Stack, n: int, roots: list[complex], scale:
     from .mp import confirm_axis_root_mp, polish_root_mp
 
     refuted, unconfirmed, corrected = [], [], {}
-    for z in roots:
-        if abs(z) < 1e-3 * scale or z.imag < 0:
-            w, agree = polish_root_mp(stack, n, z, 30, want=8, max_digits=340)
+    for i, z in enumerate(roots):
+        near = abs(z) < 1e-3 * scale and i < len(quality) and quality[i][1] > NEAR_ORIGIN_TRUSTED
+        if near or z.imag < 0:
+            w, agree = polish_root_mp(stack, n, z, 30, want=8, max_digits=340, tol_digits=14)
             if w is not None and abs(w - z) <= 1e-6 * abs(z) and agree >= 6:
                 continue
             if z.real == 0 and z.imag > 0:
@@ -313,7 +321,7 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
         result = positive, quality, certified, radius, in_disk, evals, more + more2, complete_to
     positive, quality, certified, radius, in_disk, evals, more, complete_to = result
     notes += more
-    refuted, unconfirmed, corrected = _check_near_origin(stack, n, positive, scale)
+    refuted, unconfirmed, corrected = _check_near_origin(stack, n, positive, scale, quality)
     if corrected:
         notes.append("root(s) near Omega = 0 located by the mpmath determinant on the imaginary axis "
                      "(double precision is round-off there): "

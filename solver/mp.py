@@ -112,7 +112,7 @@ def det_mp(stack: Stack, n: int, Omega, digits: int = DEFAULT_DIGITS):
 
 def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
                    on_axis: bool | None = None, want: int = 16, max_digits: int | None = None,
-                   as_mp: bool = False):
+                   as_mp: bool = False, tol_digits: int | None = None):
     """Refine a root ``z`` (nondimensional) with the mpmath determinant.
 
     Runs at ``digits`` (default 34), then at more digits (+10, +30, +70, ...) until two successful
@@ -122,6 +122,8 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
     complex, agreeing digits): the digits are those two independent runs share, capped 10 below the
     lower run's precision, and 0 when fewer than two runs succeeded (then the root is that of the
     single run, or None when none did); ``as_mp``: the root as an mpmath number (all its digits).
+    ``tol_digits``: each run stops at this many digits instead of its full precision (a check that
+    needs a few digits costs a few iterations).
     Roots on the imaginary axis (``on_axis``, default:
     Re z == 0) are refined as real functions on the axis."""
     digits = int(digits or DEFAULT_DIGITS)
@@ -135,7 +137,7 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
     while dps <= max_digits:
         # every precision starts from the double-precision root: a run started at the previous
         # root can stop at once when its determinant is still noise, and "agree" falsely
-        root = _polish_once(stack, n, z, dps, on_axis)
+        root = _polish_once(stack, n, z, dps, on_axis, tol_digits)
         if root is not None:
             last = root
             if previous is not None:
@@ -167,7 +169,7 @@ def digits_text(z, digits: int) -> str:
     return f"{parts[0]}{'' if im.startswith('-') else '+'}{im}j"
 
 
-def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
+def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool, tol_digits: int | None = None):
     """Secant iteration on det M at ``dps`` digits from z (complex or mpc); None if it fails.
 
     mpmath's ``findroot`` tests |f| and the step against absolute tolerances, so it runs here on
@@ -175,6 +177,7 @@ def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
     divided by its size 1e-3 away from z.  Unscaled, a tiny root (D ~ 1e-40 there) "converged"
     after one step, the same at 44 and 64 digits, and the two runs falsely agreed."""
     with mp.workdps(dps):
+        tol = None if tol_digits is None else mp.mpf(10) ** -min(tol_digits, dps - 5)
         try:
             delta = mp.mpf(10) ** -8      # second point of the secant / bracket half-width
             z = mp.mpc(z)
@@ -192,7 +195,7 @@ def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
                 width = delta
                 while width < mp.mpf(10) ** -2:
                     if f(-width) * f(width) <= 0:
-                        u = mp.findroot(f, (-width, width), solver="anderson")
+                        u = mp.findroot(f, (-width, width), solver="anderson", tol=tol)
                         return mp.mpc(0, t * (1 + u)) if -width <= u <= width else None
                     width *= 100
                 return None
@@ -203,7 +206,7 @@ def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool):
 
             def g(u):
                 return _det(matrix_mp(stack, n, z * (1 + u))) / d0
-            u = mp.findroot(g, (mp.mpc(0), mp.mpc(delta)), solver="secant")
+            u = mp.findroot(g, (mp.mpc(0), mp.mpc(delta)), solver="secant", tol=tol)
             return z * (1 + u) if abs(u) <= mp.mpf(10) ** -5 else None
         except (ValueError, ZeroDivisionError):
             return None
