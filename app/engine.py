@@ -321,8 +321,8 @@ class Engine:
     async def modes_many(self, params, case: str, vessel: str, ns, count: int, priority: int,
                          guesses: dict | None = None) -> dict:
         """Root sets of several n, n -> ModeSet (or the exception of that n), computed in one task
-        per worker instead of one per n: the scheduler round trips, not the solves, were most of
-        the time of a spectrum's first phase (11 tasks of ~6 ms of solving took ~145 ms)."""
+        per worker instead of one per n (fewer scheduler messages while many sessions are open;
+        for one session the solves, ~5-15 ms per n, dominate either way)."""
         from .tasks import solve_modes_many
 
         out: dict = {}

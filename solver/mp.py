@@ -110,6 +110,14 @@ def det_mp(stack: Stack, n: int, Omega, digits: int = DEFAULT_DIGITS):
         return _det(matrix_mp(stack, n, Omega))
 
 
+def _agreement(root, previous, previous_dps: int) -> int:
+    """Significant digits two runs share (the later at more digits), capped 10 below the
+    precision of the earlier run."""
+    scale = max(abs(root), abs(previous))
+    diff = abs(root - previous) / scale if scale else mp.mpf(0)
+    return int(min(previous_dps - 10, -mp.log10(diff) if diff > 0 else previous_dps - 10))
+
+
 def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
                    on_axis: bool | None = None, want: int = 16, max_digits: int | None = None,
                    as_mp: bool = False, tol_digits: int | None = None):
@@ -142,9 +150,7 @@ def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
             last = root
             if previous is not None:
                 with mp.workdps(dps):
-                    scale = max(abs(root), abs(previous))
-                    diff = abs(root - previous) / scale if scale else mp.mpf(0)
-                    agree = int(min(previous_dps - 10, -mp.log10(diff) if diff > 0 else previous_dps - 10))
+                    agree = _agreement(root, previous, previous_dps)
                 if agree >= want:
                     break
             previous, previous_dps = root, dps
@@ -258,8 +264,7 @@ def confirm_axis_root_mp(stack: Stack, n: int, t: float, want: int = 8, max_digi
             with mp.workdps(dps):
                 root = min(roots, key=lambda s: abs(mp.log(s / t)))
                 if previous is not None:
-                    diff = abs(root - previous) / abs(root)
-                    agree = int(min(previous_dps - 10, -mp.log10(diff) if diff > 0 else previous_dps - 10))
+                    agree = _agreement(root, previous, previous_dps)
                     best = (float(root), max(agree, 0))
                     if agree >= want:
                         return best
