@@ -116,21 +116,23 @@ def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: 
 
 @lru_cache(maxsize=1024)
 def _series_plan(n: int, which: tuple, r: tuple[float, ...], r_c: float):
-    """All tables of ``which`` merged into one block-diagonal matrix, in rho = r / r_max."""
+    """The series of ``which`` as one matrix A: f = sum_e y^e A[e] (y = x r_max^2, in rho = r / r_max).
+
+    Row e of A holds, for every (function, derivative, radius), the sum of c_m T[m] over the
+    terms m with x-exponent e, so a sum over P frequencies is one (P, top+1) @ (top+1, 3RW)
+    product of the powers of y with A."""
     r_max = max(r)
     rho = tuple(v / r_max for v in r)
     tables = [_series_table(n, kind, rest, rho, r_c / r_max) for kind, rest in which]
     R = len(r)
-    coef = np.concatenate([t[0] for t in tables])
-    expo = np.concatenate([t[1] for t in tables])
-    big = np.zeros((coef.size, 3 * R * len(which)), complex)
-    row = 0
-    for j, ((kind, rest), (c, _, tab)) in enumerate(zip(which, tables)):
+    top = int(max(t[1].max() for t in tables))
+    A = np.zeros((top + 1, 3 * R * len(which)))
+    for j, ((kind, rest), (c, e, tab)) in enumerate(zip(which, tables)):
         f0 = r_max ** ((n if kind == "J" else -n) + (2 if rest else 0))
         for d in range(3):
-            big[row:row + c.size, (3 * j + d) * R:(3 * j + d + 1) * R] = tab[d] * (f0 / r_max**d)
-        row += c.size
-    return coef, expo, int(expo.max()), r_max, big
+            cols = slice((3 * j + d) * R, (3 * j + d + 1) * R)
+            np.add.at(A[:, cols], e, c[:, None] * tab[d] * (f0 / r_max**d))
+    return top, r_max, A
 
 
 def _series(n: int, x: np.ndarray, r: tuple[float, ...], which, r_c: float = 1.0):
@@ -138,13 +140,13 @@ def _series(n: int, x: np.ndarray, r: tuple[float, ...], which, r_c: float = 1.0
 
     Summed in rho = r / r_max and y = x r_max^2 (no overflow of r^p for large r), all tables in
     one product.  Returns a list of (f, f', f'') of shape (P, R)."""
-    coef, expo, top, r_max, big = _series_plan(n, tuple(which), r, r_c)
+    top, r_max, A = _series_plan(n, tuple(which), r, r_c)
     y = x * r_max**2
     powers = np.empty((y.shape[0], top + 1), complex)
     powers[:, 0] = 1.0
     if top:
         powers[:, 1:] = np.cumprod(np.broadcast_to(y[:, None], (y.shape[0], top)), axis=1)
-    res = (coef * powers[:, expo]) @ big
+    res = powers @ A
     R = len(r)
     res = res.reshape(y.shape[0], len(which), 3, R)
     return [(res[:, j, 0], res[:, j, 1], res[:, j, 2]) for j in range(len(which))]

@@ -211,7 +211,12 @@ def _origin_circle(logf, scale: float, zeros: int):
     compressible relaxations), so the smallest resolved circle (of 1e-16 .. 1e-3 of the scale)
     whose winding equals the structural multiplicity is taken; smaller circles may be blurred
     by round-off (a multiple zero at 0 splits into a cluster of radius ~ eps^(1/m), so for m >= 2
-    genuine roots below ~1e-6 of the scale are out of reach)."""
+    genuine roots below ~1e-6 of the scale are out of reach).
+
+    Returns (circle, certified, evaluations, hidden).  When no such circle exists (D is
+    round-off near 0, e.g. in a very thin layer), the circle is the smallest resolved one whose
+    winding is at least ``zeros``, not certified, and ``hidden`` = its winding - ``zeros`` is
+    the number of genuine roots inside it that double precision cannot locate."""
     circles, evals = _circles_near_origin(logf, scale)
     # round-off splits an m-fold zero into a cluster of radius ~ eps^(1/m): stay outside it
     floor = scale * (1e3 * EPS) ** (1.0 / min(zeros, 2)) if zeros else 0.0
@@ -220,8 +225,35 @@ def _origin_circle(logf, scale: float, zeros: int):
             continue
         if c1.resolved and c1.winding == zeros and (not c2.resolved or c2.winding >= zeros):
             c1.moments[1:] = 0.0   # zeros at the origin contribute nothing to s_p, p >= 1
-            return c1, True, evals
-    return circles[-1], False, evals
+            return c1, True, evals, 0
+    for i, c in enumerate(circles):
+        later = [d.winding for d in circles[i:] if d.resolved]
+        if c.radius >= floor and c.resolved and c.winding >= zeros and min(later) == c.winding:
+            return c, False, evals, c.winding - zeros
+    return circles[-1], False, evals, 0
+
+
+#: decades below a circle's radius searched for the roots inside it that double precision hides
+_HIDDEN_DECADES = 12
+
+
+def _hidden_axis_roots(stack: system.Stack, n: int, radius: float, expected: int) -> list[complex] | None:
+    """The ``expected`` roots of D inside |Omega| < ``radius`` that double precision cannot
+    resolve (a circle's winding counts them), located on the imaginary axis with the mpmath
+    determinant: sign changes on a log grid down to 1e-12 of the radius, at rising precision
+    (30 .. 340 digits) until two precisions give the same roots to 8 digits.  None when they
+    are not all on the axis (or not found)."""
+    from .mp import axis_roots_mp
+
+    previous = None
+    for dps in (30, 40, 60, 100, 180, 340):
+        ts = axis_roots_mp(stack, n, radius * 10.0**-_HIDDEN_DECADES, radius, dps, points=8 * _HIDDEN_DECADES)
+        roots = sorted(float(t) for t in ts)
+        if (previous is not None and len(roots) == len(previous) == expected
+                and all(abs(a - b) <= 1e-8 * abs(a) for a, b in zip(roots, previous))):
+            return [complex(0.0, t) for t in roots]
+        previous = roots
+    return None
 
 
 #: a root near Omega = 0 whose double-precision error estimate is below this is a resolved zero
@@ -313,7 +345,9 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
             if not more and _count_with_mirrors(positive) == in_disk:
                 result = positive, quality, True, radius, in_disk, evals, [], math.inf
     if result is None:
-        found, certified, radius, in_disk, evals, more, complete_to = _cold(logf, scale, count, key, limit)
+        found, certified, radius, in_disk, evals, more, complete_to = _cold(
+            logf, scale, count, key, limit,
+            hidden_roots=lambda radius, k: _hidden_axis_roots(stack, n, radius, k))
         positive, quality, more2 = _finalize(stack, n, found, count, case == "vacuum")
         certified &= not more2 and _count_with_mirrors(positive) == in_disk
         if more2:
@@ -420,17 +454,27 @@ def singular_radius(stack: system.Stack) -> float:
     return min(radii, default=math.inf)
 
 
-def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
+def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_roots=None):
     """Expanding circles from the origin until ``count`` roots (Re >= 0) are found, within
-    ``limit`` (nondimensional radius).  Returns (roots, certified, radius, count in the disk,
-    evaluations, notes, radius below which every root is located even when not all are)."""
+    ``limit`` (nondimensional radius).  ``hidden_roots(radius, count)``: locates the roots inside
+    a circle around 0 that double precision cannot (or returns None).  Returns (roots,
+    certified, radius, count in the disk, evaluations, notes, radius below which every root is
+    located even when not all are)."""
     notes: list[str] = []
     zeros = structural_origin_zeros(*key)
-    origin, certified, evals = _origin_circle(logf, scale, zeros)
+    origin, certified, evals, hidden = _origin_circle(logf, scale, zeros)
+    found: list[complex] = []
+    located = None
+    if hidden and hidden_roots is not None:
+        located = hidden_roots(origin.radius, hidden)
+        if located is not None:
+            found.extend(located)
+            certified = True
+            notes.append(f"{hidden} root(s) inside |Omega| = {origin.radius:.3g}, where the double-precision "
+                         "determinant is round-off, located on the imaginary axis by the mpmath determinant")
     complete_to = math.inf if certified else 0.0   # every root below this radius is located
     if not certified:
         notes.append("no circle around Omega = 0 resolves the zero-frequency zeros")
-    found: list[complex] = []
     inner = origin
     R = max(4 * inner.radius, 1e-3 * scale)   # tiny roots below: found by splitting the annulus
     skipped = 0
@@ -482,7 +526,8 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf):
                          "roots beyond are not certified")
             break
         R *= 4.0
-    return found, certified, inner.radius, inner.winding - origin.winding, evals, notes, complete_to
+    in_disk = inner.winding - origin.winding + (len(located) if located else 0)
+    return found, certified, inner.radius, in_disk, evals, notes, complete_to
 
 
 def _roots_beyond(logf, known: list[complex], radius: float, origin_zeros: int):
