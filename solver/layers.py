@@ -231,38 +231,154 @@ def psi_rows(n: int, g, g1, g2, mu, r):
 # the layer block
 # ---------------------------------------------------------------------------------------------
 
+# The series block is linear in a few frequency-dependent weights of the medium, each times a
+# power series in kp^2 or ks^2: column c = sum over terms  sign * weight(omega) * op[series].
+# The row operators (rows U, V, S, T at each radius, from f, f', f''; see phi_rows, psi_rows):
+#   phi/1: U = f', V = -n f/r      phi/mu: S = 2 f'', T = 2n (f/r^2 - f'/r)      phi/lam: S = -f
+#   psi/1: U = n g/r, V = -g'      psi/mu: S = 2n (g'/r - g/r^2), T = g'/r - g'' - n^2 g/r^2
+# and the terms of each column (weight, wavenumber, series (kind, rest), operator, sign):
+_J, _JR, _Y, _YR = ("J", False), ("J", True), ("Y", False), ("Y", True)
+_COLUMNS_N = {   # n >= 1: phi[Jt], psi[Jt] - phi[Jt] over ks^2, phi[Yt], psi[Yt] + phi[Yt] over ks^2
+    0: [("1", "p", _J, "phi1", 1), ("mu", "p", _J, "phimu", 1), ("lam_kp2", "p", _J, "philam", 1)],
+    1: [("1", "s", _JR, "psi1", 1), ("mu", "s", _JR, "psimu", 1), ("q", "p", _JR, "phi1", -1),
+        ("q_mu", "p", _JR, "phimu", -1), ("lam_q", "p", _J, "philam", -1)],
+    2: [("1", "p", _Y, "phi1", 1), ("mu", "p", _Y, "phimu", 1), ("lam_kp2", "p", _Y, "philam", 1)],
+    3: [("1", "s", _YR, "psi1", 1), ("mu", "s", _YR, "psimu", 1), ("q", "p", _YR, "phi1", 1),
+        ("q_mu", "p", _YR, "phimu", 1), ("lam_q", "p", _Y, "philam", 1)],
+}
+_COLUMNS_0 = {   # n = 0: phi[Jt] over rho omega^2, psi[Jt] over ks^2, phi[Yt], psi[Yt]
+    0: [("inv_M", "p", _JR, "phi1", 1), ("inv_M_mu", "p", _JR, "phimu", 1),
+        ("lam_over_M", "p", _J, "philam", 1)],
+    1: [("1", "s", _JR, "psi1", 1), ("mu", "s", _JR, "psimu", 1)],
+    2: [("1", "p", _Y, "phi1", 1), ("mu", "p", _Y, "phimu", 1), ("lam_kp2", "p", _Y, "philam", 1)],
+    3: [("1", "s", _Y, "psi1", 1), ("mu", "s", _Y, "psimu", 1)],
+}
+
+
+def _row_operator(n: int, op: str, r: np.ndarray) -> np.ndarray:
+    """The operator ``op`` as a (3R, 4R) matrix: (f, f', f'') at R radii -> rows U, V, S, T."""
+    R = len(r)
+    L = np.zeros((3, R, R, 4))
+    for i, rr in enumerate(r):
+        f, f1, f2 = L[0, i, i], L[1, i, i], L[2, i, i]
+        if op == "phi1":
+            f1[0], f[1] = 1.0, -n / rr
+        elif op == "phimu":
+            f2[2], f[3], f1[3] = 2.0, 2 * n / rr**2, -2 * n / rr
+        elif op == "philam":
+            f[2] = -1.0
+        elif op == "psi1":
+            f[0], f1[1] = n / rr, -1.0
+        else:   # psimu
+            f1[2], f[2] = 2 * n / rr, -2 * n / rr**2
+            f1[3], f2[3], f[3] = 1 / rr, -1.0, -n**2 / rr**2
+    return L.reshape(3 * R, 4 * R)
+
+
+#: relative size below which a term of a group's series is dropped
+SERIES_TOL = 1e-20
+#: step in ln|y| of the tables of how many powers a batch needs
+_LOG_STEP = 0.25
+
+
+class _SeriesBlockPlan:
+    """The series block of one layer (n, regular, radii) as one product:
+    vals = [w_g(omega) * y_src^e]_(g, e) @ B, vals flattened as (R, 4, C).
+
+    Only the powers that matter for the batch's largest |y| are used: for each group the number
+    of powers needed is tabulated against ln|y| (in steps of ``_LOG_STEP``, rounded up), and the
+    rows of B for each combination are cached."""
+
+    def __init__(self, n: int, regular: bool, r: tuple[float, ...], r_c: float):
+        columns = _COLUMNS_N if n >= 1 else _COLUMNS_0
+        C = 2 if regular else 4
+        R = len(r)
+        rr = np.array(r)
+        parts: dict[tuple[str, str], list[np.ndarray]] = {}
+        self.r_max = max(r)
+        self.R = R
+        for c in range(C):
+            for weight, src, which, op, sign in columns[c]:
+                top, _, A = _series_plan(n, (which,), r, r_c)
+                block = A @ _row_operator(n, op, rr)            # (top+1, 4R): (radius, row)
+                full = np.zeros((top + 1, R, 4, C))
+                full[..., c] = sign * block.reshape(top + 1, R, 4)
+                parts.setdefault((weight, src), []).append(full.reshape(top + 1, -1))
+        self.groups, rows, offset = [], [], 0
+        y_top = math.log(4.0 * (n + 1)) + 2 * _LOG_STEP       # the series is used below this
+        self.log_grid = np.arange(-80.0, y_top, _LOG_STEP)
+        for (weight, src), blocks in parts.items():
+            top = max(b.shape[0] for b in blocks) - 1
+            acc = np.zeros((top + 1, R * 4 * C))
+            for blk in blocks:
+                acc[: blk.shape[0]] += blk
+            log_size = np.log(np.maximum(np.abs(acc).max(axis=1), 1e-300))
+            terms = log_size[None, :] + np.arange(top + 1)[None, :] * self.log_grid[:, None]
+            keep = terms > terms.max(axis=1, keepdims=True) + math.log(SERIES_TOL)
+            needed = (top + 1) - np.argmax(keep[:, ::-1], axis=1)   # last kept power + 1
+            self.groups.append((weight, src, offset, needed))
+            rows.append(acc)
+            offset += top + 1
+        self.B = np.concatenate(rows)
+        self._cache: dict[tuple[int, int], tuple] = {}
+
+    def _layout(self, ip: int, i_s: int):
+        key = (ip, i_s)
+        if key not in self._cache:
+            used = [(w, src, int(needed[ip if src == "p" else i_s])) for w, src, _, needed in self.groups]
+            spans = [(g[2], k) for g, (_, _, k) in zip(self.groups, used)]
+            rows = np.concatenate([np.arange(off, off + k) for off, k in spans])
+            top = {src: max([k for _, s2, k in used if s2 == src], default=1) for src in ("p", "s")}
+            self._cache[key] = used, top, np.ascontiguousarray(self.B[rows])
+        return self._cache[key]
+
+    def _grid_index(self, y: np.ndarray) -> int:
+        y_max = float(np.abs(y).max()) if y.size else 0.0
+        if y_max <= 0.0:
+            return 0
+        i = int(math.ceil((math.log(y_max) - self.log_grid[0]) / _LOG_STEP))
+        return min(max(i, 0), self.log_grid.size - 1)
+
+    def block(self, st: MediumState) -> np.ndarray:
+        yp, ys = st.kp2 * self.r_max**2, st.ks2 * self.r_max**2
+        used, top, Bk = self._layout(self._grid_index(yp), self._grid_index(ys))
+        pw = {"p": _powers(yp, top["p"] - 1), "s": _powers(ys, top["s"] - 1)}
+        features = np.concatenate([_weight(st, w)[:, None] * pw[src][:, :k] for w, src, k in used], axis=1)
+        P = features.shape[0]
+        return (features.real @ Bk + 1j * (features.imag @ Bk)).reshape(P, self.R, 4, -1)
+
+
+@lru_cache(maxsize=1024)
+def _series_block_plan(n: int, regular: bool, r: tuple[float, ...], r_c: float) -> _SeriesBlockPlan:
+    return _SeriesBlockPlan(n, regular, r, r_c)
+
+
+def _weight(st: MediumState, name: str) -> np.ndarray:
+    if name == "1":
+        return np.ones_like(st.mu)
+    if name == "q_mu":
+        return st.q * st.mu
+    if name == "inv_M_mu":
+        return st.inv_M * st.mu
+    return getattr(st, name)
+
+
+def _powers(y: np.ndarray, top: int) -> np.ndarray:
+    """y^0 .. y^top, shape (P, top + 1)."""
+    out = np.empty((y.shape[0], top + 1), complex)
+    out[:, 0] = 1.0
+    if top:
+        out[:, 1] = y
+    for e in range(2, top + 1):
+        np.multiply(out[:, e - 1], y, out=out[:, e])
+    return out
+
+
 def _series_block(n, st: MediumState, r, r_c, regular):
-    kp2, ks2, mu = st.kp2, st.ks2, st.mu
-    rt = tuple(float(v) for v in r)
-    # phi: Jt, (Jt - r^n)/x, Yt, (Yt - r^-n)/x;  psi: (Jt - r^n)/x, (Yt - r^-n)/x  (n = 0: Yt)
-    which_p = [("J", False), ("J", True)]
-    which_s = [("J", True)]
-    if not regular:
-        which_p += [("Y", False)] + ([("Y", True)] if n else [])
-        which_s += [("Y", n >= 1)]
-    sp = _series(n, kp2, rt, which_p, r_c)
-    ss = _series(n, ks2, rt, which_s, r_c)
-    cols = []
-    fJ, fJr = sp[0], sp[1]
-    q = st.q[:, None]
-    if n >= 1:
-        cols.append(phi_rows(n, *fJ, -st.lam_kp2[:, None] * fJ[0], mu, r))
-        cols.append(psi_rows(n, *ss[0], mu, r)
-                    - phi_rows(n, *(q * a for a in fJr), -st.lam_q[:, None] * fJ[0], mu, r))
-    else:
-        inv_M = st.inv_M[:, None]
-        cols.append(phi_rows(0, *(inv_M * a for a in fJr), -st.lam_over_M[:, None] * fJ[0], mu, r))
-        cols.append(psi_rows(0, *ss[0], mu, r))
-    if not regular:
-        fY = sp[2]
-        cols.append(phi_rows(n, *fY, -st.lam_kp2[:, None] * fY[0], mu, r))
-        if n >= 1:
-            cols.append(psi_rows(n, *ss[1], mu, r)
-                        + phi_rows(n, *(q * a for a in sp[3]), -st.lam_q[:, None] * fY[0], mu, r))
-        else:
-            cols.append(psi_rows(0, *ss[1], mu, r))
-    vals = np.stack(cols, axis=-1)
-    return vals, np.zeros(vals.shape[0::3], dtype=complex)
+    """The layer block from the power series (|ks r|^2 small): one product (see
+    :class:`_SeriesBlockPlan`); the log-scales are 0."""
+    vals = _series_block_plan(n, regular, tuple(float(v) for v in r), r_c).block(st)
+    return vals, np.zeros((vals.shape[0], vals.shape[-1]), dtype=complex)
 
 
 def _log_gamma(n: int, k: np.ndarray) -> np.ndarray:
@@ -341,18 +457,18 @@ def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: floa
     4 annulus) and ``logscale`` (P, C): column c is exp(logscale[:, c]) * vals[..., c].
     """
     r = np.asarray(r, dtype=float)
+    r_c = 0.5 * (r_in if r_in > 0 else r_out)
+    small = np.abs(st.ks2) * r_out**2 <= series_limit(n)
+    if small.all():
+        return _series_block(n, st, r, r_c, regular)
+    if not small.any():
+        return _direct_block(n, st, r, r_c, r_in, r_out, regular)
     P = st.ks2.shape[0]
     C = 2 if regular else 4
-    r_c = 0.5 * (r_in if r_in > 0 else r_out)
     vals = np.zeros((P, len(r), 4, C), complex)
     logs = np.zeros((P, C), complex)
-    small = np.abs(st.ks2) * r_out**2 <= series_limit(n)
-    if small.any():
-        sub = _sub_state(st, small)
-        vals[small], logs[small] = _series_block(n, sub, r, r_c, regular)
-    if (~small).any():
-        sub = _sub_state(st, ~small)
-        vals[~small], logs[~small] = _direct_block(n, sub, r, r_c, r_in, r_out, regular)
+    vals[small], logs[small] = _series_block(n, _sub_state(st, small), r, r_c, regular)
+    vals[~small], logs[~small] = _direct_block(n, _sub_state(st, ~small), r, r_c, r_in, r_out, regular)
     return vals, logs
 
 

@@ -237,17 +237,18 @@ def _origin_circle(logf, scale: float, zeros: int):
 _HIDDEN_DECADES = 12
 
 
-def _hidden_axis_roots(stack: system.Stack, n: int, radius: float, expected: int) -> list[complex] | None:
+def _hidden_axis_roots(stack: system.Stack, n: int, radius: float, expected: int,
+                       decades: int = _HIDDEN_DECADES) -> list[complex] | None:
     """The ``expected`` roots of D inside |Omega| < ``radius`` that double precision cannot
     resolve (a circle's winding counts them), located on the imaginary axis with the mpmath
-    determinant: sign changes on a log grid down to 1e-12 of the radius, at rising precision
+    determinant: sign changes on a log grid down to 10^-decades of the radius, at rising precision
     (30 .. 340 digits) until two precisions give the same roots to 8 digits.  None when they
     are not all on the axis (or not found)."""
     from .mp import axis_roots_mp
 
     previous = None
     for dps in (30, 40, 60, 100, 180, 340):
-        ts = axis_roots_mp(stack, n, radius * 10.0**-_HIDDEN_DECADES, radius, dps, points=8 * _HIDDEN_DECADES)
+        ts = axis_roots_mp(stack, n, radius * 10.0**-decades, radius, dps, points=8 * decades)
         roots = sorted(float(t) for t in ts)
         if (previous is not None and len(roots) == len(previous) == expected
                 and all(abs(a - b) <= 1e-8 * abs(a) for a, b in zip(roots, previous))):
@@ -293,6 +294,20 @@ def _check_near_origin(stack: system.Stack, n: int, roots: list[complex], scale:
             else:
                 unconfirmed.append(z)
     return refuted, unconfirmed, corrected
+
+
+def _relocate_near_origin(stack: system.Stack, n: int, roots: list[complex], refuted: list[complex],
+                          scale: float) -> list[complex] | None:
+    """Roots on the imaginary axis below 1e-3 of the frequency scale, down to 1e-16 of it, found
+    in mpmath (:func:`_hidden_axis_roots`), that stand for the ``refuted`` ones: as many as were
+    refuted besides the axis roots already known there, or None."""
+    top = 1e-3 * scale
+    known = [z for z in roots if z not in refuted and z.real == 0 and 0 < z.imag < top]
+    found = _hidden_axis_roots(stack, n, top, len(refuted) + len(known), decades=13)
+    if found is None:
+        return None
+    new = [w for w in found if not any(abs(w - z) <= 1e-6 * abs(z) for z in known)]
+    return new if len(new) == len(refuted) else None
 
 
 def _count_with_mirrors(zs: list[complex]) -> int:
@@ -362,6 +377,17 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
                      + ", ".join(f"{z.imag:.3g}j -> {w.imag:.6g}j" for z, w in corrected.items()))
         positive = sorted((corrected.get(z, z) for z in positive), key=abs)
         positive, quality, _ = _finalize(stack, n, positive, count, case == "vacuum")
+    if refuted:
+        # a round-off zero of D near 0 that the winding counts may stand for a genuine root on
+        # the imaginary axis that double precision misplaces: look for it there in mpmath
+        relocated = _relocate_near_origin(stack, n, positive, refuted, scale)
+        if relocated is not None:
+            notes.append("root(s) near Omega = 0 misplaced by the double-precision determinant "
+                         "(round-off there) located on the imaginary axis by the mpmath determinant: "
+                         + ", ".join(f"{w.imag:.6g}j" for w in relocated))
+            positive = sorted([z for z in positive if z not in refuted] + relocated, key=abs)
+            positive, quality, _ = _finalize(stack, n, positive, count, case == "vacuum")
+            refuted = []
     if refuted:
         certified = False
         notes.append(f"{len(refuted)} zero(s) of the double-precision determinant near Omega = 0 "
