@@ -42,7 +42,7 @@ def table2(params, guesses=None):
 def main():
     rows = []
     find_modes(PAPER, "both", "rigid", 2, 1)   # imports, caches
-    t_cold, cold = best(lambda: table2(PAPER), 3)
+    t_cold, cold = best(lambda: table2(PAPER), 7)
     rows.append(("Table 2, 33 roots, cold search", t_cold, all(s.certified for s in cold.values())))
     t_same, warm = best(lambda: table2(PAPER, cold))
     rows.append(("Table 2 warm (guesses: previous solve)", t_same, all(s.certified for s in warm.values())))

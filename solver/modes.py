@@ -217,7 +217,14 @@ def _origin_circle(logf, scale: float, zeros: int):
     round-off near 0, e.g. in a very thin layer), the circle is the smallest resolved one whose
     winding is at least ``zeros``, not certified, and ``hidden`` = its winding - ``zeros`` is
     the number of genuine roots inside it that double precision cannot locate."""
-    circles, evals = _circles_near_origin(logf, scale)
+    # usually no genuine root lies below 1e-3 of the scale: one circle there proves it
+    top, evals = rootfind.sample_circle(logf, 1e-3 * scale, points=16, max_points=64, tail_tol=None)
+    if top.resolved and top.winding == zeros:
+        top.moments[:] = 0.0
+        top.moments[0] = zeros
+        return top, True, evals, 0
+    circles, ev = _circles_near_origin(logf, scale)
+    evals += ev
     # round-off splits an m-fold zero into a cluster of radius ~ eps^(1/m): stay outside it
     floor = scale * (1e3 * EPS) ** (1.0 / min(zeros, 2)) if zeros else 0.0
     for c1, c2 in zip(circles[:-1], circles[1:]):
@@ -480,6 +487,12 @@ def singular_radius(stack: system.Stack) -> float:
     return min(radii, default=math.inf)
 
 
+#: first samples of each circle of the cold search, and the Fourier tail that resolves it: the
+#: moments then give roots to ~1e-4, which Newton's method polishes in two or three steps
+_CIRCLE_POINTS = 48
+_CIRCLE_TAIL = 1e-4
+
+
 def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_roots=None):
     """Expanding circles from the origin until ``count`` roots (Re >= 0) are found, within
     ``limit`` (nondimensional radius).  ``hidden_roots(radius, count)``: locates the roots inside
@@ -506,10 +519,20 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_r
     skipped = 0
     for _ in range(80):
         R = min(R, limit)
-        # close to the origin an unresolved circle is round-off (a band near the zeros at 0):
-        # try it cheaply and step over it; further out, resolve it properly
-        outer, ev = rootfind.sample_circle(logf, R, max_points=128)
+        outer, ev = rootfind.sample_circle(logf, R, points=_CIRCLE_POINTS, max_points=96,
+                                           tail_tol=_CIRCLE_TAIL)
         evals += ev
+        if not outer.resolved and R > 1e-3 * scale:
+            # most often a root close to the circle: step past it
+            for factor in (1.5, 2.25):
+                if R * factor > limit:
+                    break
+                outer, ev = rootfind.sample_circle(logf, R * factor, points=_CIRCLE_POINTS, max_points=96,
+                                                   tail_tol=_CIRCLE_TAIL)
+                evals += ev
+                if outer.resolved:
+                    R *= factor
+                    break
         if not outer.resolved and R > 1e-3 * scale:
             outer, ev = rootfind.resolved_circle(logf, R)
             evals += ev
