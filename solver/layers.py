@@ -72,20 +72,18 @@ def _monomial_tables(powers: np.ndarray, r: np.ndarray, log_r: np.ndarray | None
 
 
 @lru_cache(maxsize=512)
-def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: float):
-    """Coefficients c_m, powers of x = k^2 and monomial tables of the series of Jt_n or Yt_n:
-    f(r) = sum_m c_m x^e_m T0[m, r] (T1, T2: first and second r-derivatives)."""
-    r = np.array(radii)
+def _series_coefficients(n: int, kind: str, rest: bool):
+    """The terms of the series of Jt_n or Yt_n (``rest``: the leading term removed and divided
+    by x): f(r) = sum_m c_m x^e_m [r^p_m (log(r / 2 r_c))^l_m]; returns (c, e, p, l) arrays."""
     terms = SERIES_TERMS
     shift = 1 if rest else 0
     if kind == "J":
-        e = np.empty(terms)
-        e[0] = 1.0
+        c = np.empty(terms)
+        c[0] = 1.0
         for i in range(1, terms):
-            e[i] = e[i - 1] * (-0.25) / (i * (n + i))
+            c[i] = c[i - 1] * (-0.25) / (i * (n + i))
         m = np.arange(shift, terms)
-        tables = _monomial_tables((n + 2 * m).astype(float), r, None)
-        return e[shift:], m - shift, np.stack(tables)
+        return c[shift:], m - shift, (n + 2 * m).astype(float), np.zeros(m.size, bool)
     mm = np.arange(terms)
     b = np.empty(terms)
     b[0] = 1.0 if n == 0 else -2.0 * math.exp(-math.lgamma(n) - math.lgamma(n + 1) - n * math.log(4.0))
@@ -96,11 +94,8 @@ def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: 
     else:
         d = -special.digamma(mm + 1) * b
     powers = (2 * mm + n).astype(float)
-    t_log = np.stack(_monomial_tables(powers, r, np.log(r / (2 * r_c))))
-    t_pow = np.stack(_monomial_tables(powers, r, None))
-    coef = [b, d]
-    expo = [mm + n - shift, mm + n - shift]
-    tabs = [t_log, t_pow]
+    coef, expo, pw, logs = [b, d], [mm + n - shift, mm + n - shift], [powers, powers], \
+        [np.ones(terms, bool), np.zeros(terms, bool)]
     if n >= 1:
         c = np.empty(n)
         c[0] = 1.0
@@ -110,8 +105,26 @@ def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: 
         if len(m1):
             coef.append(c[shift:])
             expo.append(m1 - shift)
-            tabs.append(np.stack(_monomial_tables((2 * m1 - n).astype(float), r, None)))
-    return np.concatenate(coef), np.concatenate(expo).astype(int), np.concatenate(tabs, axis=1)
+            pw.append((2 * m1 - n).astype(float))
+            logs.append(np.zeros(m1.size, bool))
+    return (np.concatenate(coef), np.concatenate(expo).astype(int), np.concatenate(pw),
+            np.concatenate(logs))
+
+
+def _series_table(n: int, kind: str, rest: bool, radii: tuple[float, ...], r_c: float):
+    """Coefficients c_m, powers e_m of x = k^2 and monomial tables of the series of Jt_n or Yt_n:
+    f(r) = sum_m c_m x^e_m T0[m, r] (T1, T2: first and second r-derivatives)."""
+    c, e, p, with_log = _series_coefficients(n, kind, rest)
+    r = np.array(radii)
+    t0, t1, t2 = _monomial_tables(p, r, None)
+    if with_log.any():
+        L = np.log(r / (2 * r_c))[None, :]
+        rr = r[None, :]
+        pl = p[with_log, None]
+        t0[with_log], t1[with_log], t2[with_log] = (
+            t0[with_log] * L, t1[with_log] * L + rr ** (pl - 1),
+            t2[with_log] * L + (2 * pl - 1) * rr ** (pl - 2))
+    return c, e, np.stack([t0, t1, t2])
 
 
 @lru_cache(maxsize=1024)
@@ -277,8 +290,9 @@ def _row_operator(n: int, op: str, r: np.ndarray) -> np.ndarray:
 
 #: relative size below which a term of a group's series is dropped
 SERIES_TOL = 1e-20
-#: step in ln|y| of the tables of how many powers a batch needs
+#: grid in ln|y| of how many powers a batch needs (rounded up to the grid)
 _LOG_STEP = 0.25
+_LOG_MIN = -80.0
 
 
 class _SeriesBlockPlan:
@@ -294,50 +308,55 @@ class _SeriesBlockPlan:
         C = 2 if regular else 4
         R = len(r)
         rr = np.array(r)
-        parts: dict[tuple[str, str], list[np.ndarray]] = {}
         self.r_max = max(r)
         self.R = R
+        blocks: dict[tuple[str, str], list[tuple[int, np.ndarray]]] = {}
+        operators: dict[str, np.ndarray] = {}
         for c in range(C):
             for weight, src, which, op, sign in columns[c]:
-                top, _, A = _series_plan(n, (which,), r, r_c)
-                block = A @ _row_operator(n, op, rr)            # (top+1, 4R): (radius, row)
-                full = np.zeros((top + 1, R, 4, C))
-                full[..., c] = sign * block.reshape(top + 1, R, 4)
-                parts.setdefault((weight, src), []).append(full.reshape(top + 1, -1))
+                if op not in operators:
+                    operators[op] = _row_operator(n, op, rr)
+                _, _, A = _series_plan(n, (which,), r, r_c)
+                blocks.setdefault((weight, src), []).append((c, sign * (A @ operators[op])))
         self.groups, rows, offset = [], [], 0
-        y_top = math.log(4.0 * (n + 1)) + 2 * _LOG_STEP       # the series is used below this
-        self.log_grid = np.arange(-80.0, y_top, _LOG_STEP)
-        for (weight, src), blocks in parts.items():
-            top = max(b.shape[0] for b in blocks) - 1
-            acc = np.zeros((top + 1, R * 4 * C))
-            for blk in blocks:
-                acc[: blk.shape[0]] += blk
+        for (weight, src), parts in blocks.items():
+            size = max(blk.shape[0] for _, blk in parts)
+            acc = np.zeros((size, R, 4, C))
+            for c, blk in parts:
+                acc[: blk.shape[0], :, :, c] += blk.reshape(-1, R, 4)
+            acc = acc.reshape(size, -1)
             log_size = np.log(np.maximum(np.abs(acc).max(axis=1), 1e-300))
-            terms = log_size[None, :] + np.arange(top + 1)[None, :] * self.log_grid[:, None]
-            keep = terms > terms.max(axis=1, keepdims=True) + math.log(SERIES_TOL)
-            needed = (top + 1) - np.argmax(keep[:, ::-1], axis=1)   # last kept power + 1
-            self.groups.append((weight, src, offset, needed))
+            self.groups.append((weight, src, offset, log_size))
             rows.append(acc)
-            offset += top + 1
+            offset += size
         self.B = np.concatenate(rows)
         self._cache: dict[tuple[int, int], tuple] = {}
+
+    @staticmethod
+    def _needed(log_size: np.ndarray, log_y: float) -> int:
+        """Powers y^0 .. y^(k-1) whose terms matter at |y| = exp(log_y)."""
+        terms = log_size + np.arange(log_size.size) * log_y
+        keep = np.flatnonzero(terms > terms.max() + math.log(SERIES_TOL))
+        return int(keep[-1]) + 1
 
     def _layout(self, ip: int, i_s: int):
         key = (ip, i_s)
         if key not in self._cache:
-            used = [(w, src, int(needed[ip if src == "p" else i_s])) for w, src, _, needed in self.groups]
+            log_y = {"p": _LOG_MIN + ip * _LOG_STEP, "s": _LOG_MIN + i_s * _LOG_STEP}
+            used = [(w, src, self._needed(log_size, log_y[src])) for w, src, _, log_size in self.groups]
             spans = [(g[2], k) for g, (_, _, k) in zip(self.groups, used)]
             rows = np.concatenate([np.arange(off, off + k) for off, k in spans])
             top = {src: max([k for _, s2, k in used if s2 == src], default=1) for src in ("p", "s")}
             self._cache[key] = used, top, np.ascontiguousarray(self.B[rows])
         return self._cache[key]
 
-    def _grid_index(self, y: np.ndarray) -> int:
+    @staticmethod
+    def _grid_index(y: np.ndarray) -> int:
+        """ln max|y| rounded up to the grid (at least ``_LOG_MIN``)."""
         y_max = float(np.abs(y).max()) if y.size else 0.0
         if y_max <= 0.0:
             return 0
-        i = int(math.ceil((math.log(y_max) - self.log_grid[0]) / _LOG_STEP))
-        return min(max(i, 0), self.log_grid.size - 1)
+        return max(int(math.ceil((math.log(y_max) - _LOG_MIN) / _LOG_STEP)), 0)
 
     def block(self, st: MediumState) -> np.ndarray:
         yp, ys = st.kp2 * self.r_max**2, st.ks2 * self.r_max**2
