@@ -594,6 +594,10 @@ def _roots_beyond(logf, known: list[complex], radius: float, origin_zeros: int):
     return (new if ok else []), evals + ev
 
 
+#: at most this many roots inside the warm-start circle are located from its moments
+_WARM_MOMENT_ROOTS = 6
+
+
 def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     """Polish ``guesses`` and count the roots inside one circle (argument principle).
 
@@ -606,7 +610,20 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     g = g[: max(count, int(np.sum(mags < R)))]
     batch = rootfind.BatchedLogF(logf)
     batch.prefetch(np.concatenate([rootfind.circle_points(R), rootfind.newton_points(g)]))
-    z, conv, evals = rootfind.polish(batch, g)
+    z, conv = None, None
+    evals = 0
+    circle, _ = rootfind.sample_circle(batch, R, max_points=32, tail_tol=None)
+    inside = circle.winding - origin_zeros if circle.resolved else 0
+    if 0 < inside <= _WARM_MOMENT_ROOTS:
+        # the circle's moments locate the roots inside it far better than the previous
+        # parameters' roots do (to ~(|z| / R)^32): one or two polishing steps instead of four
+        moment_roots = rootfind.newton_sums_to_roots(circle.moments, inside)
+        start = moment_roots[moment_roots.real >= -1e-6 * np.abs(moment_roots)]
+        if start.size >= count:
+            z, conv, evals = rootfind.polish(batch, start)
+    if z is None or not conv.all() or len(rootfind._distinct([complex(v) for v in z], 1e-8)) < count:
+        z, conv, ev = rootfind.polish(batch, g)
+        evals += ev
     if not conv.all():
         return None
     found = [w for w in rootfind._distinct([complex(v) for v in z], 1e-8) if abs(w) < R]

@@ -3,7 +3,7 @@
 The function D(z) is supplied as ``logf(z_array) -> log D`` (complex, up to 2 pi j), analytic in
 the disk searched.  Roots are counted by the argument principle on circles |z| = R centred at the
 origin, located from the contour moments s_p = (1/2 pi j) \\oint z^p D'/D dz (Delves-Lyness, via
-the FFT of log D on the circle), and polished by batched Newton iterations on D.  An annulus
+the FFT of log D on the circle), and polished by batched Halley iterations on D.  An annulus
 whose count and polished roots disagree is split until they agree; the result says whether the
 count certifies it.
 """
@@ -160,13 +160,19 @@ def newton_sums_to_roots(s: np.ndarray, count: int) -> np.ndarray:
     return np.roots(coeffs)
 
 
+#: Halley's method converges cubically: after a step of this relative size the error is
+#: ~(step)^3 times the root's conditioning constant, far below round-off
+HALLEY_DONE = 1e-6
+
+
 def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 30,
            accept: float = 1e-10):
-    """Batched Newton on D from ``guesses`` (central-difference derivative).
+    """Batched Halley iteration on D from ``guesses`` (central differences for D' and D'').
 
-    Iterates until the step is below ``tol`` relative (or stalls at round-off); a root counts as
-    converged when its last step was below ``accept`` relative.  Returns (roots, converged,
-    evaluations)."""
+    One evaluation of z, z + h, z - h per step; the step is Halley's, z - 2 D D' / (2 D'^2 -
+    D D''), or Newton's where the Halley correction is large (far from a root).  Iterates until
+    the step is below ``tol`` relative (or stalls at round-off); a root counts as converged when
+    its last step was below ``accept`` relative.  Returns (roots, converged, evaluations)."""
     z = np.asarray(guesses, dtype=complex).copy()
     last = np.full(z.shape, np.inf)
     done = np.zeros(z.shape, bool)
@@ -185,7 +191,12 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
         ref = Lp.real
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             D0, Dp, Dm = np.exp(L0 - ref), np.exp(Lp - ref), np.exp(Lm - ref)
-            step = D0 / ((Dp - Dm) / (2 * h))
+            D1 = (Dp - Dm) / (2 * h)
+            D2 = (Dp - 2 * D0 + Dm) / h**2
+            newton = D0 / D1
+            correction = newton * D2 / (2 * D1)
+            halley = np.abs(correction) < 0.5
+            step = np.where(halley, newton / (1 - correction), newton)
         exact = np.isneginf(L0.real)          # landed on an exact zero
         step[exact] = 0.0
         bad = ~np.isfinite(step)
@@ -196,10 +207,11 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
         idx = np.flatnonzero(act)
         stalled = rel >= 0.5 * last[idx]  # no longer contracting: round-off level
         z[idx] = za - np.where(stalled & (rel < accept), 0.0, step)
-        # Newton converges quadratically: after a step of relative size < 1e-8 the error is
-        # ~1e-16, so no further evaluation is needed
-        finished = (rel <= tol) | (rel < 1e-8) & ~stalled | bad | (stalled & (rel < accept))
-        last[idx] = np.where(bad, np.inf, np.where(rel < 1e-8, 0.0, rel))
+        # after a small enough step (Halley's, cubic; else Newton's, quadratic) the error is
+        # ~1e-16: no further evaluation is needed
+        small = np.where(halley, rel < HALLEY_DONE, rel < 1e-8)
+        finished = (rel <= tol) | small & ~stalled | bad | (stalled & (rel < accept))
+        last[idx] = np.where(bad, np.inf, np.where(small, 0.0, rel))
         done[idx[finished]] = True
     converged = last < accept
     return z, converged, evals
