@@ -160,9 +160,10 @@ def newton_sums_to_roots(s: np.ndarray, count: int) -> np.ndarray:
     return np.roots(coeffs)
 
 
-#: Halley's method converges cubically: after a step of this relative size the error is
-#: ~(step)^3 times the root's conditioning constant, far below round-off
-HALLEY_DONE = 1e-6
+#: Halley's method converges cubically: after a step of this relative size the error is about
+#: (step)^3 times the root's conditioning constant, plus (step)^2 times the ~1 % error of the
+#: central second difference D'': ~1e-16
+HALLEY_DONE = 1e-7
 
 
 def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 30,
