@@ -114,14 +114,45 @@ def _omega_scale(p: Parameters) -> float:
 _SNAP_WIDTHS = (1e-9, 1e-7, 1e-5, 1e-3)
 
 
+#: the error estimate: ERROR_FACTOR x the larger of its two parts, at least ERROR_FLOOR
+#: (calibrated on stress samples against mpmath references: docs/validation.md)
+ERROR_FACTOR = 3.0
+ERROR_FLOOR = 16 * EPS
+#: relative spacing and offsets of the stencil along which the noise of D is measured
+NOISE_STEP = 1e-7
+_NOISE_OFFSETS = np.arange(8) - 3.5
+
+
+def _error_estimate(z: complex, M: np.ndarray, x: np.ndarray, y: np.ndarray, sens: float,
+                    log_d: np.ndarray) -> float:
+    """Estimated relative error of the double-precision root z.
+
+    Two first-order parts, each the root shift that a perturbation of D causes:
+
+    * entries: each entry of M (equilibrated) carries a relative error of ~eps, which moves
+      the root by eps |y|^T |M| |x| / |y^H M' x| (componentwise, x and y the singular vectors of
+      the smallest singular value, ``sens`` = |y^H M' x|);
+    * noise: the rounding noise of D measured on a stencil of 8 points around z
+      (``log_d``, :func:`solver.roots.noise_level`), over |D'|.
+
+    Returns ERROR_FACTOR times the larger, relative to |z|, between ERROR_FLOOR and 1."""
+    entries = EPS * float(np.abs(y) @ np.abs(M) @ np.abs(x)) / max(sens, 1e-300)
+    d = np.exp(log_d - log_d.real.max())
+    mid = d.size // 2
+    slope = abs(d[mid] - d[mid - 1]) / (NOISE_STEP * abs(z))
+    noise = rootfind.noise_level(d) / slope if slope > 0 else math.inf
+    err = ERROR_FACTOR * max(entries, noise) / abs(z)
+    return float(min(max(err, ERROR_FLOOR), 1.0))
+
+
 def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vacuum: bool):
     """Snap axis roots, keep Re >= 0, and estimate the quality of the ``count`` lowest: one batch.
 
-    Quality: residual = smallest / largest singular value of M, relative error ~ 2 sqrt(N) eps
-    / |y^H M' x| / |Omega| for the singular vectors x, y.  D is real on the imaginary axis (and
-    in vacuum on the real axis), so a sign change of D across a bracket on the axis, wider than
-    ten times the error estimate, proves the root lies on the axis exactly.  Returns (roots,
-    [(residual, error)], notes)."""
+    Quality: residual = smallest / largest singular value of M, and the relative error
+    estimate of :func:`_error_estimate`.  D is real on the imaginary axis (and in vacuum on the
+    real axis), so a sign change of D across a bracket on the axis, wider than ten times the
+    error estimate, proves the root lies on the axis exactly.  Returns (roots, [(residual,
+    error)], notes)."""
     mirrored = sorted(rootfind._distinct([complex(abs(z.real), z.imag) for z in found], 1e-8), key=abs)
     chosen = np.array(mirrored[:count], dtype=complex)
     axis = []   # (index, t, axis direction)
@@ -132,21 +163,26 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
             axis.append((i, z.real, 1.0))
     snap_pts = [t * (1 + s * w) * d for _, t, d in axis for w in _SNAP_WIDTHS for s in (-1, 1)]
     h = 1e-7 * np.abs(chosen)
-    pts = np.concatenate([chosen, chosen + h, chosen - h, np.array(snap_pts, dtype=complex)])
+    stencil = (chosen[:, None] * (1 + NOISE_STEP * _NOISE_OFFSETS[None, :])).ravel()
+    pts = np.concatenate([chosen, chosen + h, chosen - h, stencil, np.array(snap_pts, dtype=complex)])
     M, logscale = system.assemble(stack, n, pts)
     k = chosen.size
+    m = _NOISE_OFFSETS.size
     quality = []
+    if k:
+        sign, logabs = np.linalg.slogdet(M[3 * k:3 * k + k * m])
+        log_d = (logabs + np.log(sign) + logscale[3 * k:3 * k + k * m]).reshape(k, m)
     for i in range(k):
         u, s, vh = np.linalg.svd(M[i])
         x, y = vh[-1].conj(), u[:, -1]
         sens = abs(y.conj() @ ((M[k + i] - M[2 * k + i]) / (2 * h[i])) @ x)
-        err = 2 * math.sqrt(M.shape[1]) * EPS / max(sens, 1e-300) / abs(chosen[i])
-        # never below the rounding of Omega itself (a complex double)
-        quality.append((float(s[-1] / s[0]), float(min(max(err, EPS), 1.0))))
+        err = _error_estimate(chosen[i], M[i], x, y, sens, log_d[i])
+        quality.append((float(s[-1] / s[0]), err))
+    snap_from = 3 * k + k * m
     roots = list(mirrored)
     if axis:
-        sign, _ = np.linalg.slogdet(M[3 * k:])
-        cos = np.cos(np.angle(sign) + logscale[3 * k:].imag).reshape(len(axis), len(_SNAP_WIDTHS), 2)
+        sign, _ = np.linalg.slogdet(M[snap_from:])
+        cos = np.cos(np.angle(sign) + logscale[snap_from:].imag).reshape(len(axis), len(_SNAP_WIDTHS), 2)
         for j, (i, _, d) in enumerate(axis):
             err = quality[i][1] if i < k else 0.0
             w = next((m for m, width in enumerate(_SNAP_WIDTHS) if width >= 10 * err), None)

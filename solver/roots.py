@@ -10,6 +10,7 @@ count certifies it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -40,6 +41,16 @@ class BatchedLogF:
         if missing:
             self.prefetch(np.array(missing))
         return np.array([self.memo[k] for k in keys], dtype=complex)
+
+
+def noise_level(values: np.ndarray, order: int = 4) -> float:
+    """Standard deviation of the rounding noise in ``values``, samples of a smooth function on an
+    equally spaced stencil: sigma^2 = gamma_k mean |Delta^k f|^2 with gamma_k = (k!)^2 / (2k)!
+    (the k-th difference of smooth data is negligible on a small stencil, that of independent
+    noise has variance sigma^2 / gamma_k; Moré and Wild, SIAM J. Sci. Comput. 33, 2011)."""
+    diff = np.diff(np.asarray(values), order)
+    gamma = math.factorial(order) ** 2 / math.factorial(2 * order)
+    return float(np.sqrt(gamma * np.mean(np.abs(diff) ** 2)))
 
 
 def circle_points(radius: float, points: int = 32) -> np.ndarray:

@@ -268,6 +268,21 @@ def engine():
     eng.cluster.close()
 
 
+async def _settled(engine, timeout: float = 5.0) -> None:
+    """Until the engine has released every finished computation (RELEASE_DELAY after its last
+    request), so that nothing of this test is left in flight for the next one."""
+    for _ in range(int(timeout / 0.02)):
+        if engine.pending() == 0:
+            return
+        await asyncio.sleep(0.02)
+
+
+async def _close(engine) -> None:
+    await _settled(engine)
+    await engine.client.close()
+    engine.client = engine._connecting = None
+
+
 def test_engine_solves_many_n_in_one_task_per_worker_and_caches_each(engine):
     async def main():
         p = PRESETS["paper"].replace(eta2=0.0123)   # nothing cached
@@ -282,8 +297,7 @@ def test_engine_solves_many_n_in_one_task_per_worker_and_caches_each(engine):
         n = engine.submitted
         again = await engine.modes_many(p, "both", "rigid", [2, 3], 1, FOREGROUND)
         assert engine.submitted == n and again[2] is out[2]
-        await engine.client.close()
-        engine.client = engine._connecting = None
+        await _close(engine)
 
     run(main)
 
@@ -303,10 +317,9 @@ def test_engine_shares_one_computation_between_sessions(engine):
         n = engine.submitted
         await engine.modes(p, "both", "rigid", 2, 1, FOREGROUND)  # cached: no new computation
         assert engine.submitted == n
-        await asyncio.sleep(0.2)
+        await _settled(engine)
         assert engine.pending() == 0
-        await engine.client.close()
-        engine.client = engine._connecting = None
+        await _close(engine)
 
     run(main)
 
@@ -334,8 +347,7 @@ def test_engine_runs_foreground_before_queued_background_and_drops_unwanted_work
         started = time.time()
         await engine.compute(work_key("after", tag), time.time)
         assert time.time() - started < 2.0  # the cancelled 5 s task never ran
-        await engine.client.close()
-        engine.client = engine._connecting = None
+        await _close(engine)
 
     run(main)
 
@@ -353,8 +365,7 @@ def test_engine_recomputes_a_key_given_up_moments_ago(engine):
             await asyncio.sleep(0.06 + 0.02 * i)  # around the release delay
             assert await asyncio.wait_for(engine.compute(key, time.sleep, 0.3), 10) is None
         await asyncio.sleep(0.2)
-        await engine.client.close()
-        engine.client = engine._connecting = None
+        await _close(engine)
 
     run(main)
 
@@ -378,8 +389,7 @@ def test_engine_survives_requests_cancelled_while_results_arrive(engine):
         fresh = [engine.compute(work_key("after-race", tag, i), bytes, i) for i in range(12)]
         assert await asyncio.wait_for(asyncio.gather(*fresh), 20) == [bytes(i) for i in range(12)]
         await asyncio.sleep(0.2)
-        await engine.client.close()
-        engine.client = engine._connecting = None
+        await _close(engine)
 
     run(main)
 
