@@ -287,7 +287,7 @@ def _hidden_axis_roots(stack: system.Stack, n: int, radius: float, expected: int
     determinant: sign changes on a log grid down to 10^-decades of the radius, at rising precision
     (30 .. 340 digits) until two precisions give the same roots to 8 digits.  None when they
     are not all on the axis (or not found)."""
-    from .mp import axis_roots_mp
+    from .mp import axis_roots_mp, polish_root_mp
 
     previous = None
     for dps in (30, 40, 60, 100, 180, 340):
@@ -295,7 +295,16 @@ def _hidden_axis_roots(stack: system.Stack, n: int, radius: float, expected: int
         roots = sorted(float(t) for t in ts)
         if (previous is not None and len(roots) == len(previous) == expected
                 and all(abs(a - b) <= 1e-8 * abs(a) for a, b in zip(roots, previous))):
-            return [complex(0.0, t) for t in roots]
+            # and each is a zero of D that the secant iteration converges to from there (a
+            # bracket's findroot alone stops where the grid puts it, at every precision)
+            confirmed = []
+            for t in roots:
+                w, agree = polish_root_mp(stack, n, complex(0.0, t), dps, want=8, max_digits=340,
+                                          tol_digits=14)
+                if w is None or agree < 6 or abs(w - 1j * t) > 1e-6 * t:
+                    return None
+                confirmed.append(complex(0.0, w.imag))
+            return confirmed
         previous = roots
     return None
 

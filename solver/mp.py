@@ -226,13 +226,21 @@ def axis_roots_mp(stack: Stack, n: int, t_lo: float, t_hi: float, dps: int, poin
     with mp.workdps(dps):
         lo, hi = mp.mpf(t_lo), mp.mpf(t_hi)
         ts = [lo * (hi / lo) ** (mp.mpf(i) / (points - 1)) for i in range(points)]
-        d0 = _det(matrix_mp(stack, n, mp.mpc(0, ts[0] * (1 + mp.mpf(10) ** -3))))
-        if d0 == 0:
+        dets = [_det(matrix_mp(stack, n, mp.mpc(0, t))) for t in ts]
+        # D is a constant phase times a real function on the axis: take the phase where |D| is
+        # largest (small |D| may be round-off even here), and trust a sign change only where the
+        # rotated D is real at both ends (else it is the round-off of a D that does not vanish)
+        big = max(dets, key=abs)
+        if big == 0:
             return []
-        phase = mp.conj(d0) / abs(d0)
-        values = [mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, t)))) for t in ts]
+        phase = mp.conj(big) / abs(big)
+        rotated = [phase * d for d in dets]
+        values = [mp.re(r) for r in rotated]
+        real = [abs(mp.im(r)) <= mp.mpf(10) ** -6 * abs(r) for r in rotated]
         found = []
-        for a, b, fa, fb in zip(ts[:-1], ts[1:], values[:-1], values[1:]):
+        for a, b, fa, fb, ra, rb in zip(ts[:-1], ts[1:], values[:-1], values[1:], real[:-1], real[1:]):
+            if not (ra and rb):
+                continue
             if fa == 0:
                 found.append(a)
             elif fa * fb < 0:

@@ -2,12 +2,14 @@
 is checked against a reference computed along a different path than the one the solver takes."""
 
 import mpmath as mp
+import numpy as np
 import pytest
 
 from solver import system
 from solver.modes import find_modes
 from solver.mp import _polish_once, axis_roots_mp, matrix_mp, polish_root_mp
 from solver.params import N_MAX, PAPER, ParameterError, check_n
+from solver.stress import random_case
 
 
 def _reference_on_axis(stack, n, t, dps):
@@ -61,6 +63,26 @@ def test_genuine_root_near_zero_of_a_thin_vessel_is_kept():
     assert float(abs(ref - ms.modes[0].Omega.imag) / ref) <= max(ms.modes[0].error_estimate, 1e-12)
     # and D changes sign across it at 200 digits
     assert len(axis_roots_mp(stack, 2, float(ref) / 2, float(ref) * 2, 200, points=8)) == 1
+
+
+def test_a_round_off_crossing_of_the_mpmath_determinant_is_not_taken_for_a_hidden_root():
+    """Stress seed 907, sample 9 (both/elastic n = 1, thin layers): double precision is round-off
+    below |Omega| = 8e-9 and the circle there counts one root.  The mpmath axis scan found a sign
+    change of D at 2.5388e-9 j at every precision, because D there is j times a real function that
+    does not vanish and the scan took the phase from a round-off value; the root was reported,
+    certified, error estimate 1e-11.  Now the scan takes the phase where |D| is largest and
+    trusts only real brackets, each root is confirmed by the secant iteration, and the count is
+    left uncertified instead."""
+    rng = np.random.default_rng(907)
+    p, case, vessel, n = [random_case(rng) for _ in range(10)][9]
+    ms = find_modes(p, case, vessel, n, 2, high_precision=False)
+    stack = system.build_stack(p, case, vessel)
+    for m in ms.modes:
+        if m.certified:
+            w, agree = polish_root_mp(stack, n, m.Omega, 30)
+            assert w is not None and agree >= 10
+            assert abs(w - m.Omega) <= max(m.error_estimate, 1e-13) * abs(w)
+    assert all(abs(m.Omega) > 1e-8 or not m.certified for m in ms.modes)
 
 
 def test_many_roots_per_n_are_found_and_the_lower_ones_certified():
