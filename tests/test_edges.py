@@ -52,8 +52,10 @@ def test_tiny_root_error_estimate_is_not_a_false_precision_claim():
 
 
 def test_genuine_root_near_zero_of_a_thin_vessel_is_kept():
-    """Vessel a4 = a3 (1 + 1e-6): double precision puts the slowest root at 9e-14 j, 48 times off;
-    it was thrown away as round-off.  It is located on the imaginary axis in mpmath instead."""
+    """Vessel a4 = a3 (1 + 1e-6): double precision is round-off below |Omega| ~ 1e-8 and puts the
+    slowest root anywhere there (9e-14 j, 48 times off, or -2.2e-13 j, depending on the order of
+    the sums); it was thrown away as round-off.  A root the winding counts there is looked for on
+    the imaginary axis in mpmath instead (13 decades, rising precision) and kept."""
     p = PAPER.replace(a4=PAPER.a3 * (1 + 1e-6))
     ms = find_modes(p, "both", "elastic", 2, 3)
     assert len(ms.modes) == 3
