@@ -12,8 +12,13 @@ protocol competes with the server), from the key press to:
   a frame has been drawn since;
 - *field*: the field view's caption names the new root (its data arrive in the same message).
 
-Targets: spectrum 150 ms, field 400 ms.  ``--trace FILE``: the server's per-job timings
-(``MICRODISK_TRACE``) with the benchmark's own events on the same clock (CLOCK_MONOTONIC)."""
+Then *fresh page*: a new browser context opens the page and the time from ``goto`` until the readout
+shows a root is taken, three times with the default URL (its roots are in the server's cache, as
+for every student after the first) and three times with a ``?eta2=`` of its own (computed).
+
+Targets (issue 9): slider -> spectrum p95 <= 100 ms, slider -> field p95 <= 250 ms, fresh page
+<= 2 s.  ``--trace FILE``: the server's per-job timings (``MICRODISK_TRACE``) with the
+benchmark's own events on the same clock (CLOCK_MONOTONIC)."""
 
 from __future__ import annotations
 
@@ -96,6 +101,7 @@ def main() -> None:
     port = free_port()
     proc = start_server(port, "--no-3d")
     times: dict[str, list[float]] = {"readout": [], "spectrum": [], "field": []}
+    pages: dict[str, list[float]] = {"default URL": [], "own ?eta2=": []}
     try:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
@@ -124,15 +130,27 @@ def main() -> None:
                         for k in times:
                             f.write(f"[trace {t0 + w[k] / 1e3:.3f}] BENCH {k} shown\n")
                 page.wait_for_timeout(1500)  # let the higher roots finish (not measured)
+            for i in range(6):
+                context = browser.new_context(viewport={"width": 1500, "height": 1100})
+                fresh = context.new_page()
+                query = "" if i < 3 else f"?eta2={0.00700 + 1e-5 * i:.5f}"
+                t0 = time.perf_counter()
+                fresh.goto(f"http://127.0.0.1:{port}/{query}")
+                fresh.locator(".md-readout .md-abs-nd").wait_for(timeout=60_000)
+                pages["default URL" if i < 3 else "own ?eta2="].append(time.perf_counter() - t0)
+                context.close()
             browser.close()
     finally:
         stop_server(proc)
-    for name, target in (("readout", 0.150), ("spectrum", 0.150), ("field", 0.400)):
+    for name, target in (("readout", 0.100), ("spectrum", 0.100), ("field", 0.250)):
         xs = times[name]
+        p95 = statistics.quantiles(xs, n=20, method="inclusive")[-1] if len(xs) > 1 else xs[0]
         print(
-            f"slider -> {name}: median {1e3 * statistics.median(xs):.0f} ms, max {1e3 * max(xs):.0f} ms "
-            f"(target {1e3 * target:.0f} ms, n={len(xs)})"
+            f"slider -> {name}: median {1e3 * statistics.median(xs):.0f} ms, p95 {1e3 * p95:.0f} ms, "
+            f"max {1e3 * max(xs):.0f} ms (target p95 {1e3 * target:.0f} ms, n={len(xs)})"
         )
+    for name, xs in pages.items():
+        print(f"fresh page ({name}) -> readout: {', '.join(f'{x:.2f}' for x in xs)} s (target 2 s)")
 
 
 if __name__ == "__main__":
