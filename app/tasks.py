@@ -7,6 +7,7 @@ draws, or PNG bytes.  Mode shapes are kept in a small per-worker cache, so the p
 
 from __future__ import annotations
 
+import time
 from collections import OrderedDict
 
 import numpy as np
@@ -15,6 +16,8 @@ from solver.budget import time_limit
 from solver.modes import Mode, ModeSet, find_modes, refine_mode
 from solver.params import Parameters
 from solver.sweep import SweepPoint, follow_step
+
+from .trace import trace
 
 FIELD_SIZE = 160  # px: the field view's grid (size x size)
 ARROW_SIZE = 21
@@ -84,7 +87,9 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
     from solver.fields import streamlines
 
     with time_limit(seconds):
+        t0 = time.perf_counter()
         shape = mode_shape(params, case, vessel, mode)
+        t1 = time.perf_counter()
         ph = phase if shape.oscillates else 0.0
         g = shape.grid(quantity, size, ph)
         out = {
@@ -103,8 +108,11 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
             gx = shape.grid("velocity_x", ARROW_SIZE, ph)
             gy = shape.grid("velocity_y", ARROW_SIZE, ph)
             out["arrows"] = (gx.x, gx.y, np.asarray(gx.values, float), np.asarray(gy.values, float))
+        t2 = time.perf_counter()
         if stream:
             out["stream_xy"] = polyline(streamlines(shape, ph, density=STREAM_DENSITY, size=STREAM_GRID))
+        trace(f"  field on the worker: shape {1e3 * (t1 - t0):.0f} ms, grid and arrows "
+              f"{1e3 * (t2 - t1):.0f} ms, streamlines {1e3 * (time.perf_counter() - t2):.0f} ms")
     return out
 
 
