@@ -192,7 +192,7 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
             z = mirrored[i]
             off = abs(z.real if d == 1j else z.imag) / abs(z)
             # a sign change across the bracket proves it; an offset below 1e-12 is the axis to
-            # round-off (Newton keeps a root of a function real on the axis on the axis)
+            # round-off (Halley's and Newton's steps keep a root of a function real on the axis on it)
             if (alone and cos[j, w, 0] * cos[j, w, 1] < 0) or off < 1e-12:
                 roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
     notes = []
@@ -533,7 +533,7 @@ def singular_radius(stack: system.Stack) -> float:
 
 
 #: first samples of each circle of the cold search, and the Fourier tail that resolves it: the
-#: moments then give roots to ~1e-4, which Newton's method polishes in two or three steps
+#: moments then give roots to ~1e-4, which Halley's method polishes in two steps
 _CIRCLE_POINTS = 48
 _CIRCLE_TAIL = 1e-4
 
