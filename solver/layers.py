@@ -299,9 +299,9 @@ class _SeriesBlockPlan:
     """The series block of one layer (n, regular, radii) as one product:
     vals = [w_g(omega) * y_src^e]_(g, e) @ B, vals flattened as (R, 4, C).
 
-    Only the powers that matter for the batch's largest |y| are used: for each group the number
-    of powers needed is tabulated against ln|y| (in steps of ``_LOG_STEP``, rounded up), and the
-    rows of B for each combination are cached."""
+    Only the powers that matter for the batch's largest |y| are used: for each group, the number
+    of powers needed at ln max|y| (rounded up to a grid of step ``_LOG_STEP``) is worked out on
+    first use and cached with the rows of B it selects."""
 
     def __init__(self, n: int, regular: bool, r: tuple[float, ...], r_c: float):
         columns = _COLUMNS_N if n >= 1 else _COLUMNS_0
