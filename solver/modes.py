@@ -114,8 +114,8 @@ def _omega_scale(p: Parameters) -> float:
 _SNAP_WIDTHS = (1e-9, 1e-7, 1e-5, 1e-3)
 
 
-#: the error estimate: ERROR_FACTOR x the larger of its two parts, at least ERROR_FLOOR
-#: (calibrated on stress samples against mpmath references: docs/validation.md)
+#: the error estimate (:func:`_error_estimate`): ERROR_FACTOR scales its componentwise and noise
+#: parts, ERROR_FLOOR bounds it below (calibrated on stress samples against mpmath references)
 ERROR_FACTOR = 3.0
 ERROR_FLOOR = 16 * EPS
 #: relative spacing and offsets of the stencil along which the noise of D is measured
@@ -125,23 +125,28 @@ _NOISE_OFFSETS = np.arange(8) - 3.5
 
 def _error_estimate(z: complex, M: np.ndarray, x: np.ndarray, y: np.ndarray, sens: float,
                     log_d: np.ndarray) -> float:
-    """Estimated relative error of the double-precision root z.
+    """Estimated relative error of the double-precision root z: the largest of three first-order
+    root shifts, relative to |z|, between ERROR_FLOOR and 1.
 
-    Two first-order parts, each the root shift that a perturbation of D causes:
+    * normwise: a perturbation of M (equilibrated) of norm 2 sqrt(N) eps moves the root by
+      2 sqrt(N) eps / |y^H M' x| (x, y the singular vectors of the smallest singular value,
+      ``sens`` = |y^H M' x|);
+    * entries: a relative error eps in every entry moves it by eps |y|^T |M| |x| / |y^H M' x|;
+    * noise: the rounding noise of D measured on a stencil of 8 points around z (``log_d``,
+      :func:`solver.roots.noise_level`), over |D'|.
 
-    * entries: each entry of M (equilibrated) carries a relative error of ~eps, which moves
-      the root by eps |y|^T |M| |x| / |y^H M' x| (componentwise, x and y the singular vectors of
-      the smallest singular value, ``sens`` = |y^H M' x|);
-    * noise: the rounding noise of D measured on a stencil of 8 points around z
-      (``log_d``, :func:`solver.roots.noise_level`), over |D'|.
-
-    Returns ERROR_FACTOR times the larger, relative to |z|, between ERROR_FLOOR and 1."""
+    The last two, ERROR_FACTOR times the larger, are sharp where the matrix entries are computed
+    to rounding (most roots) and catch the noise of Bessel functions at large arguments, which
+    the normwise bound misses; the normwise bound stays, because some entries carry a smooth error
+    far above eps (thin soft rings in stiff vessels: roots off by 1e-7 with both others at 1e-15,
+    stress seed 905)."""
+    normwise = 2 * math.sqrt(M.shape[0]) * EPS / max(sens, 1e-300)
     entries = EPS * float(np.abs(y) @ np.abs(M) @ np.abs(x)) / max(sens, 1e-300)
     d = np.exp(log_d - log_d.real.max())
     mid = d.size // 2
     slope = abs(d[mid] - d[mid - 1]) / (NOISE_STEP * abs(z))
     noise = rootfind.noise_level(d) / slope if slope > 0 else math.inf
-    err = ERROR_FACTOR * max(entries, noise) / abs(z)
+    err = max(normwise, ERROR_FACTOR * max(entries, noise)) / abs(z)
     return float(min(max(err, ERROR_FLOOR), 1.0))
 
 

@@ -87,6 +87,24 @@ def test_a_round_off_crossing_of_the_mpmath_determinant_is_not_taken_for_a_hidde
     assert all(abs(m.Omega) > 1e-8 or not m.certified for m in ms.modes)
 
 
+def test_a_smooth_entry_error_above_eps_still_sends_the_root_to_mpmath():
+    """Stress seed 905, sample 85 (outer/elastic n = 0: a 1 % ring of E = 87 kPa in a 100 GPa
+    vessel): the double-precision D is smooth there (no noise) and its entries are accurate to
+    eps relative to their size, yet its zero is 1.2e-7 off.  The componentwise and noise parts of
+    the estimate say 4e-15; the normwise part says 1.5e-10, which is still below the truth but
+    above the tolerance, so the root is polished in mpmath and right."""
+    rng = np.random.default_rng(905)
+    p, case, vessel, n = [random_case(rng) for _ in range(86)][85]
+    stack = system.build_stack(p, case, vessel)
+    double = find_modes(p, case, vessel, n, 1, high_precision=False).modes[0]
+    assert double.error_estimate > 1e-10
+    final = find_modes(p, case, vessel, n, 1).modes[0]
+    ref = _reference_on_axis(stack, n, final.Omega.imag, 40)
+    assert final.precision.startswith("mp")
+    assert abs(final.Omega.imag - float(ref)) <= 1e-14 * float(ref)
+    assert abs(double.Omega.imag - float(ref)) > 1e-8 * float(ref)   # the defect is real
+
+
 def test_many_roots_per_n_are_found_and_the_lower_ones_certified():
     """``--count 50`` (both/elastic, n = 7) returned 28 roots: the circle at 0.7 times the singular
     radius, where compressional roots accumulate, could not be resolved.  Circles in between now
