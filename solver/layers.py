@@ -309,7 +309,7 @@ class _SeriesBlockPlan:
         R = len(r)
         rr = np.array(r)
         self.r_max = max(r)
-        self.R = R
+        self.R, self.C = R, C
         blocks: dict[tuple[str, str], list[tuple[int, np.ndarray]]] = {}
         operators: dict[str, np.ndarray] = {}
         for c in range(C):
@@ -325,7 +325,9 @@ class _SeriesBlockPlan:
             for c, blk in parts:
                 acc[: blk.shape[0], :, :, c] += blk.reshape(-1, R, 4)
             acc = acc.reshape(size, -1)
-            log_size = np.log(np.maximum(np.abs(acc).max(axis=1), 1e-300))
+            used = np.abs(acc).max(axis=0) > 0
+            with np.errstate(divide="ignore"):
+                log_size = np.log(np.abs(acc[:, used]))      # per power and entry: -inf where 0
             self.groups.append((weight, src, offset, log_size))
             rows.append(acc)
             offset += size
@@ -334,10 +336,15 @@ class _SeriesBlockPlan:
 
     @staticmethod
     def _needed(log_size: np.ndarray, log_y: float) -> int:
-        """Powers y^0 .. y^(k-1) whose terms matter at |y| = exp(log_y)."""
-        terms = log_size + np.arange(log_size.size) * log_y
-        keep = np.flatnonzero(terms > terms.max() + math.log(SERIES_TOL))
-        return int(keep[-1]) + 1
+        """Powers y^0 .. y^(k-1) whose terms matter at |y| = exp(log_y): for every entry, the
+        terms above SERIES_TOL times that entry's largest term (an entry may be many orders
+        below the others of its group, e.g. the log part of Yt_n at large n)."""
+        if log_size.size == 0:
+            return 1
+        terms = log_size + np.arange(log_size.shape[0])[:, None] * log_y
+        keep = terms > terms.max(axis=0, keepdims=True) + math.log(SERIES_TOL)
+        rows = np.flatnonzero(keep.any(axis=1))
+        return int(rows[-1]) + 1 if rows.size else 1
 
     def _layout(self, ip: int, i_s: int):
         key = (ip, i_s)
@@ -364,7 +371,7 @@ class _SeriesBlockPlan:
         pw = {"p": _powers(yp, top["p"] - 1), "s": _powers(ys, top["s"] - 1)}
         features = np.concatenate([_weight(st, w)[:, None] * pw[src][:, :k] for w, src, k in used], axis=1)
         P = features.shape[0]
-        return (features.real @ Bk + 1j * (features.imag @ Bk)).reshape(P, self.R, 4, -1)
+        return (features.real @ Bk + 1j * (features.imag @ Bk)).reshape(P, self.R, 4, self.C)
 
 
 @lru_cache(maxsize=1024)

@@ -105,6 +105,21 @@ def test_a_smooth_entry_error_above_eps_still_sends_the_root_to_mpmath():
     assert abs(double.Omega.imag - float(ref)) > 1e-8 * float(ref)   # the defect is real
 
 
+def test_series_truncation_keeps_the_terms_of_small_entries():
+    """Stress seed 905, sample 611 (outer/elastic n = 12): the series block dropped powers whose
+    terms were below 1e-20 of the largest term of their group, but an entry (the log part of
+    Yt_12) was many orders below the others: the root moved by 1.4e-8 with an estimate of 9e-14.
+    The criterion is now per entry.  Also: an empty batch of frequencies is a valid call."""
+    rng = np.random.default_rng(905)
+    p, case, vessel, n = [random_case(rng) for _ in range(612)][611]
+    m = find_modes(p, case, vessel, n, 1, high_precision=False).modes[0]
+    stack = system.build_stack(p, case, vessel)
+    ref, agree = polish_root_mp(stack, n, m.Omega, 30)
+    assert agree >= 15
+    assert abs(ref - m.Omega) <= max(m.error_estimate, 1e-13) * abs(ref)
+    assert system.log_det(stack, n, np.zeros(0, complex)).shape == (0,)
+
+
 def test_many_roots_per_n_are_found_and_the_lower_ones_certified():
     """``--count 50`` (both/elastic, n = 7) returned 28 roots: the circle at 0.7 times the singular
     radius, where compressional roots accumulate, could not be resolved.  Circles in between now
