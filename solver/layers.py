@@ -269,26 +269,25 @@ _COLUMNS_0 = {   # n = 0: phi[Jt] over rho omega^2, psi[Jt] over ks^2, phi[Yt], 
 
 
 def _row_operator(n: int, op: str, r: np.ndarray) -> np.ndarray:
-    """The operator ``op`` as a (3R, 4R) matrix: (f, f', f'') at R radii -> rows U, V, S, T."""
+    """The operator ``op`` as a (3R, 4R) matrix: (f, f', f'') at R radii -> rows U, V, S, T,
+    read off :func:`phi_rows` / :func:`psi_rows` (linear in f, f', f'', lam lap f and mu) applied
+    to unit inputs."""
     R = len(r)
-    L = np.zeros((3, R, R, 4))
-    for i, rr in enumerate(r):
-        f, f1, f2 = L[0, i, i], L[1, i, i], L[2, i, i]
-        if op == "phi1":
-            f1[0], f[1] = 1.0, -n / rr
-        elif op == "phimu":
-            f2[2], f[3], f1[3] = 2.0, 2 * n / rr**2, -2 * n / rr
-        elif op == "philam":
-            f[2] = -1.0
-        elif op == "psi1":
-            f[0], f1[1] = n / rr, -1.0
-        else:   # psimu
-            f1[2], f[2] = 2 * n / rr, -2 * n / rr**2
-            f1[3], f2[3], f[3] = 1 / rr, -1.0, -n**2 / rr**2
-    return L.reshape(3 * R, 4 * R)
+    unit = np.eye(3 * R).reshape(3 * R, 3, R)            # row k: (f, f', f'') = e_k
+    f, f1, f2 = unit[:, 0], unit[:, 1], unit[:, 2]
+    zero, one = np.zeros(3 * R), np.ones(3 * R)
+    if op.startswith("phi"):
+        base = phi_rows(n, f, f1, f2, 0 * f, zero, r)
+        full = {"phi1": base,
+                "phimu": phi_rows(n, f, f1, f2, 0 * f, one, r) - base,
+                "philam": phi_rows(n, f, f1, f2, -f, zero, r) - base}[op]
+    else:
+        base = psi_rows(n, f, f1, f2, zero, r)
+        full = {"psi1": base, "psimu": psi_rows(n, f, f1, f2, one, r) - base}[op]
+    return full.reshape(3 * R, 4 * R)
 
 
-#: relative size below which a term of a group's series is dropped
+#: a series term is dropped when it is below this fraction of its entry's largest term
 SERIES_TOL = 1e-20
 #: grid in ln|y| of how many powers a batch needs (rounded up to the grid)
 _LOG_STEP = 0.25
