@@ -1,7 +1,9 @@
 """``python -m app``: serve the explorer (default http://127.0.0.1:5006).
 
 Solver work runs on Dask distributed (:mod:`app.engine`): an embedded LocalCluster by default,
-``--scheduler ADDRESS`` (or $MICRODISK_SCHEDULER) for an existing cluster."""
+``--scheduler ADDRESS`` (or $MICRODISK_SCHEDULER) for an existing cluster.  The pages themselves are
+served by ``--procs`` processes sharing the port (Bokeh's ``num_procs``: forked after the cluster
+has started, so all of them use the same workers)."""
 
 from __future__ import annotations
 
@@ -22,22 +24,86 @@ os.environ.setdefault("BOKEH_VALIDATE_DOC", "false")
 from .limits import DEFAULT, Limits  # noqa: E402
 
 HOUSEKEEPING_MS = 10_000  # drop idle cached fields and frames, give memory back
+ENV_PROCS = "MICRODISK_PROCS"
+PR_SET_PDEATHSIG = 1       # prctl(2): the signal a process gets when its parent dies
+
+
+def default_procs() -> int:
+    """Server processes: $MICRODISK_PROCS, else one per core up to 2.  Building a page is pure
+    Python on the event loop (~0.4 s of one core per new session): a second process halves the
+    time a classroom waits; more rarely pay for their memory (~150 MB each)."""
+    from solver.cluster import default_workers
+
+    value = os.environ.get(ENV_PROCS, "")
+    return int(value) if value.strip() else min(2, default_workers())
+
+
+def follow_parent(parent: int) -> None:
+    """In a server process forked by Bokeh: end when the parent ends (Linux ``PR_SET_PDEATHSIG``;
+    the parent, tornado's supervisor, neither forwards signals nor outlives its children)."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux: the children stay until stopped themselves
+        pass
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent's handler is not for children
+    share_connections()
+    if os.getppid() != parent:  # the parent ended before prctl took effect
+        os._exit(0)
+
+
+def share_connections() -> None:
+    """Accept one connection per wake-up.  All server processes wait on the one listening socket;
+    tornado accepts up to 128 pending connections at each wake-up, so the process that woke first
+    took a whole classroom's burst while the other stayed idle.  One at a time, a process busy
+    building a page leaves the next connection to an idle one."""
+    from tornado import netutil
+
+    netutil._DEFAULT_BACKLOG = 1  # noqa: SLF001 - read by add_accept_handler at each wake-up
+
+
+def exit_on_sigterm() -> None:
+    """SIGTERM (``docker stop``, a test's ``terminate``) ends the supervising parent as an exit
+    does: its embedded cluster is closed by the exit handlers, the children follow it."""
+    import signal
+
+    def handler(signum, frame):
+        raise SystemExit(0)
+
+    signal.signal(signal.SIGTERM, handler)
 
 
 def create_app(engine, limits: Limits, gl_message: str | None = None) -> None:
     """Build the page of one browser session on the current document (Panel calls this per session).
 
     All roots are added under one frozen document, so Bokeh collects the page's models once instead
-    of once per root (about 3x faster: this runs on the server's event loop for every session)."""
+    of once per root (about 3x faster: this runs on the server's event loop for every session).
+    Bokeh's property validation is off while the page is built (a fifth of the build time): the
+    values come from the explorer's own code (URL values are checked by :func:`app.state.from_query`
+    before they reach a model), and the page is compared with one built with validation on in the tests
+    (tests/test_app_session.py::test_page_is_the_same_without_property_validation; Bokeh converts
+    a value only when its validation fails, so figure titles are given as ``Title`` models)."""
     import panel as pn
+    from bokeh.core.property.validation import validate
 
-    from .session import Explorer
 
     args = {
         k: (v[-1].decode("utf-8", "replace") if isinstance(v[-1], bytes) else str(v[-1]))
         for k, v in (pn.state.session_args or {}).items()
         if v
     }
+    with validate(False):
+        build_page(args, engine, limits, gl_message)
+
+
+def build_page(args: dict[str, str], engine, limits: Limits, gl_message: str | None) -> None:
+    """The explorer's page (:class:`app.session.Explorer` in Panel's template) on the current document."""
+    import panel as pn
+
+    from .session import Explorer
+
     ex = Explorer(args, gl_message, engine=engine, limits=limits)
     template = pn.template.FastListTemplate(
         title="microdisk explorer: micro-ring in viscous fluid",
@@ -67,7 +133,7 @@ def health_handler(engine):
         async def get(self) -> None:
             from .session import LIVE
 
-            info = {**await engine.health(), "sessions": len(LIVE)}
+            info = {**await engine.health(), "sessions": len(LIVE), "pid": os.getpid()}
             self.set_status(200 if info["ok"] else 503)
             self.set_header("Content-Type", "application/json")
             self.write(json.dumps(info))
@@ -139,6 +205,9 @@ def parser() -> argparse.ArgumentParser:
                     "embedded LocalCluster)")
     ap.add_argument("--workers", type=int, default=None,
                     help="worker processes of the embedded cluster (default: one per core)")
+    ap.add_argument("--procs", type=int, default=None,
+                    help=f"server processes sharing the port, all on the same compute engine (default: "
+                    f"${ENV_PROCS}, else one per core up to 2)")
     limits = ap.add_argument_group("limits of one request (values beyond them are clamped)")
     for f in fields(Limits):
         limits.add_argument(Limits.flag(f.name), dest=f.name, type=type(getattr(DEFAULT, f.name)),
@@ -150,6 +219,9 @@ def main(argv: list[str] | None = None) -> None:
     a = parser().parse_args(argv)
     try:
         limits = Limits(**{f.name: getattr(a, f.name) for f in fields(Limits)})
+        procs = a.procs if a.procs is not None else default_procs()
+        if procs < 1:
+            raise ValueError(f"--procs must be at least 1 (got {procs})")
     except ValueError as exc:
         print(f"microdisk-explorer: {exc}", file=sys.stderr)
         raise SystemExit(2) from None
@@ -173,17 +245,46 @@ def main(argv: list[str] | None = None) -> None:
     pn.config.reuse_sessions = True
     skip_mathjax()
     pn.extension("tabulator")  # the roots table joins the page later (lazy tabs): load its JS up front
-    server = pn.serve(
-        {"/": lambda: create_app(engine, limits, gl_message)},
-        port=a.port,
-        address=a.address,
-        show=a.show,
-        websocket_origin=origins,
-        title="microdisk explorer",
-        threaded=False,
-        start=False,
-        extra_patterns=[(r"/health", health_handler(engine))],
+    parent = os.getpid()
+    print(
+        f"microdisk explorer at http://{a.address}:{a.port}/  (compute: {engine.describe()}; "
+        f"{procs} server process{'es' if procs > 1 else ''}"
+        + (f"; 3-D: {gl_message}" if gl_message else "") + ")",
+        flush=True,
     )
+    # with procs > 1 this forks: the parent stays inside as the children's supervisor (and keeps
+    # the embedded cluster), each child returns here with a server of its own on the shared port
+    if procs > 1:
+        from .recycle import allow_restarts
+
+        exit_on_sigterm()
+        allow_restarts()
+    try:
+        server = pn.serve(
+            {"/": lambda: create_app(engine, limits, gl_message)},
+            port=a.port,
+            address=a.address,
+            show=a.show and procs == 1,
+            websocket_origin=origins,
+            title="microdisk explorer",
+            threaded=False,
+            start=False,
+            extra_patterns=[(r"/health", health_handler(engine))],
+            num_procs=procs,
+        )
+    except KeyboardInterrupt:  # the supervising parent, stopped by Ctrl-C with its children
+        return
+    recycler = None
+    if procs > 1:
+        from tornado.process import task_id
+
+        from .recycle import Recycler
+
+        follow_parent(parent)
+        engine.forked()
+        recycler = Recycler(server, task_id())
+        if a.show and task_id() == 0:
+            server.io_loop.add_callback(server.show, "/")
 
     async def startup() -> None:
         quiet_closed_websockets()
@@ -192,21 +293,29 @@ def main(argv: list[str] | None = None) -> None:
         local = "127.0.0.1" if a.address in ("", "0.0.0.0", "::") else a.address
         await warm_page(f"http://{local}:{a.port}/")
         tune_gc()
+        if recycler is not None:
+            recycler.at_rest()
+
+    def housekeeping() -> None:
+        engine.housekeeping()
+        if recycler is not None:
+            recycler.check()
 
     server.io_loop.add_callback(startup)
     from tornado.ioloop import PeriodicCallback
 
-    PeriodicCallback(engine.housekeeping, HOUSEKEEPING_MS).start()
-    print(
-        f"microdisk explorer at http://{a.address}:{a.port}/  (compute: {engine.describe()}"
-        + (f"; 3-D: {gl_message}" if gl_message else "") + ")",
-        flush=True,
-    )
+    PeriodicCallback(housekeeping, HOUSEKEEPING_MS).start()
     server.start()
     try:
         server.io_loop.start()
     except KeyboardInterrupt:
         pass
+    finally:
+        if procs > 1:
+            # a forked child: the cluster, its worker processes and the interpreter's exit handlers
+            # belong to the parent (run here, multiprocessing's would terminate the parent's workers)
+            logging.shutdown()
+            os._exit(0)
 
 
 if __name__ == "__main__":

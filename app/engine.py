@@ -44,6 +44,7 @@ LARGE_IDLE = 30.0      # s: a large result unused this long is dropped (a loopin
 #                        at 0.7 s, comes back to each frame within 17 s)
 LARGE_BUDGET = 32 * 2**20  # bytes of large results kept at most
 SMALL_KEPT = 20000     # small results (root sets) kept at most
+WORKER_IDLE_S = 20.0   # s: a worker that ran nothing this long drops its mode shapes, returns memory
 
 
 def work_key(kind: str, *inputs: Any) -> str:
@@ -127,6 +128,46 @@ def release_memory() -> None:
         pass
 
 
+def _worker_plugin_base() -> type:
+    try:
+        from distributed import WorkerPlugin
+    except ImportError:  # pragma: no cover - the engine needs distributed anyway
+        return object
+    return WorkerPlugin
+
+
+class WorkerSetup(_worker_plugin_base()):
+    """Dask worker plugin, on every worker present and future: :func:`app.tasks.preload` at the
+    start, and :func:`app.tasks.rest` once the worker has run nothing for ``idle_s`` seconds (its
+    memory goes back to what it was at rest, as the server processes' does)."""
+
+    def __init__(self, idle_s: float = WORKER_IDLE_S) -> None:
+        self.idle_s = idle_s
+        self.last = 0.0
+        self.rested = True
+
+    def setup(self, worker) -> None:
+        from tornado.ioloop import PeriodicCallback
+
+        from .tasks import preload
+
+        preload()
+        self.last, self.rested = time.monotonic(), True
+        callback = PeriodicCallback(self._check, 1000 * min(5.0, self.idle_s))
+        worker.periodic_callbacks["microdisk-rest"] = callback
+        callback.start()
+
+    def transition(self, key, start, finish, **kwargs) -> None:
+        self.last, self.rested = time.monotonic(), False
+
+    def _check(self) -> None:
+        if not self.rested and time.monotonic() - self.last > self.idle_s:
+            from .tasks import rest
+
+            rest()
+            self.rested = True
+
+
 class _InFlight:
     """One submitted computation: its Dask future, the task that fetches its result (never
     cancelled by a request: see :meth:`Engine.compute`) and the number of requests waiting."""
@@ -152,6 +193,7 @@ class Engine:
         self.workers = workers or default_workers()
         self.limits = limits
         self.cluster: Any = None
+        self.owns_cluster = True   # False in a forked server process (:meth:`forked`)
         self.client: Any = None
         self._seen_workers = 0
         self.cache = ResultCache()
@@ -185,6 +227,10 @@ class Engine:
             self.start()
         self.client = await Client(self.address, asynchronous=True)
         log.info("compute engine: %s", self.address)
+        try:
+            await self.client.register_plugin(WorkerSetup(), name="microdisk-worker")
+        except Exception as exc:  # noqa: BLE001 - only the first field of a worker is slower
+            log.warning("worker preload failed: %s", exc)
         await self.health()   # the number of workers
         return self.client
 
@@ -207,11 +253,21 @@ class Engine:
                 "in_flight": len(self._inflight), "cached_small": len(self.cache.small),
                 "cached_large_mb": round(self.cache.large_bytes / 2**20, 1)}
 
+    def forked(self) -> None:
+        """In a server process forked after :meth:`start`: the embedded cluster belongs to the parent
+        (this copy only describes it); this process connects to it as any client does."""
+        if self.cluster is None:
+            return
+        from distributed.deploy.spec import SpecCluster
+
+        SpecCluster._instances.discard(self.cluster)  # noqa: SLF001 - not closed at this copy's exit
+        self.owns_cluster = False
+
     async def close(self) -> None:
         if self.client is not None:
             await self.client.close()
             self.client = None
-        if self.cluster is not None:
+        if self.cluster is not None and self.owns_cluster:
             self.cluster.close()
             self.cluster = None
 

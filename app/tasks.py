@@ -27,6 +27,34 @@ SHAPES_KEPT = 8
 _shapes: OrderedDict[tuple, object] = OrderedDict()
 
 
+def preload() -> None:
+    """Once per worker process, at its start (the engine's worker plugin): import what the units of
+    work use and run one small solve and field.  VTK's stream tracer alone is ~50 MB and ~0.3 s,
+    and the first solve and field allocate another ~25 MB that stay (NumPy's and SciPy's internal
+    buffers): the first student's field would pay for them, and a worker's memory at rest now
+    includes them."""
+    from solver.params import PRESETS
+
+    try:
+        import vtkmodules.util.numpy_support  # noqa: F401
+        import vtkmodules.vtkFiltersFlowPaths  # noqa: F401
+    except ImportError:  # streamlines fall back to matplotlib
+        pass
+    params = PRESETS["paper"]
+    mode = solve_modes(params, "both", "rigid", 2, 1, None, None).modes[0]
+    field_data(params, "both", "rigid", mode, "pressure", 0.0, True, True, 48, None)
+    rest()
+
+
+def rest() -> None:
+    """An idle worker's memory back to the system: the cached mode shapes dropped, garbage
+    collected, freed heap returned (``malloc_trim``)."""
+    from .engine import release_memory
+
+    _shapes.clear()
+    release_memory()
+
+
 def solve_modes(params: Parameters, case: str, vessel: str, n: int, count: int,
                 guesses: list[complex] | None, seconds: float | None) -> ModeSet:
     """The ``count`` lowest certified roots of (case, vessel, n) in double precision (a plot needs

@@ -196,7 +196,9 @@ class Server:
             return []
 
     def rss(self) -> tuple[float, float]:
-        """(server, sum of its child processes) resident set size in MB."""
+        """Resident set size in MB of (the server processes: ``python -m app`` and, with
+        ``--procs`` > 1, its forked copies that serve the pages; every other descendant: Dask's
+        workers, multiprocessing's helpers)."""
         try:
             own = self.ps.memory_info().rss / MB
         except psutil.Error:
@@ -204,7 +206,11 @@ class Server:
         kids = 0.0
         for c in self._children():
             try:
-                kids += c.memory_info().rss / MB
+                mb = c.memory_info().rss / MB
+                if c.cmdline()[1:3] == ["-m", "app"]:
+                    own += mb
+                else:
+                    kids += mb
             except psutil.Error:
                 pass
         return own, kids
@@ -407,9 +413,8 @@ def _outcome_from_recs(recs: list[dict], extra: dict) -> Outcome:
 
 # ---- light clients --------------------------------------------------------------------------------
 def scenario_light(server: Server, a, distinct: bool) -> Outcome:
-    from light_client import LightClient, load_panel_models, run_clients
+    from light_client import LightClient, run_clients
 
-    load_panel_models()  # before the clock starts
     release = threading.Event()
     t0 = time.perf_counter()
     clients = [

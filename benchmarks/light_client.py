@@ -4,32 +4,31 @@
     python benchmarks/light_client.py --prove-onload     # the DocumentReady mechanism, on a tiny app
 
 One :class:`LightClient` (a thread with its own Tornado IOLoop) does what a browser tab does, minus
-rendering:
+rendering.  It stands for a student's browser on another machine: it reads the messages as JSON and
+builds no Bokeh models (building the explorer's ~280 models took a third of a second of CPU per
+client, which on this 2-core machine was taken from the server being measured).  The server sees
+the same messages as from BokehJS:
 
 1. opens a session for the page URL with query arguments (Bokeh's ``ClientSession``: the websocket
    URL carries them, so the server's ``pn.state.session_args`` sees them as for a page load);
-2. pulls the document (PULL-DOC-REQ / PULL-DOC-REPLY).  ``ClientSession.pull`` rebuilds the model
-   graph once per root (over a second of CPU for the explorer's 40 roots and 400 models); this client
-   adds the roots inside one ``doc.models.freeze()`` (a quarter of a second);
-3. sends Bokeh's ``DocumentReady`` event, as BokehJS does once every root view has rendered
-   (``Document.notify_idle`` -> ``EventManager.send_event(new DocumentReady())`` -> a
-   ``MessageSentEvent(doc, "bokeh_event", event)`` -> ``ClientSession._document_changed`` -> one
-   PATCH-DOC message ``{"events": [{"kind": "MessageSent", "msg_type": "bokeh_event", "msg_data":
-   {"type": "event", "name": "document_ready", "values": {}}}]}``).  From Python the same message
-   comes out of ``doc.callbacks.send_event(DocumentReady())``: the client document emits that
-   ``MessageSentEvent`` and the ``ClientSession`` (dispatch receiver of the document's changes) sends
-   it as PATCH-DOC.  The server's document runs its ``document_ready`` callbacks, among them Panel's
-   ``state._schedule_on_load``: the ``pn.state.onload`` callbacks fire.  ``--prove-onload`` shows it
-   on a tiny Panel app whose readout is only filled in by ``pn.state.onload``;
-4. applies the server's PATCH-DOC messages to its document (a reader task) and watches the readout
+2. pulls the document (PULL-DOC-REQ / PULL-DOC-REPLY) and finds two models in its JSON: the readout
    (the Panel HTML model whose ``css_classes`` contain ``md-readout``; its escaped text holds
-   ``<b class='md-abs-nd'>VALUE</b>``): the time of the first value is the time to readout;
-5. moves the gap slider (the Bokeh ``Slider`` whose title contains 'gap') like a browser key press:
-   ``value`` (one PATCH-DOC), then ``value_throttled`` (a second one; read-only in Python, set with
-   ``set_from_json``), and times step -> readout shows a different value.
+   ``<b class='md-abs-nd'>VALUE</b>``) and the gap slider (the ``Slider`` whose title contains 'gap');
+3. sends Bokeh's ``DocumentReady`` event, as BokehJS does once every root view has rendered: one
+   PATCH-DOC message ``{"events": [{"kind": "MessageSent", "msg_type": "bokeh_event", "msg_data":
+   {"type": "event", "name": "document_ready", "values": {"type": "map"}}}]}`` (what
+   ``doc.callbacks.send_event(DocumentReady())`` serializes to).  The server's document runs its
+   ``document_ready`` callbacks, among them Panel's ``state._schedule_on_load``: the
+   ``pn.state.onload`` callbacks fire.  ``--prove-onload`` shows it on a tiny Panel app whose readout
+   is only filled in by ``pn.state.onload``;
+4. reads every PATCH-DOC message of the server (a reader task) and follows the ``ModelChanged``
+   events of the readout's text and the slider's value: the time of the first value is the time to
+   readout;
+5. moves the gap slider like a browser key press: ``value`` (one PATCH-DOC), then
+   ``value_throttled`` (a second one), and times step -> readout shows a different value.
 
 All times are taken in this process (``time.perf_counter``), when the message that changes the readout
-has been applied.  Every wait has a deadline: a client that sees no readout is reported as failed
+has been read.  Every wait has a deadline: a client that sees no readout is reported as failed
 with the reason, it never hangs; a watchdog closes the websocket at the hard deadline."""
 
 from __future__ import annotations
@@ -37,8 +36,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import html
-import importlib
-import pkgutil
 import re
 import socket
 import subprocess
@@ -49,24 +46,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 _VALUE = re.compile(r"""<b class=['"]md-abs-nd['"]>([^<]+)</b>""")
-_models_loaded = False
-
-
-def load_panel_models() -> None:
-    """Import Panel and all of its Bokeh models (imported lazily by Panel itself; a document with a
-    model class that is not registered cannot be deserialized)."""
-    global _models_loaded
-    if _models_loaded:
-        return
-    import panel  # noqa: F401
-    import panel.models
-
-    for m in pkgutil.iter_modules(panel.models.__path__):
-        try:
-            importlib.import_module(f"panel.models.{m.name}")
-        except Exception:  # noqa: BLE001 - an optional dependency missing: that model is not used
-            pass
-    _models_loaded = True
 
 
 def _allow_slow_handshake(seconds: float) -> None:
@@ -110,11 +89,11 @@ class LightResult:
         return d
 
 
-def readout_value(model) -> str | None:
-    """The |ω| a1²/ν shown by the readout model, or None while there is none."""
-    if model is None:
+def readout_value(readout: dict | None) -> str | None:
+    """The |ω| a1²/ν shown by the readout (its model's id and text), or None while there is none."""
+    if readout is None:
         return None
-    m = _VALUE.search(html.unescape(model.text or ""))
+    m = _VALUE.search(html.unescape(readout["text"] or ""))
     return m.group(1).strip() if m else None
 
 
@@ -175,8 +154,6 @@ class LightClient(threading.Thread):
         self._watchdog.start()
         try:
             self._pull()
-            if self.send_ready:
-                self.send_document_ready()
             loop = self.session._connection.io_loop
             loop.run_sync(self._drive)
             r.ok = True
@@ -212,13 +189,9 @@ class LightClient(threading.Thread):
 
     # ---- protocol ------------------------------------------------------------------------------
     def _pull(self) -> None:
-        """Connect and pull the document (``ClientSession.pull`` with the roots added in one freeze)."""
-        load_panel_models()
+        """Connect and pull the document; find the readout and the gap slider in its JSON."""
         from bokeh.client.session import ClientSession
         from bokeh.client.util import websocket_url_for_server_url
-        from bokeh.core.serialization import Deserializer, Serialized
-        from bokeh.document import Document
-        from bokeh.models import Slider
 
         r = self.result
         self.session = s = ClientSession(
@@ -233,34 +206,44 @@ class LightClient(threading.Thread):
             raise ClientFailure("connection lost before the document arrived")
         if reply.header["msgtype"] == "ERROR":
             raise ClientFailure(f"pull failed: {reply.content.get('text')}")
-        content = dict(reply.content["doc"], defs=[])
-        struct = Deserializer().deserialize(Serialized(content, reply.buffers))
-        doc = Document()
-        doc._config = struct.get("config")
-        with doc.models.freeze():
-            for root in struct["roots"]:
-                doc.add_root(root)
-        doc.title = struct["title"]
-        s._attach_document(doc)
+        for obj in _objects(reply.content["doc"]["roots"]):
+            attrs = obj.get("attributes", {})
+            if self.readout is None and "md-readout" in (attrs.get("css_classes") or []):
+                self.readout = {"id": obj["id"], "text": attrs.get("text", "")}
+            title = str(attrs.get("title", "")).lower()
+            if self.slider is None and obj.get("name") == "Slider" and "gap" in title:
+                self.slider = {"id": obj["id"], **{k: attrs.get(k) for k in ("value", "start", "end")}}
         r.t_pulled = time.perf_counter()
-        for m in doc.models:
-            if self.readout is None and "md-readout" in (getattr(m, "css_classes", None) or []):
-                self.readout = m
-            if self.slider is None and isinstance(m, Slider) and "gap" in (m.title or "").lower():
-                self.slider = m
         if self.readout is None:
             raise ClientFailure("no md-readout model in the document")
         v = readout_value(self.readout)
         if v is not None:
             r.t_ready, r.first_value = r.t_pulled, v
 
-    def send_document_ready(self) -> None:
-        """What BokehJS sends once the page has rendered: a PATCH-DOC with one MessageSent event
-        (msg_type 'bokeh_event', msg_data the serialized DocumentReady).  Queued on the connection's
-        IOLoop; it goes out as soon as the loop runs (right away in :meth:`_drive`)."""
-        from bokeh.events import DocumentReady
+    async def _send(self, *events: dict) -> None:
+        """One PATCH-DOC message with these events, as BokehJS sends a change of the page."""
+        from bokeh.protocol.messages.patch_doc import patch_doc
 
-        self.session.document.callbacks.send_event(DocumentReady())
+        msg = patch_doc(patch_doc.create_header(), {}, {"events": list(events)})
+        await self.session._connection.send_message(msg)
+
+    async def send_document_ready(self) -> None:
+        """What BokehJS sends once the page has rendered: a PATCH-DOC with one MessageSent event
+        (msg_type 'bokeh_event', msg_data the serialized DocumentReady)."""
+        await self._send({"kind": "MessageSent", "msg_type": "bokeh_event",
+                          "msg_data": {"type": "event", "name": "document_ready", "values": {"type": "map"}}})
+
+    def _apply(self, events: list[dict]) -> None:
+        """The changes of the readout's text and of the slider's value (every other event is only
+        received, as a browser receives what it does not display)."""
+        for ev in events:
+            if ev.get("kind") != "ModelChanged":
+                continue
+            target = ev.get("model", {}).get("id")
+            if self.readout is not None and target == self.readout["id"] and ev.get("attr") == "text":
+                self.readout["text"] = ev.get("new") or ""
+            elif self.slider is not None and target == self.slider["id"] and ev.get("attr") == "value":
+                self.slider["value"] = ev.get("new")
 
     async def _reader(self, changed: asyncio.Event) -> None:
         conn = self.session._connection
@@ -273,9 +256,9 @@ class LightClient(threading.Thread):
             self.result.messages += 1
             if msg.msgtype == "PATCH-DOC":
                 try:
-                    self.session._handle_patch(msg)
+                    self._apply(msg.content.get("events", []))
                 except Exception as exc:  # noqa: BLE001 - recorded, the session goes on
-                    self.result.server_errors.append(f"patch not applied: {exc!r}"[:200])
+                    self.result.server_errors.append(f"patch not read: {exc!r}"[:200])
             elif msg.msgtype == "ERROR":
                 self.result.server_errors.append(str(msg.content.get("text", ""))[:200])
             changed.set()
@@ -301,6 +284,8 @@ class LightClient(threading.Thread):
         changed = asyncio.Event()
         reader = asyncio.ensure_future(self._reader(changed))
         try:
+            if self.send_ready:
+                await self.send_document_ready()
             if r.t_ready is None:
                 r.first_value = await self._until(
                     changed, lambda: readout_value(self.readout), r.t_start + self.timeout, "readout",
@@ -314,10 +299,12 @@ class LightClient(threading.Thread):
                 before = readout_value(self.readout)
                 sign = -1 if (self.alternate and k % 2) else 1
                 s = self.slider
-                new = min(s.end, max(s.start, round(s.value + sign * self.step_um, 9)))
+                new = min(s["end"], max(s["start"], round(s["value"] + sign * self.step_um, 9)))
+                s["value"] = new
                 t0 = time.perf_counter()
-                s.value = new  # PATCH-DOC: ModelChanged value (as during a drag / key press)
-                s.set_from_json("value_throttled", new)  # PATCH-DOC: the release
+                change = {"kind": "ModelChanged", "model": {"id": s["id"]}, "new": new}
+                await self._send({**change, "attr": "value"})            # as during a drag / key press
+                await self._send({**change, "attr": "value_throttled"})  # the release
                 v = await self._until(
                     changed,
                     lambda b=before: (v := readout_value(self.readout)) is not None and v != b and v,
@@ -335,6 +322,19 @@ class LightClient(threading.Thread):
                 await asyncio.sleep(0.1)
         finally:
             reader.cancel()
+
+
+def _objects(value: Any):
+    """Every serialized Bokeh model (``{"type": "object", "id": ...}``) inside a document's JSON."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, dict):
+            if v.get("type") == "object" and "id" in v:
+                yield v
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
 
 
 def run_clients(clients: list[LightClient], budget: float, release: threading.Event | None = None,

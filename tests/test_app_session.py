@@ -221,6 +221,46 @@ def test_page_models_pass_bokehs_integrity_checks_and_hidden_tabs_are_built_when
     run(main)
 
 
+def _page_json(monkeypatch, args: dict[str, str], validated: bool) -> str:
+    """The page's document as JSON, with model ids and generated names replaced by their order."""
+    import json
+    import re
+
+    from bokeh.core.property.validation import validate
+    from bokeh.document import Document
+
+    from app.__main__ import build_page
+
+    monkeypatch.setattr(pn.state, "onload", lambda cb, threaded=False: None)
+    out: list[str] = []
+
+    async def main():
+        doc = Document()
+        token = pn.state._curdoc.set(doc)
+        try:
+            with validate(validated):
+                build_page(args, GatedEngine(), Limits(), "3-D disabled in tests")
+            out.append(json.dumps(doc.to_json(deferred=False), sort_keys=True, default=str))
+        finally:
+            pn.state._curdoc.reset(token)
+
+    run(main)
+    ids: dict[str, str] = {}
+    text = re.sub(r'("id": "|"__ref:)(p\d+)"', lambda m: f'{m.group(1)}{ids.setdefault(m.group(2), len(ids))}"',
+                  out[0])
+    return re.sub(r'"name": "([A-Za-z]+)[-0-9]+"', r'"name": "\1#"', text)
+
+
+@pytest.mark.parametrize("args", [{}, {"case": "outer", "vessel": "elastic", "n": "3", "unit": "Hz"}])
+def test_page_is_the_same_without_property_validation(monkeypatch, args):
+    """The server builds pages with Bokeh's property validation off (``create_app``).  Bokeh
+    converts a value (a title string into a ``Title``...) only when validation rejects it, so a
+    value that needed a conversion would silently differ: the two pages must be identical."""
+    with_validation = _page_json(monkeypatch, args, True)
+    assert '"name": "Title"' in with_validation
+    assert _page_json(monkeypatch, args, False) == with_validation
+
+
 def test_url_values_beyond_the_limits_are_clamped_with_a_message():
     limits = Limits(n_max=40, count_max=6)
     st = ExplorerState()

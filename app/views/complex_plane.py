@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import panel as pn
-from bokeh.models import ColumnDataSource, HoverTool, LinearColorMapper, Scatter, TapTool
+from bokeh.models import ColumnDataSource, HoverTool, LinearColorMapper, Scatter, TapTool, Title
 from bokeh.palettes import Turbo256
 from bokeh.plotting import figure
 
@@ -27,7 +27,7 @@ class ComplexPlaneView:
             height=330,
             sizing_mode="stretch_width",
             tools="pan,wheel_zoom,box_zoom,reset,save,tap",
-            title="Roots in the complex ω plane (Im ω > 0 decays)",
+            title=Title(text="Roots in the complex ω plane (Im ω > 0 decays)"),
         )
         self.fig.toolbar.logo = None
         self.source = ColumnDataSource(empty_rows())

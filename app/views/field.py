@@ -19,6 +19,7 @@ from bokeh.models import (
     MultiLine,
     Scatter,
     Segment,
+    Title,
 )
 from bokeh.palettes import RdBu11, Viridis256
 from bokeh.plotting import figure
@@ -74,7 +75,7 @@ class FieldView:
             tools="pan,wheel_zoom,box_zoom,reset,save",
             x_axis_label="x (µm)",
             y_axis_label="y (µm)",
-            title="Mode field",
+            title=Title(text="Mode field"),
         )
         self.fig.toolbar.logo = None
         self.image = ColumnDataSource({"image": [], "x": [], "y": [], "dw": [], "dh": []})

@@ -6,7 +6,7 @@ import math
 from collections.abc import Callable
 
 import panel as pn
-from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter, TapTool
+from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter, TapTool, Title
 from bokeh.plotting import figure
 
 from solver.modes import ModeSet
@@ -37,7 +37,7 @@ class SpectrumView:
             tools="pan,wheel_zoom,box_zoom,reset,save,tap",
             x_axis_label="n",
             y_axis_label=axis_label("nondim"),
-            title="Spectrum: roots per n",
+            title=Title(text="Spectrum: roots per n"),
             name="md-spectrum-figure",  # found by name in the browser tests
         )
         self.fig.toolbar.logo = None

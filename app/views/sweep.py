@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import panel as pn
-from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter
+from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter, Title
 from bokeh.plotting import figure
 
 from solver.params import DESCRIPTIONS, UNITS, names
@@ -94,7 +94,7 @@ class SweepView:
             x_axis_type="log" if log_x else "linear",
             y_axis_type="log",
             tools="pan,wheel_zoom,box_zoom,reset,save,hover",
-            title="Sweep",
+            title=Title(text="Sweep"),
             x_axis_label=DERIVED[name][1] if name in DERIVED else DESCRIPTIONS.get(name, name),
         )
         fig.toolbar.logo = None
