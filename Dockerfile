@@ -10,7 +10,8 @@ ENV PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow \
     MICRODISK_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 \
-    MICRODISK_SCHEDULER=
+    MICRODISK_SCHEDULER= \
+    MICRODISK_PROCS=
 
 RUN useradd --create-home --uid 1000 microdisk
 WORKDIR /home/microdisk/src
@@ -24,6 +25,7 @@ EXPOSE 5006
 # Solver work runs on Dask distributed: an embedded LocalCluster (one worker process per core of the
 # container) unless MICRODISK_SCHEDULER names an existing scheduler, e.g. tcp://dask-scheduler:8786
 # (its workers need microdisk installed: pip install ".[cluster]").  /health answers 503 without workers.
+# The pages are served by MICRODISK_PROCS processes on port 5006 (empty: one per core, up to 2).
 HEALTHCHECK --interval=30s --timeout=5s --start-period=60s --retries=3 \
     CMD python -c "import urllib.request; urllib.request.urlopen('http://127.0.0.1:5006/health', timeout=4)"
 # Bound to all interfaces inside the container; the websocket origins (the host:port the browser uses)

@@ -14,11 +14,13 @@ fresh server per scenario unless ``--reuse-server``; extra server flags with ``-
   value, timed in the page (``performance.now()`` from just before the key press to the DOM holding
   the new value: MutationObserver on the readout's shadow root, requestAnimationFrame and a 25 ms
   timer, whichever sees it first);
-- ``light``: N light clients (benchmarks/light_client.py: Bokeh's Python client, which sends
-  DocumentReady like BokehJS), all on the default URL (the classroom case), each in its own thread:
-  time to readout and step latency (value, then value_throttled, as a key press sends them), timed in
-  this process when the message that changes the readout has been applied;
-  ``light-distinct``: the same with a different ``?eta2=`` per client;
+- ``light``: N light clients (benchmarks/light_client.py: Bokeh's websocket protocol read as
+  JSON, no models built, DocumentReady sent like BokehJS), all on the default URL (the classroom
+  case), each in its own thread: time to readout and step latency (value, then value_throttled, as
+  a key press sends them), timed in this process when the message that changes the readout has
+  been read;
+  ``light-distinct``: the same with a different ``?eta2=`` per client (with ``--light 10``, the
+  stand-in for the browsers scenario when ten Chromium pages saturate the 2 cores themselves);
 - ``gets``: one real page on an idle server (baseline), then ``--gets`` concurrent plain HTTP GETs
   of the page (urllib; each creates a server session that no browser connects to), then one real page
   (after the GET responses, or ``--gets-mode overlap``: while they are being served); the two pages
@@ -27,8 +29,9 @@ fresh server per scenario unless ``--reuse-server``; extra server flags with ``-
   ``--long-pattern sweep``: right then back left), server RSS once the page is ready and quiet, and
   after the steps.
 
-For every scenario: the server's RSS (psutil; the server process alone, and separately the sum over
-all its descendant processes: Dask nannies and workers, multiprocessing's helpers) before, the peak
+For every scenario: the server's RSS (psutil; the server processes, ``python -m app`` and its
+forked page-serving copies with ``--procs`` > 1, and separately the sum over all its other
+descendant processes: Dask's workers, multiprocessing's helpers) before, the peak
 during (sampled every 0.5 s), after the pages or clients have closed, and ``--settle`` s later; the
 number of 'Traceback' and 'update failed' lines in the server's output (captured to
 ``--log-dir``/<scenario>-server.log; ``--count TEXT`` counts other lines too, e.g. a trace line that

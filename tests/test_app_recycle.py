@@ -99,3 +99,45 @@ def test_the_supervisor_restarts_without_end(monkeypatch):
     recycle.allow_restarts()
     process.fork_processes(2)
     assert seen["m"] > 10**6
+
+
+def test_server_processes_share_the_port_and_end_with_their_parent():
+    """``--procs 2``: two page-serving processes forked by the supervisor, both answering on the
+    one port, using the one embedded cluster; stopping the supervisor (SIGTERM) ends every
+    descendant, Dask's workers included."""
+    pytest.importorskip("distributed")
+    import json
+    import time
+    import urllib.request
+
+    import psutil
+    from test_app import free_port, start_server, stop_server
+
+    port = free_port()
+    proc = start_server(port, "--procs", "2", "--no-3d")
+    try:
+        sup = psutil.Process(proc.pid)
+        deadline = time.time() + 30
+        while time.time() < deadline:
+            servers = [c for c in sup.children() if c.cmdline()[1:3] == ["-m", "app"]]
+            if len(servers) == 2:
+                break
+            time.sleep(0.3)
+        assert len(servers) == 2
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=10) as r:
+            health = json.load(r)
+        assert health["ok"] and health["workers"] >= 1 and health["pid"] in {s.pid for s in servers}
+        assert "embedded LocalCluster" in health["engine"]
+        family = sup.children(recursive=True)
+    finally:
+        stop_server(proc)
+    gone, alive = psutil.wait_procs(family, timeout=20)
+    assert not alive, [p.cmdline() for p in alive]
+
+
+def test_procs_must_be_positive(capsys):
+    from app.__main__ import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--procs", "0"])
+    assert exc.value.code == 2 and "--procs must be at least 1" in capsys.readouterr().err

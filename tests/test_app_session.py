@@ -246,8 +246,10 @@ def _page_json(monkeypatch, args: dict[str, str], validated: bool) -> str:
 
     run(main)
     ids: dict[str, str] = {}
-    text = re.sub(r'("id": "|"__ref:)(p\d+)"', lambda m: f'{m.group(1)}{ids.setdefault(m.group(2), len(ids))}"',
-                  out[0])
+    def renumber(m: re.Match) -> str:
+        return f'{m.group(1)}{ids.setdefault(m.group(2), len(ids))}"'
+
+    text = re.sub(r'("id": "|"__ref:)(p\d+)"', renumber, out[0])
     return re.sub(r'"name": "([A-Za-z]+)[-0-9]+"', r'"name": "\1#"', text)
 
 
