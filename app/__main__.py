@@ -25,6 +25,7 @@ from .limits import DEFAULT, Limits  # noqa: E402
 
 HOUSEKEEPING_MS = 10_000  # drop idle cached fields and frames, give memory back
 ENV_PROCS = "MICRODISK_PROCS"
+PAGES_BUILT = [0]          # pages this process has built (its start-up warm-up waits for one)
 PR_SET_PDEATHSIG = 1       # prctl(2): the signal a process gets when its parent dies
 
 
@@ -96,6 +97,7 @@ def create_app(engine, limits: Limits, gl_message: str | None = None) -> None:
     }
     with validate(False):
         build_page(args, engine, limits, gl_message)
+    PAGES_BUILT[0] += 1
 
 
 def build_page(args: dict[str, str], engine, limits: Limits, gl_message: str | None) -> None:
@@ -271,6 +273,10 @@ def main(argv: list[str] | None = None) -> None:
             start=False,
             extra_patterns=[(r"/health", health_handler(engine))],
             num_procs=procs,
+            # a closed tab's session (and its memory) goes within 5-10 s instead of 15-32 s:
+            # BokehJS never reconnects to a session, so an unused one is only waiting to be discarded
+            check_unused_sessions=5000,
+            unused_session_lifetime=5000,
         )
     except KeyboardInterrupt:  # the supervising parent, stopped by Ctrl-C with its children
         return
@@ -291,7 +297,7 @@ def main(argv: list[str] | None = None) -> None:
         await engine.connect()
         await warm_cache(engine)
         local = "127.0.0.1" if a.address in ("", "0.0.0.0", "::") else a.address
-        await warm_page(f"http://{local}:{a.port}/")
+        await warm_page(f"http://{local}:{a.port}/", built=lambda: PAGES_BUILT[0] > 0)
         tune_gc()
         if recycler is not None:
             recycler.at_rest()

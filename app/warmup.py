@@ -24,13 +24,18 @@ async def warm_cache(engine: Engine) -> None:
         log.warning("warm-up failed: %s", exc)
 
 
-async def warm_page(url: str) -> None:
-    """GET the page once: Panel builds its cached page for plain GETs, and every module a session
+async def warm_page(url: str, built=None, tries: int = 8) -> None:
+    """GET the page: Panel builds its cached page for plain GETs, and every module a session
     needs is imported now, not in the first student's session (and the server's memory at rest
-    already includes them)."""
+    already includes them).  With several server processes a GET lands on any of them: ``built()``
+    says whether this process has built a page, and the GET is repeated until it has."""
     from tornado.httpclient import AsyncHTTPClient
 
-    try:
-        await AsyncHTTPClient().fetch(url, request_timeout=60)
-    except Exception as exc:  # noqa: BLE001 - a cold page only costs time
-        log.warning("page warm-up failed: %s", exc)
+    for _ in range(tries):
+        try:
+            await AsyncHTTPClient(force_instance=True).fetch(url, request_timeout=60)
+        except Exception as exc:  # noqa: BLE001 - a cold page only costs time
+            log.warning("page warm-up failed: %s", exc)
+            return
+        if built is None or built():
+            return
