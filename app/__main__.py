@@ -31,8 +31,8 @@ PR_SET_PDEATHSIG = 1       # prctl(2): the signal a process gets when its parent
 
 def default_procs() -> int:
     """Server processes: $MICRODISK_PROCS, else one per core up to 2.  Building a page is pure
-    Python on the event loop (~0.4 s of one core per new session): a second process halves the
-    time a classroom waits; more rarely pay for their memory (~150 MB each)."""
+    Python on the event loop (~0.3 s of one core per new session): a second process halves the
+    time a classroom waits; more rarely pay for their memory (~130 MB each)."""
     from solver.cluster import default_workers
 
     value = os.environ.get(ENV_PROCS, "")
@@ -50,7 +50,6 @@ def follow_parent(parent: int) -> None:
     except (OSError, AttributeError):  # not Linux: the children stay until stopped themselves
         pass
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent's handler is not for children
-    share_connections()
     if os.getppid() != parent:  # the parent ended before prctl took effect
         os._exit(0)
 
@@ -88,7 +87,6 @@ def create_app(engine, limits: Limits, gl_message: str | None = None) -> None:
     a value only when its validation fails, so figure titles are given as ``Title`` models)."""
     import panel as pn
     from bokeh.core.property.validation import validate
-
 
     args = {
         k: (v[-1].decode("utf-8", "replace") if isinstance(v[-1], bytes) else str(v[-1]))
@@ -273,10 +271,10 @@ def main(argv: list[str] | None = None) -> None:
             start=False,
             extra_patterns=[(r"/health", health_handler(engine))],
             num_procs=procs,
-            # a closed tab's session (and its memory) goes within 5-10 s instead of 15-32 s:
-            # BokehJS never reconnects to a session, so an unused one is only waiting to be discarded
+            # a closed tab's session (and its memory) goes 15-20 s after the close instead of
+            # 15-32 s; the lifetime stays Bokeh's 15 s, which covers BokehJS's reconnection
+            # attempts at 0, 2, 6 and 14 s after a dropped connection
             check_unused_sessions=5000,
-            unused_session_lifetime=5000,
         )
     except KeyboardInterrupt:  # the supervising parent, stopped by Ctrl-C with its children
         return
@@ -287,6 +285,7 @@ def main(argv: list[str] | None = None) -> None:
         from .recycle import Recycler
 
         follow_parent(parent)
+        share_connections()
         engine.forked()
         recycler = Recycler(server, task_id())
         if a.show and task_id() == 0:

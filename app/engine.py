@@ -31,6 +31,8 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
+from distributed import WorkerPlugin
+
 from solver.cluster import default_workers, local_cluster, scheduler_address
 
 from .limits import DEFAULT, Limits
@@ -128,15 +130,7 @@ def release_memory() -> None:
         pass
 
 
-def _worker_plugin_base() -> type:
-    try:
-        from distributed import WorkerPlugin
-    except ImportError:  # pragma: no cover - the engine needs distributed anyway
-        return object
-    return WorkerPlugin
-
-
-class WorkerSetup(_worker_plugin_base()):
+class WorkerSetup(WorkerPlugin):
     """Dask worker plugin, on every worker present and future: :func:`app.tasks.preload` at the
     start, and :func:`app.tasks.rest` once the worker has run nothing for ``idle_s`` seconds (its
     memory goes back to what it was at rest, as the server processes' does)."""

@@ -73,7 +73,8 @@ class Recycler:
         ``idle_s`` (which grows with the task id: the processes go one after the other)."""
         if self.rest is None or self.stopping:
             return
-        if self.connected() or rss_mb() <= self.limit():
+        rss = rss_mb()
+        if rss <= self.limit() or self.connected():
             self.idle_since = None
             return
         now = time.monotonic()
@@ -82,7 +83,7 @@ class Recycler:
         if now - self.idle_since < self.idle_s:
             return
         log.warning("server process %d: %.0f MB after its sessions closed (%.0f MB at rest): recycled",
-                    os.getpid(), rss_mb(), self.rest)
+                    os.getpid(), rss, self.rest)
         self.stopping = True
         self.server._http.stop()  # noqa: SLF001 - this process accepts no new connection
         self.server.io_loop.call_later(1.0, self._exit)

@@ -29,10 +29,10 @@ _shapes: OrderedDict[tuple, object] = OrderedDict()
 
 def preload() -> None:
     """Once per worker process, at its start (the engine's worker plugin): import what the units of
-    work use and run one small solve and field.  VTK's stream tracer alone is ~50 MB and ~0.3 s,
-    and the first solve and field allocate another ~25 MB that stay (NumPy's and SciPy's internal
-    buffers): the first student's field would pay for them, and a worker's memory at rest now
-    includes them."""
+    work use and run one small solve and field (~0.5 s).  VTK's stream tracer alone is ~50 MB
+    (~0.1 s to import), and the first solve and field leave another ~25 MB allocated for good (not
+    traced further): the first student's field would pay for them, and a worker's memory at rest
+    now includes them."""
     from solver.params import PRESETS
 
     try:

@@ -33,7 +33,7 @@ async def warm_page(url: str, built=None, tries: int = 8) -> None:
 
     for _ in range(tries):
         try:
-            await AsyncHTTPClient(force_instance=True).fetch(url, request_timeout=60)
+            await AsyncHTTPClient().fetch(url, request_timeout=60)
         except Exception as exc:  # noqa: BLE001 - a cold page only costs time
             log.warning("page warm-up failed: %s", exc)
             return
