@@ -66,10 +66,14 @@ def share_connections() -> None:
 
 def exit_on_sigterm() -> None:
     """SIGTERM (``docker stop``, a test's ``terminate``) ends the supervising parent as an exit
-    does: its embedded cluster is closed by the exit handlers, the children follow it."""
+    does: its embedded cluster is closed by the exit handlers, the children follow it.  Further
+    SIGTERMs are ignored while it exits (SIGKILL still ends it)."""
     import signal
 
     def handler(signum, frame):
+        # once: a second SIGTERM (GNU timeout signals the process and then its process group)
+        # must not interrupt the exit handlers that are closing the cluster
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         raise SystemExit(0)
 
     signal.signal(signal.SIGTERM, handler)
