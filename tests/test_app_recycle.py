@@ -108,6 +108,7 @@ def test_server_processes_share_the_port_and_end_with_their_parent():
     pytest.importorskip("distributed")
     import json
     import time
+    import urllib.error
     import urllib.request
 
     import psutil
@@ -124,8 +125,14 @@ def test_server_processes_share_the_port_and_end_with_their_parent():
                 break
             time.sleep(0.3)
         assert len(servers) == 2
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=10) as r:
-            health = json.load(r)
+        health = {}
+        while time.time() < deadline:  # a process answers 503 until its Dask client has connected
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/health", timeout=10) as r:
+                    health = json.load(r)
+                break
+            except urllib.error.HTTPError:
+                time.sleep(0.3)
         assert health["ok"] and health["workers"] >= 1 and health["pid"] in {s.pid for s in servers}
         assert "embedded LocalCluster" in health["engine"]
         family = sup.children(recursive=True)
