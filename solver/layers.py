@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
+import mpmath as mp
 import numpy as np
 from scipy import special
 
@@ -74,39 +75,44 @@ def _monomial_tables(powers: np.ndarray, r: np.ndarray, log_r: np.ndarray | None
 @lru_cache(maxsize=512)
 def _series_coefficients(n: int, kind: str, rest: bool):
     """The terms of the series of Jt_n or Yt_n (``rest``: the leading term removed and divided
-    by x): f(r) = sum_m c_m x^e_m [r^p_m (log(r / 2 r_c))^l_m]; returns (c, e, p, l) arrays."""
+    by x): f(r) = sum_m c_m x^e_m [r^p_m (log(r / 2 r_c))^l_m]; returns (c, e, p, l) arrays.
+
+    The coefficients are summed at 40 digits and rounded once (a double-precision recurrence
+    carried up to ~2 m rounding errors into the m-th, a smooth error of the matrix entries that
+    no noise measurement sees)."""
     terms = SERIES_TERMS
     shift = 1 if rest else 0
-    if kind == "J":
-        c = np.empty(terms)
-        c[0] = 1.0
+    with mp.workdps(40):
+        quarter = mp.mpf(1) / 4
+        if kind == "J":
+            c = [mp.mpf(1)]
+            for i in range(1, terms):
+                c.append(-c[-1] * quarter / (i * (n + i)))
+            m = np.arange(shift, terms)
+            return (np.array([float(v) for v in c[shift:]]), m - shift, (n + 2 * m).astype(float),
+                    np.zeros(m.size, bool))
+        mm = np.arange(terms)
+        b = [mp.mpf(1) if n == 0 else -2 / (mp.factorial(n - 1) * mp.factorial(n) * mp.mpf(4) ** n)]
         for i in range(1, terms):
-            c[i] = c[i - 1] * (-0.25) / (i * (n + i))
-        m = np.arange(shift, terms)
-        return c[shift:], m - shift, (n + 2 * m).astype(float), np.zeros(m.size, bool)
-    mm = np.arange(terms)
-    b = np.empty(terms)
-    b[0] = 1.0 if n == 0 else -2.0 * math.exp(-math.lgamma(n) - math.lgamma(n + 1) - n * math.log(4.0))
-    for i in range(1, terms):
-        b[i] = b[i - 1] * (-0.25) / (i * (n + i))
-    if n:
-        d = -0.5 * b * (special.digamma(mm + 1) + special.digamma(n + mm + 1))
-    else:
-        d = -special.digamma(mm + 1) * b
-    powers = (2 * mm + n).astype(float)
-    coef, expo, pw, logs = [b, d], [mm + n - shift, mm + n - shift], [powers, powers], \
-        [np.ones(terms, bool), np.zeros(terms, bool)]
-    if n >= 1:
-        c = np.empty(n)
-        c[0] = 1.0
-        for i in range(1, n):
-            c[i] = c[i - 1] * 0.25 / (i * (n - i))
-        m1 = np.arange(shift, n)
-        if len(m1):
-            coef.append(c[shift:])
-            expo.append(m1 - shift)
-            pw.append((2 * m1 - n).astype(float))
-            logs.append(np.zeros(m1.size, bool))
+            b.append(-b[-1] * quarter / (i * (n + i)))
+        if n:
+            d = [-b[i] * (mp.digamma(i + 1) + mp.digamma(n + i + 1)) / 2 for i in range(terms)]
+        else:
+            d = [-b[i] * mp.digamma(i + 1) for i in range(terms)]
+        b_d, d_d = np.array([float(v) for v in b]), np.array([float(v) for v in d])
+        powers = (2 * mm + n).astype(float)
+        coef, expo, pw, logs = [b_d, d_d], [mm + n - shift, mm + n - shift], [powers, powers], \
+            [np.ones(terms, bool), np.zeros(terms, bool)]
+        if n >= 1:
+            c = [mp.mpf(1)]
+            for i in range(1, n):
+                c.append(c[-1] * quarter / (i * (n - i)))
+            m1 = np.arange(shift, n)
+            if len(m1):
+                coef.append(np.array([float(v) for v in c[shift:]]))
+                expo.append(m1 - shift)
+                pw.append((2 * m1 - n).astype(float))
+                logs.append(np.zeros(m1.size, bool))
     return (np.concatenate(coef), np.concatenate(expo).astype(int), np.concatenate(pw),
             np.concatenate(logs))
 
@@ -148,11 +154,13 @@ def _series_plan(n: int, which: tuple, r: tuple[float, ...], r_c: float):
     return top, r_max, A
 
 
-def _series(n: int, x: np.ndarray, r: tuple[float, ...], which, r_c: float = 1.0):
+def _series(n: int, x: np.ndarray, r: tuple[float, ...], which, r_c: float = 1.0,
+            magnitudes: bool = False):
     """Sum the series of each (kind, rest) in ``which`` at squared wavenumbers x, radii r.
 
     Summed in rho = r / r_max and y = x r_max^2 (no overflow of r^p for large r), all tables in
-    one product.  Returns a list of (f, f', f'') of shape (P, R)."""
+    one product.  Returns a list of (f, f', f'') of shape (P, R); with ``magnitudes``, of
+    (f, f', f'', and the sums of the magnitudes of their terms)."""
     top, r_max, A = _series_plan(n, tuple(which), r, r_c)
     y = x * r_max**2
     powers = np.empty((y.shape[0], top + 1), complex)
@@ -162,17 +170,23 @@ def _series(n: int, x: np.ndarray, r: tuple[float, ...], which, r_c: float = 1.0
     res = powers @ A
     R = len(r)
     res = res.reshape(y.shape[0], len(which), 3, R)
-    return [(res[:, j, 0], res[:, j, 1], res[:, j, 2]) for j in range(len(which))]
+    if not magnitudes:
+        return [(res[:, j, 0], res[:, j, 1], res[:, j, 2]) for j in range(len(which))]
+    mag = (np.abs(powers) @ np.abs(A)).reshape(y.shape[0], len(which), 3, R)
+    return [(res[:, j, 0], res[:, j, 1], res[:, j, 2], mag[:, j, 0], mag[:, j, 1], mag[:, j, 2])
+            for j in range(len(which))]
 
 
-def series_J(n: int, x: np.ndarray, r, rest: bool = False):
-    """Jt_n (or, with ``rest``, (Jt_n - r^n)/x) and two r-derivatives; shapes (P, R)."""
-    return _series(n, x, tuple(float(v) for v in r), [("J", rest)])[0]
+def series_J(n: int, x: np.ndarray, r, rest: bool = False, magnitudes: bool = False):
+    """Jt_n (or, with ``rest``, (Jt_n - r^n)/x) and two r-derivatives; shapes (P, R) (with
+    ``magnitudes``, also the sums of the magnitudes of their terms)."""
+    return _series(n, x, tuple(float(v) for v in r), [("J", rest)], magnitudes=magnitudes)[0]
 
 
-def series_Y(n: int, x: np.ndarray, r, r_c: float, rest: bool = False):
-    """Yt_n (or (Yt_n - r^-n)/x, n >= 1) and two r-derivatives; shapes (P, R)."""
-    return _series(n, x, tuple(float(v) for v in r), [("Y", rest)], r_c)[0]
+def series_Y(n: int, x: np.ndarray, r, r_c: float, rest: bool = False, magnitudes: bool = False):
+    """Yt_n (or (Yt_n - r^-n)/x, n >= 1) and two r-derivatives; shapes (P, R) (with
+    ``magnitudes``, also the sums of the magnitudes of their terms)."""
+    return _series(n, x, tuple(float(v) for v in r), [("Y", rest)], r_c, magnitudes)[0]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -200,25 +214,34 @@ def _cylinder(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_ref: np.ndarray
     zn1 = fn(n + 1, z)
     val = zn * scale
     der = kk * (n / z * zn - zn1) * scale
-    return val, der, (expo[:, 0] * r_ref)
+    der_mag = np.abs(kk) * (n / np.abs(z) * np.abs(zn) + np.abs(zn1)) * np.abs(scale)
+    return val, der, (expo[:, 0] * r_ref), der_mag
 
 
-def direct_potential(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_c: float, r_ref: np.ndarray):
+def direct_potential(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_c: float, r_ref: np.ndarray,
+                     magnitudes: bool = False):
     """f, f', f'' of Jt_n (kind 'J'), Yt_n ('Y'), H1 or H2 ('H1', 'H2', unnormalised) at k r,
-    scaled by exp(-logscale); returns (f, f1, f2, logscale)."""
+    scaled by exp(-logscale); returns (f, f1, f2, logscale), with ``magnitudes`` followed by the
+    sums of the magnitudes of the terms of f, f1, f2 (each Bessel value one term)."""
     if kind == "Y":
-        yv, yd, lg = _cylinder(n, "Y", k, r, r_ref)
-        jv, jd, _ = _cylinder(n, "J", k, r, r_ref)
+        yv, yd, lg, yd_mag = _cylinder(n, "Y", k, r, r_ref)
+        jv, jd, _, jd_mag = _cylinder(n, "J", k, r, r_ref)
         shift = (2 / np.pi) * np.log(k * r_c)[:, None]
         f, f1 = yv - shift * jv, yd - shift * jd
+        f_mag = np.abs(yv) + np.abs(shift) * np.abs(jv)
+        f1_mag = yd_mag + np.abs(shift) * jd_mag
         lg = lg + _log_gamma(n, k)
     else:
-        f, f1, lg = _cylinder(n, kind, k, r, r_ref)
+        f, f1, lg, f1_mag = _cylinder(n, kind, k, r, r_ref)
+        f_mag = np.abs(f)
         if kind == "J":
             lg = lg + n * math.log(2) + math.lgamma(n + 1) - n * np.log(k)
     rr = r[None, :]
     f2 = -f1 / rr + (n**2 / rr**2 - (k**2)[:, None]) * f
-    return f, f1, f2, lg
+    if not magnitudes:
+        return f, f1, f2, lg
+    f2_mag = f1_mag / rr + (n**2 / rr**2 + np.abs(k**2)[:, None]) * f_mag
+    return f, f1, f2, lg, f_mag, f1_mag, f2_mag
 
 
 # ---------------------------------------------------------------------------------------------
@@ -230,6 +253,22 @@ def phi_rows(n: int, f, f1, f2, lam_lap, mu, r):
     rr = r[None, :]
     mu = mu[:, None]
     return np.stack([f1, -n * f / rr, lam_lap + 2 * mu * f2, 2 * mu * n * (f / rr**2 - f1 / rr)], axis=-1)
+
+
+def phi_rows_magnitudes(n: int, f, f1, f2, lam_lap, mu, r):
+    """:func:`phi_rows` for the magnitudes of the terms (f, f1, f2, lam_lap, mu >= 0): the
+    sums of the magnitudes of each row's terms."""
+    rr = r[None, :]
+    mu = mu[:, None]
+    return np.stack([f1, n * f / rr, lam_lap + 2 * mu * f2, 2 * mu * n * (f / rr**2 + f1 / rr)], axis=-1)
+
+
+def psi_rows_magnitudes(n: int, g, g1, g2, mu, r):
+    """:func:`psi_rows` for the magnitudes of the terms (all >= 0)."""
+    rr = r[None, :]
+    mu = mu[:, None]
+    return np.stack([n * g / rr, g1, 2 * mu * n * (g1 / rr + g / rr**2),
+                     mu * (g1 / rr + g2 + n**2 * g / rr**2)], axis=-1)
 
 
 def psi_rows(n: int, g, g1, g2, mu, r):
@@ -289,6 +328,11 @@ def _row_operator(n: int, op: str, r: np.ndarray) -> np.ndarray:
 
 #: a series term is dropped when it is below this fraction of its entry's largest term
 SERIES_TOL = 1e-20
+#: a coefficient of the plan below this fraction of the sum of the magnitudes it was computed from
+#: is rounding left over from an exact cancellation and is set to 0 (e.g. the y^0 term of the shear
+#: stress of a rigid rotation, n = 0: g'/r - g'' = 2 - 2; kept, its rounding times a stiff
+#: vessel's modulus swamped the inertial term and moved a root by 5e-7, stress seed 905 sample 85)
+CANCELLED = 8 * np.finfo(float).eps
 #: grid in ln|y| of how many powers a batch needs (rounded up to the grid)
 _LOG_STEP = 0.25
 _LOG_MIN = -80.0
@@ -309,21 +353,28 @@ class _SeriesBlockPlan:
         rr = np.array(r)
         self.r_max = max(r)
         self.R, self.C = R, C
-        blocks: dict[tuple[str, str], list[tuple[int, np.ndarray]]] = {}
+        blocks: dict[tuple[str, str], list[tuple[int, np.ndarray, np.ndarray]]] = {}
         operators: dict[str, np.ndarray] = {}
         for c in range(C):
             for weight, src, which, op, sign in columns[c]:
                 if op not in operators:
                     operators[op] = _row_operator(n, op, rr)
                 _, _, A = _series_plan(n, (which,), r, r_c)
-                blocks.setdefault((weight, src), []).append((c, sign * (A @ operators[op])))
-        self.groups, rows, offset = [], [], 0
+                blocks.setdefault((weight, src), []).append(
+                    (c, sign * (A @ operators[op]), np.abs(A) @ np.abs(operators[op])))
+        self.groups, rows, magnitudes, offset = [], [], [], 0
         for (weight, src), parts in blocks.items():
-            size = max(blk.shape[0] for _, blk in parts)
+            size = max(blk.shape[0] for _, blk, _ in parts)
             acc = np.zeros((size, R, 4, C))
-            for c, blk in parts:
+            magnitude = np.zeros((size, R, 4, C))
+            for c, blk, mag in parts:
                 acc[: blk.shape[0], :, :, c] += blk.reshape(-1, R, 4)
+                magnitude[: blk.shape[0], :, :, c] += mag.reshape(-1, R, 4)
+            cancelled = np.abs(acc) <= CANCELLED * magnitude
+            acc[cancelled] = 0.0
+            magnitude[cancelled] = 0.0
             acc = acc.reshape(size, -1)
+            magnitudes.append(magnitude.reshape(size, -1))
             used = np.abs(acc).max(axis=0) > 0
             with np.errstate(divide="ignore"):
                 log_size = np.log(np.abs(acc[:, used]))      # per power and entry: -inf where 0
@@ -331,6 +382,8 @@ class _SeriesBlockPlan:
             rows.append(acc)
             offset += size
         self.B = np.concatenate(rows)
+        #: sums of the magnitudes of the products each coefficient of B was computed from
+        self.B_magnitudes = np.concatenate(magnitudes)
         self._cache: dict[tuple[int, int], tuple] = {}
 
     @staticmethod
@@ -353,7 +406,7 @@ class _SeriesBlockPlan:
             spans = [(g[2], k) for g, (_, _, k) in zip(self.groups, used)]
             rows = np.concatenate([np.arange(off, off + k) for off, k in spans])
             top = {src: max([k for _, s2, k in used if s2 == src], default=1) for src in ("p", "s")}
-            self._cache[key] = used, top, np.ascontiguousarray(self.B[rows])
+            self._cache[key] = used, top, np.ascontiguousarray(self.B[rows]), rows
         return self._cache[key]
 
     @staticmethod
@@ -364,13 +417,21 @@ class _SeriesBlockPlan:
             return 0
         return max(int(math.ceil((math.log(y_max) - _LOG_MIN) / _LOG_STEP)), 0)
 
-    def block(self, st: MediumState) -> np.ndarray:
+    def block(self, st: MediumState, magnitudes: bool = False):
+        """The block (P, R, 4, C); with ``magnitudes`` also the sums of the magnitudes of the
+        terms of each entry (its rounding error is about eps times that)."""
         yp, ys = st.kp2 * self.r_max**2, st.ks2 * self.r_max**2
-        used, top, Bk = self._layout(self._grid_index(yp), self._grid_index(ys))
+        used, top, Bk, rows = self._layout(self._grid_index(yp), self._grid_index(ys))
         pw = {"p": _powers(yp, top["p"] - 1), "s": _powers(ys, top["s"] - 1)}
         features = np.concatenate([_weight(st, w)[:, None] * pw[src][:, :k] for w, src, k in used], axis=1)
         P = features.shape[0]
-        return (features.real @ Bk + 1j * (features.imag @ Bk)).reshape(P, self.R, 4, self.C)
+        shape = (P, self.R, 4, self.C)
+        vals = (features.real @ Bk + 1j * (features.imag @ Bk)).reshape(shape)
+        if not magnitudes:
+            return vals
+        # the coefficients' own rounding (plan time, up to 8 eps of these sums) counts as terms
+        absB = self.B_magnitudes[rows]
+        return vals, ((np.abs(features.real) + np.abs(features.imag)) @ absB).reshape(shape)
 
 
 @lru_cache(maxsize=1024)
@@ -399,11 +460,14 @@ def _powers(y: np.ndarray, top: int) -> np.ndarray:
     return out
 
 
-def _series_block(n, st: MediumState, r, r_c, regular):
+def _series_block(n, st: MediumState, r, r_c, regular, magnitudes=False):
     """The layer block from the power series (|ks r|^2 small): one product (see
-    :class:`_SeriesBlockPlan`); the log-scales are 0."""
-    vals = _series_block_plan(n, regular, tuple(float(v) for v in r), r_c).block(st)
-    return vals, np.zeros((vals.shape[0], vals.shape[-1]), dtype=complex)
+    :class:`_SeriesBlockPlan`); the log-scales are 0.  With ``magnitudes``: (vals, logs, sums of
+    the magnitudes of each entry's terms)."""
+    out = _series_block_plan(n, regular, tuple(float(v) for v in r), r_c).block(st, magnitudes)
+    vals = out[0] if magnitudes else out
+    logs = np.zeros((vals.shape[0], vals.shape[-1]), dtype=complex)
+    return (vals, logs, out[1]) if magnitudes else (vals, logs)
 
 
 def _log_gamma(n: int, k: np.ndarray) -> np.ndarray:
@@ -413,8 +477,9 @@ def _log_gamma(n: int, k: np.ndarray) -> np.ndarray:
     return math.log(np.pi) + 1j * np.pi + n * np.log(k) - n * math.log(2) - math.lgamma(n)
 
 
-def _potential_pair(n, k2, r, r_c, r_in, r_out, regular):
-    """Regular and (annulus) singular potentials for one wavenumber: [(f, f1, f2, logscale)].
+def _potential_pair(n, k2, r, r_c, r_in, r_out, regular, magnitudes=False):
+    """Regular and (annulus) singular potentials for one wavenumber: [(f, f1, f2, logscale)],
+    with ``magnitudes`` [(f, f1, f2, logscale, |f|~, |f1|~, |f2|~)] (sums of term magnitudes).
 
     Regular: Jt_n from the series or SciPy.  Singular: Yt_n from the series or SciPy, or, when
     |Im k| r_out > HANKEL_LIMIT (J and Y both grow outwards), the Hankel function that decays
@@ -423,45 +488,59 @@ def _potential_pair(n, k2, r, r_c, r_in, r_out, regular):
     k = np.sqrt(k2)
     small = np.abs(k2) * r_out**2 <= series_limit(n)
     hankel = (~small) & (np.abs(k.imag) * r_out > HANKEL_LIMIT)
+    parts = 3 if magnitudes else 0
     out = []
     for name in ("J",) if regular else ("J", "Y"):
-        f = np.zeros((P, len(r)), complex)
-        f1, f2 = f.copy(), f.copy()
+        fs = [np.zeros((P, len(r)), complex) for _ in range(3)]
+        mags = [np.zeros((P, len(r))) for _ in range(parts)]
         lg = np.zeros(P, complex)
         if small.any():
-            s = series_J(n, k2[small], r) if name == "J" else series_Y(n, k2[small], r, r_c)
-            f[small], f1[small], f2[small] = s
+            s = (series_J(n, k2[small], r, magnitudes=magnitudes) if name == "J"
+                 else series_Y(n, k2[small], r, r_c, magnitudes=magnitudes))
+            for dst, src in zip(fs + mags, s):
+                dst[small] = src
         direct = ~small if name == "J" else ~small & ~hankel
         if direct.any():
             ref = np.full(direct.sum(), r_out)
-            f[direct], f1[direct], f2[direct], lg[direct] = direct_potential(n, name, k[direct], r, r_c, ref)
+            d = direct_potential(n, name, k[direct], r, r_c, ref, magnitudes)
+            lg[direct] = d[3]
+            for dst, src in zip(fs + mags, d[:3] + d[4:]):
+                dst[direct] = src
         if name == "Y" and hankel.any():
             kh = k[hankel]
             up = kh.imag > 0
             for hname, sel, sign in (("H1", up, -1j), ("H2", ~up, 1j)):
                 if sel.any():
                     idx = np.flatnonzero(hankel)[sel]
-                    a, b, c, d = direct_potential(n, hname, kh[sel], r, r_c, np.full(sel.sum(), r_in))
-                    f[idx], f1[idx], f2[idx] = a, b, c
-                    lg[idx] = d + _log_gamma(n, kh[sel]) + np.log(sign)
-        out.append((f, f1, f2, lg))
+                    d = direct_potential(n, hname, kh[sel], r, r_c, np.full(sel.sum(), r_in), magnitudes)
+                    for dst, src in zip(fs + mags, d[:3] + d[4:]):
+                        dst[idx] = src
+                    lg[idx] = d[3] + _log_gamma(n, kh[sel]) + np.log(sign)
+        out.append((*fs, lg, *mags))
     return out
 
 
-def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
+def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False):
     """Columns phi[Jt(kp)], psi[Jt(ks)] (, phi[Yt(kp)], psi[Yt(ks)]) with log-scales that make the
-    determinant equal to that of the series basis."""
+    determinant equal to that of the series basis; with ``magnitudes`` also the sums of the
+    magnitudes of each entry's terms."""
     mu = st.mu
-    P_pot = _potential_pair(n, st.kp2, r, r_c, r_in, r_out, regular)
-    S_pot = _potential_pair(n, st.ks2, r, r_c, r_in, r_out, regular)
-    cols, logs = [], []
+    P_pot = _potential_pair(n, st.kp2, r, r_c, r_in, r_out, regular, magnitudes)
+    S_pot = _potential_pair(n, st.ks2, r, r_c, r_in, r_out, regular, magnitudes)
+    cols, logs, mags = [], [], []
+    abs_mu, abs_lam_kp2 = np.abs(mu), np.abs(st.lam_kp2)[:, None]
     for j in range(len(P_pot)):
-        f, f1, f2, lg = P_pot[j]
+        f, f1, f2, lg = P_pot[j][:4]
         cols.append(phi_rows(n, f, f1, f2, -st.lam_kp2[:, None] * f, mu, r))
         logs.append(lg)
-        g, g1, g2, lg = S_pot[j]
+        if magnitudes:
+            mf, mf1, mf2 = P_pot[j][4:]
+            mags.append(phi_rows_magnitudes(n, mf, mf1, mf2, abs_lam_kp2 * mf, abs_mu, r))
+        g, g1, g2, lg = S_pot[j][:4]
         cols.append(psi_rows(n, g, g1, g2, mu, r))
         logs.append(lg)
+        if magnitudes:
+            mags.append(psi_rows_magnitudes(n, *S_pot[j][4:], abs_mu, r))
     vals = np.stack(cols, axis=-1)
     logs = np.stack(logs, axis=-1)
     # normalisation to the series basis
@@ -472,29 +551,39 @@ def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
     else:
         logs[:, 0] -= np.log(st.rho_om2)
         logs[:, 1] -= np.log(st.ks2)
-    return vals, logs
+    return (vals, logs, np.stack(mags, axis=-1)) if magnitudes else (vals, logs)
 
 
-def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: float, regular: bool):
+def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: float, regular: bool,
+                magnitudes: bool = False):
     """Basis columns of one layer at radii ``r`` (nondimensional).
 
     Returns ``vals`` of shape (P, R, 4, C) (rows U, V, S, T at each radius; C = 2 regular core,
-    4 annulus) and ``logscale`` (P, C): column c is exp(logscale[:, c]) * vals[..., c].
+    4 annulus) and ``logscale`` (P, C): column c is exp(logscale[:, c]) * vals[..., c].  With
+    ``magnitudes``, also the sum of the magnitudes of the terms of each entry, shaped as ``vals``
+    (each Bessel-function value one term): a running bound of its rounding error, in units of
+    eps.
     """
     r = np.asarray(r, dtype=float)
     r_c = 0.5 * (r_in if r_in > 0 else r_out)
     small = np.abs(st.ks2) * r_out**2 <= series_limit(n)
     if small.all():
-        return _series_block(n, st, r, r_c, regular)
+        return _series_block(n, st, r, r_c, regular, magnitudes)
     if not small.any():
-        return _direct_block(n, st, r, r_c, r_in, r_out, regular)
+        return _direct_block(n, st, r, r_c, r_in, r_out, regular, magnitudes)
     P = st.ks2.shape[0]
     C = 2 if regular else 4
     vals = np.zeros((P, len(r), 4, C), complex)
     logs = np.zeros((P, C), complex)
-    vals[small], logs[small] = _series_block(n, _sub_state(st, small), r, r_c, regular)
-    vals[~small], logs[~small] = _direct_block(n, _sub_state(st, ~small), r, r_c, r_in, r_out, regular)
-    return vals, logs
+    mags = np.zeros((P, len(r), 4, C))
+    series = _series_block(n, _sub_state(st, small), r, r_c, regular, magnitudes)
+    direct = _direct_block(n, _sub_state(st, ~small), r, r_c, r_in, r_out, regular, magnitudes)
+    vals[small], logs[small] = series[:2]
+    vals[~small], logs[~small] = direct[:2]
+    if not magnitudes:
+        return vals, logs
+    mags[small], mags[~small] = series[2], direct[2]
+    return vals, logs, mags
 
 
 def _sub_state(st: MediumState, mask: np.ndarray) -> MediumState:

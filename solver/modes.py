@@ -124,29 +124,30 @@ _NOISE_OFFSETS = np.arange(8) - 3.5
 
 
 def _error_estimate(z: complex, M: np.ndarray, x: np.ndarray, y: np.ndarray, sens: float,
-                    log_d: np.ndarray) -> float:
-    """Estimated relative error of the double-precision root z: the largest of three first-order
-    root shifts, relative to |z|, between ERROR_FLOOR and 1.
+                    log_d: np.ndarray, magnitudes: np.ndarray) -> float:
+    """Estimated relative error of the double-precision root z: ERROR_FACTOR times the larger of
+    two first-order root shifts, relative to |z|, between ERROR_FLOOR and 1.
 
-    * normwise: a perturbation of M (equilibrated) of norm 2 sqrt(N) eps moves the root by
-      2 sqrt(N) eps / |y^H M' x| (x, y the singular vectors of the smallest singular value,
-      ``sens`` = |y^H M' x|);
-    * entries: a relative error eps in every entry moves it by eps |y|^T |M| |x| / |y^H M' x|;
+    * entries: each entry of M in error by up to eps times the sum of the magnitudes of the terms
+      it is made of (``magnitudes``, :func:`solver.system.assemble`) moves the root by
+      eps |y|^T |M|~ |x| / |y^H M' x| (x, y the singular vectors of the smallest singular value,
+      ``sens`` = |y^H M' x|): a running bound, sharp where the entries are computed to rounding
+      (most roots) and large where a series cancels;
     * noise: the rounding noise of D measured on a stencil of 8 points around z (``log_d``,
-      :func:`solver.roots.noise_level`), over |D'|.
+      :func:`solver.roots.noise_level`), over |D'|: it catches the noise of Bessel functions at
+      large arguments and of the LU factorisation, which the first misses.
 
-    The last two, ERROR_FACTOR times the larger, are sharp where the matrix entries are computed
-    to rounding (most roots) and catch the noise of Bessel functions at large arguments, which
-    the normwise bound misses; the normwise bound stays, because some entries carry a smooth error
-    far above eps (thin soft rings in stiff vessels: roots off by 1e-7 with both others at 1e-15,
-    stress seed 905)."""
-    normwise = 2 * math.sqrt(M.shape[0]) * EPS / max(sens, 1e-300)
-    entries = EPS * float(np.abs(y) @ np.abs(M) @ np.abs(x)) / max(sens, 1e-300)
+    (A normwise bound, eps ||M|| / sens, was the floor once: entries of the series with a
+    cancelled leading term carried rounding far above their size, stress seed 905 samples 85,
+    495, 764, with errors to 5e-7.  The plan now cancels those exactly
+    (:data:`solver.layers.CANCELLED`), and the normwise bound overestimated the error there by
+    1e5-1e10.)"""
+    entries = EPS * float(np.abs(y) @ magnitudes @ np.abs(x)) / max(sens, 1e-300)
     d = np.exp(log_d - log_d.real.max())
     mid = d.size // 2
     slope = abs(d[mid] - d[mid - 1]) / (NOISE_STEP * abs(z))
     noise = rootfind.noise_level(d) / slope if slope > 0 else math.inf
-    err = max(normwise, ERROR_FACTOR * max(entries, noise)) / abs(z)
+    err = ERROR_FACTOR * max(entries, noise) / abs(z)
     return float(min(max(err, ERROR_FLOOR), 1.0))
 
 
@@ -170,7 +171,7 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
     h = 1e-7 * np.abs(chosen)
     stencil = (chosen[:, None] * (1 + NOISE_STEP * _NOISE_OFFSETS[None, :])).ravel()
     pts = np.concatenate([chosen, chosen + h, chosen - h, stencil, np.array(snap_pts, dtype=complex)])
-    M, logscale = system.assemble(stack, n, pts)
+    M, logscale, magnitudes = system.assemble(stack, n, pts, magnitudes=True)
     k = chosen.size
     m = _NOISE_OFFSETS.size
     quality = []
@@ -181,7 +182,7 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
         u, s, vh = np.linalg.svd(M[i])
         x, y = vh[-1].conj(), u[:, -1]
         sens = abs(y.conj() @ ((M[k + i] - M[2 * k + i]) / (2 * h[i])) @ x)
-        err = _error_estimate(chosen[i], M[i], x, y, sens, log_d[i])
+        err = _error_estimate(chosen[i], M[i], x, y, sens, log_d[i], magnitudes[i])
         quality.append((float(s[-1] / s[0]), err))
     snap_from = 3 * k + k * m
     roots = list(mirrored)
@@ -541,6 +542,16 @@ def singular_radius(stack: system.Stack) -> float:
 #: moments then give roots to ~1e-4, which Halley's method polishes in two steps
 _CIRCLE_POINTS = 48
 _CIRCLE_TAIL = 1e-4
+#: a circle not resolved by _CIRCLE_MAX samples (a root close to it) is replaced by one of
+#: radius R x _NUDGES[i], the first that resolves.  Overdamped roots on the imaginary axis are
+#: spaced by ratios ~1.5 (squared Bessel zeros), so steps of 1.5 and 2.25 often met the next root
+#: 7-8 % from the circle; 1.25 / 0.8 / 1.6 with up to 192 samples need 2.7x fewer evaluations
+#: for the water spectrum (18,913 -> 7,024; paper and water, both vessels, Table 2: 67,650 ->
+#: 36,305), the same roots
+_CIRCLE_MAX = 192
+_NUDGES = (1.25, 0.8, 1.6)
+#: ratio of the radii of successive circles of the cold search
+_GROWTH = 4.0
 
 
 def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_roots=None):
@@ -569,16 +580,16 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_r
     skipped = 0
     for _ in range(80):
         R = min(R, limit)
-        outer, ev = rootfind.sample_circle(logf, R, points=_CIRCLE_POINTS, max_points=96,
+        outer, ev = rootfind.sample_circle(logf, R, points=_CIRCLE_POINTS, max_points=_CIRCLE_MAX,
                                            tail_tol=_CIRCLE_TAIL)
         evals += ev
         if not outer.resolved and R > 1e-3 * scale:
             # most often a root close to the circle: step past it
-            for factor in (1.5, 2.25):
-                if R * factor > limit:
-                    break
-                outer, ev = rootfind.sample_circle(logf, R * factor, points=_CIRCLE_POINTS, max_points=96,
-                                                   tail_tol=_CIRCLE_TAIL)
+            for factor in _NUDGES:
+                if R * factor > limit or R * factor <= 1.05 * inner.radius:
+                    continue
+                outer, ev = rootfind.sample_circle(logf, R * factor, points=_CIRCLE_POINTS,
+                                                   max_points=_CIRCLE_MAX, tail_tol=_CIRCLE_TAIL)
                 evals += ev
                 if outer.resolved:
                     R *= factor
@@ -624,7 +635,7 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_r
                          f"(|Omega| = {limit / 0.7:.4g}), where compressional roots accumulate; "
                          "roots beyond are not certified")
             break
-        R *= 4.0
+        R *= _GROWTH
     in_disk = inner.winding - origin.winding + (len(located) if located else 0)
     return found, certified, inner.radius, in_disk, evals, notes, complete_to
 

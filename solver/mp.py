@@ -218,6 +218,18 @@ def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool, tol_digits: i
             return None
 
 
+def _across_bracket(stack: Stack, n: int, phase, a, b, scale):
+    """The rotated D on the axis as a function of u in [0, 1] across the bracket [a, b], of order
+    1.  One argument only: ``mp.findroot`` first calls f(*starting points) to tell a
+    multidimensional f, and a closure with default arguments (a=a, b=b, ...) took the second
+    starting point as ``a`` and returned the bracket's end unverified (stress seed 905, sample
+    1069: a root at 5.454e-6j reported at 4.62e-6j, so the hidden root was dropped)."""
+    def f(u):
+        t = a + (b - a) * u
+        return mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, t)))) / scale
+    return f
+
+
 def axis_roots_mp(stack: Stack, n: int, t_lo: float, t_hi: float, dps: int, points: int = 48) -> list:
     """Roots j t of D on the imaginary axis with t_lo < t < t_hi, at ``dps`` digits: D is a
     constant phase times a real function there, so its sign changes on a log-spaced grid bracket
@@ -244,11 +256,7 @@ def axis_roots_mp(stack: Stack, n: int, t_lo: float, t_hi: float, dps: int, poin
             if fa == 0:
                 found.append(a)
             elif fa * fb < 0:
-                scale = max(abs(fa), abs(fb))
-
-                def f(u, a=a, b=b, scale=scale):   # u in [0, 1] across the bracket, f of order 1
-                    t = a + (b - a) * u
-                    return mp.re(phase * _det(matrix_mp(stack, n, mp.mpc(0, t)))) / scale
+                f = _across_bracket(stack, n, phase, a, b, max(abs(fa), abs(fb)))
                 try:
                     u = mp.findroot(f, (mp.mpf(0), mp.mpf(1)), solver="anderson")
                 except (ValueError, ZeroDivisionError):

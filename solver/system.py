@@ -119,30 +119,37 @@ def layer_radii(layer: Layer) -> np.ndarray:
     return np.array([layer.r_out]) if layer.regular else np.array([layer.r_in, layer.r_out])
 
 
-def assemble(stack: Stack, n: int, Omega) -> tuple[np.ndarray, np.ndarray]:
+def assemble(stack: Stack, n: int, Omega, magnitudes: bool = False):
     """M for each Omega (array, nondimensional frequency): returns (M, logscale) with
-    D(Omega) = det(M) * exp(logscale); M has shape (P, N, N), equilibrated."""
-    M, logscale, _ = _assemble(stack, n, Omega)
-    return M, logscale
+    D(Omega) = det(M) * exp(logscale); M has shape (P, N, N), equilibrated.  With ``magnitudes``
+    also |M|~, scaled alike: the sum of the magnitudes of the terms that make each entry, so that
+    eps |M|~ bounds the rounding error of the entries (a running error bound, Higham, Accuracy
+    and Stability of Numerical Algorithms, Sec. 3.3)."""
+    out = _assemble(stack, n, Omega, magnitudes)
+    return (out[0], out[1], out[3]) if magnitudes else out[:2]
 
 
-def _assemble(stack: Stack, n: int, Omega):
-    """(equilibrated M, logscale, column scales): the basis coefficients of a null vector x of
-    the equilibrated M are x / column scales."""
+def _assemble(stack: Stack, n: int, Omega, magnitudes: bool = False):
+    """(equilibrated M, logscale, column scales[, term magnitudes]): the basis coefficients of a
+    null vector x of the equilibrated M are x / column scales."""
     Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
     omega = stack.omega(Omega)
     P, N = Omega.shape[0], stack.size
     M = np.zeros((P, N, N), complex)
+    mags = np.zeros((P, N, N)) if magnitudes else None
     logscale = np.zeros(P, complex)
     blocks = []
     for layer in stack.layers:
         st = media.state(layer.medium, omega, stack.length, stack.stress)
-        vals, logs = layer_block(n, st, layer_radii(layer), layer.r_in, layer.r_out, layer.regular)
-        blocks.append(vals)
-        logscale += logs.sum(axis=1)
+        out = layer_block(n, st, layer_radii(layer), layer.r_in, layer.r_out, layer.regular, magnitudes)
+        blocks.append((out[0], out[2] if magnitudes else None))
+        logscale += out[1].sum(axis=1)
     for row, col, i, pos, quantities, sign in placements(stack):
-        block = blocks[i][:, pos, quantities, :]
+        vals, block_mags = blocks[i]
+        block = vals[:, pos, quantities, :]
         M[:, row:row + block.shape[1], col:col + block.shape[2]] = sign * block
+        if magnitudes:
+            mags[:, row:row + block.shape[1], col:col + block.shape[2]] = block_mags[:, pos, quantities, :]
     # exact positive equilibration: columns, then rows
     cs = np.abs(M).max(axis=1)
     cs[cs == 0] = 1.0
@@ -151,6 +158,9 @@ def _assemble(stack: Stack, n: int, Omega):
     rs[rs == 0] = 1.0
     M /= rs[:, :, None]
     logscale += np.log(cs).sum(axis=1) + np.log(rs).sum(axis=1)
+    if magnitudes:
+        mags /= cs[:, None, :] * rs[:, :, None]
+        return M, logscale, cs, mags
     return M, logscale, cs
 
 

@@ -69,40 +69,54 @@ def test_genuine_root_near_zero_of_a_thin_vessel_is_kept():
 
 def test_a_round_off_crossing_of_the_mpmath_determinant_is_not_taken_for_a_hidden_root():
     """Stress seed 907, sample 9 (both/elastic n = 1, thin layers): double precision is round-off
-    below |Omega| = 8e-9 and the circle there counts one root.  The mpmath axis scan found a sign
-    change of D at 2.5388e-9 j at every precision, because D there is j times a real function that
-    does not vanish and the scan took the phase from a round-off value; the root was reported,
-    certified, error estimate 1e-11.  Now the scan takes the phase where |D| is largest and
-    trusts only real brackets, each root is confirmed by the secant iteration, and the count is
-    left uncertified instead."""
+    below |Omega| = 8e-9 and the circle there counts one root.  The mpmath axis scan once found a
+    sign change of D at 2.5388e-9 j at every precision, because D there is j times a real
+    function and the scan took the phase from a round-off value.  Now the scan takes the phase
+    where |D| is largest and trusts only real brackets, and (since the bracket's findroot no
+    longer returns the bracket's end, see the test below) the hidden root is located where it
+    is: 3.10622e-9 j, as the independent Chebyshev collocation (3.10622e-9 j) has it, with D
+    changing sign across it at 60 and 240 digits."""
+    from solver.spectral import collocation_roots
+
     rng = np.random.default_rng(907)
     p, case, vessel, n = [random_case(rng) for _ in range(10)][9]
     ms = find_modes(p, case, vessel, n, 2, high_precision=False)
     stack = system.build_stack(p, case, vessel)
     for m in ms.modes:
-        if m.certified:
+        if m.certified and abs(m.Omega) > 1e-8:
             w, agree = polish_root_mp(stack, n, m.Omega, 30)
             assert w is not None and agree >= 10
             assert abs(w - m.Omega) <= max(m.error_estimate, 1e-13) * abs(w)
-    assert all(abs(m.Omega) > 1e-8 or not m.certified for m in ms.modes)
+    tiny = ms.modes[0].Omega
+    assert ms.certified and tiny.real == 0 and not any(abs(m.Omega.imag - 2.5388e-9) < 1e-12 for m in ms.modes)
+    colloc = min(collocation_roots(p, case, vessel, n, count=2), key=abs) * p.time_scale
+    assert abs(colloc.imag - tiny.imag) <= 1e-6 * tiny.imag
+    for dps in (60, 240):
+        below, above = (_det_on_axis(stack, n, tiny.imag * f, dps) for f in (0.99, 1.01))
+        # D is j times a real function on the axis here: its imaginary part changes sign
+        assert mp.im(below) * mp.im(above) < 0 and abs(mp.re(below)) < 1e-20 * abs(mp.im(below))
 
 
-def test_a_smooth_entry_error_above_eps_still_sends_the_root_to_mpmath():
+def test_a_cancelled_series_term_leaves_no_rounding_behind():
     """Stress seed 905, sample 85 (outer/elastic n = 0: a 1 % ring of E = 87 kPa in a 100 GPa
-    vessel): the double-precision D is smooth there (no noise) and its entries are accurate to
-    eps relative to their size, yet its zero is 1.2e-7 off.  The componentwise and noise parts of
-    the estimate say 4e-15; the normwise part says 1.5e-10, which is still below the truth but
-    above the tolerance, so the root is polished in mpmath and right."""
+    vessel).  The y^0 term of the shear stress of the vessel's rigid rotation cancels exactly
+    (g'/r - g'' = 2 - 2); its rounding, times the vessel's modulus, once swamped the inertial term
+    and moved the double-precision root by 1.2e-7 while the estimate said 1.5e-10.  The plan now
+    drops it (:data:`solver.layers.CANCELLED`): the double-precision root is right, and its
+    estimate is at round-off and above its true error."""
     rng = np.random.default_rng(905)
     p, case, vessel, n = [random_case(rng) for _ in range(86)][85]
     stack = system.build_stack(p, case, vessel)
     double = find_modes(p, case, vessel, n, 1, high_precision=False).modes[0]
-    assert double.error_estimate > 1e-10
-    final = find_modes(p, case, vessel, n, 1).modes[0]
-    ref = _reference_on_axis(stack, n, final.Omega.imag, 40)
-    assert final.precision.startswith("mp")
-    assert abs(final.Omega.imag - float(ref)) <= 1e-14 * float(ref)
-    assert abs(double.Omega.imag - float(ref)) > 1e-8 * float(ref)   # the defect is real
+    ref = float(_reference_on_axis(stack, n, double.Omega.imag, 40))
+    error = abs(double.Omega.imag - ref) / ref
+    assert error <= 1e-14
+    assert double.error_estimate >= error and double.error_estimate < 1e-13
+    # the error grew with the vessel's modulus: 10x stiffer, still right
+    stiff = p.replace(E2=10 * p.E2)
+    root = find_modes(stiff, case, vessel, n, 1, high_precision=False).modes[0].Omega
+    ref = float(_reference_on_axis(system.build_stack(stiff, case, vessel), n, root.imag, 40))
+    assert abs(root.imag - ref) <= 1e-14 * ref
 
 
 def test_series_truncation_keeps_the_terms_of_small_entries():
@@ -137,3 +151,28 @@ def test_n_beyond_the_verified_range_is_refused_with_the_rule():
         check_n(N_MAX + 1)
     ms = find_modes(PAPER, "both", "rigid", N_MAX, 1)
     assert ms.certified and len(ms.modes) == 1
+
+
+def test_a_hidden_root_bracket_is_refined_not_returned_at_its_end():
+    """Stress seed 905, sample 1069 (outer/elastic n = 1: a soft, thin, free vessel): an
+    overdamped root at Omega = 5.454e-6j, inside the circle where double precision is round-off.
+    The mpmath axis scan brackets it, but the bracket's function once took two arguments with
+    defaults, so ``mp.findroot`` read the second starting point as the bracket's end and returned
+    that end unverified: the root was dropped and the count disagreed with the collocation."""
+    from solver.spectral import collocation_roots
+
+    rng = np.random.default_rng(905)
+    p, case, vessel, n = [random_case(rng) for _ in range(1070)][1069]
+    stack = system.build_stack(p, case, vessel)
+    ts = axis_roots_mp(stack, n, 4e-6, 7e-6, 60, points=4)
+    assert len(ts) == 1
+    # the independent Chebyshev collocation (omega in rad/s) has the same root
+    tiny = min(collocation_roots(p, case, vessel, n, count=2), key=abs) * p.time_scale
+    assert abs(tiny.real) < 1e-9 * abs(tiny)
+    assert abs(float(ts[0]) - tiny.imag) <= 1e-6 * tiny.imag
+    assert abs(_det_on_axis(stack, n, ts[0], 60)) < 1e-30 * abs(_det_on_axis(stack, n, 4e-6, 60))
+
+
+def _det_on_axis(stack, n, t, dps):
+    with mp.workdps(dps):
+        return mp.det(matrix_mp(stack, n, mp.mpc(0, t)))
