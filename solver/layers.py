@@ -338,71 +338,144 @@ _LOG_STEP = 0.25
 _LOG_MIN = -80.0
 
 
-class _SeriesBlockPlan:
-    """The series block of one layer (n, regular, radii) as one product:
-    vals = [w_g(omega) * y_src^e]_(g, e) @ B, vals flattened as (R, 4, C).
+#: power of r of each series (kind, rest): Jt_n ~ r^n, (Jt_n - r^n)/x ~ r^(n+2), Yt_n ~ r^-n, ...
+def _series_degree(n: int, which: tuple[str, bool]) -> int:
+    kind, rest = which
+    return (n if kind == "J" else -n) + (2 if rest else 0)
 
-    Only the powers that matter for the batch's largest |y| are used: for each group, the number
-    of powers needed at ln max|y| (rounded up to a grid of step ``_LOG_STEP``) is worked out on
-    first use and cached with the rows of B it selects."""
 
-    def __init__(self, n: int, regular: bool, r: tuple[float, ...], r_c: float):
+#: how many r-derivatives each row operator takes off the degree, per row U, V, S, T
+_OPERATOR_DEGREE = {"phi1": (1, 1, 0, 0), "phimu": (0, 0, 2, 2), "philam": (0, 0, 0, 0),
+                    "psi1": (1, 1, 0, 0), "psimu": (0, 0, 2, 2)}
+
+
+def _unit_tables(n: int, which: tuple[str, bool]):
+    """The series of ``which`` at r = 1 as (A_free, A_log), each (top + 1, 3): f, f', f'' =
+    sum_e x^e (A_free[e] + l A_log[e]) with l = log(r / 2 r_c) (r = 1: every power of r is 1)."""
+    c, e, p, with_log = _series_coefficients(n, *which)
+    top = int(e.max())
+    free, log = np.zeros((top + 1, 3)), np.zeros((top + 1, 3))
+    plain = ~with_log
+    # d^k/dr^k r^p at r = 1: 1, p, p(p - 1); of r^p l: (1, p, p(p - 1)) l + (0, 1, 2p - 1)
+    for d, poly in enumerate((np.ones_like(p), p, p * (p - 1))):
+        np.add.at(free[:, d], e[plain], c[plain] * poly[plain])
+        np.add.at(log[:, d], e[with_log], c[with_log] * poly[with_log])
+    for d, poly in ((1, np.ones_like(p)), (2, 2 * p - 1)):
+        np.add.at(free[:, d], e[with_log], c[with_log] * poly[with_log])
+    return free, log
+
+
+class _UnitPlan:
+    """The series block of one layer at a single radius r = 1, free of the radii: for each group
+    (weight, source) of terms, coefficients (alpha, beta) of shape (powers, 4, C) with the
+    block's entries sum_e x^e r^(2e + t) (alpha[e] + l beta[e]) at any radius r (l = log(r /
+    2 r_c)), and the degrees t (4, C).  Every term of one entry has the same degree in r (the
+    series are r^q times a series in x r^2 and the row operators lower the degree by the number of
+    derivatives), so a layer's plan at any radii is these coefficients scaled.  Coefficients that
+    cancel exactly (below ``CANCELLED`` times the magnitudes they come from) are 0."""
+
+    def __init__(self, n: int, regular: bool):
         columns = _COLUMNS_N if n >= 1 else _COLUMNS_0
         C = 2 if regular else 4
-        R = len(r)
-        rr = np.array(r)
-        self.r_max = max(r)
-        self.R, self.C = R, C
-        blocks: dict[tuple[str, str], list[tuple[int, np.ndarray, np.ndarray]]] = {}
-        operators: dict[str, np.ndarray] = {}
+        one = np.array([1.0])
+        parts: dict[tuple[str, str], list] = {}
         for c in range(C):
             for weight, src, which, op, sign in columns[c]:
-                if op not in operators:
-                    operators[op] = _row_operator(n, op, rr)
-                _, _, A = _series_plan(n, (which,), r, r_c)
-                blocks.setdefault((weight, src), []).append(
-                    (c, sign * (A @ operators[op]), np.abs(A) @ np.abs(operators[op])))
+                operator = _row_operator(n, op, one)          # (3, 4), exact small integers
+                free, log = _unit_tables(n, which)
+                degree = _series_degree(n, which) - np.array(_OPERATOR_DEGREE[op])
+                parts.setdefault((weight, src), []).append(
+                    (c, sign * (free @ operator), sign * (log @ operator),
+                     np.abs(free) @ np.abs(operator), np.abs(log) @ np.abs(operator), degree))
+        self.C = C
+        self.groups = []
+        for (weight, src), terms in parts.items():
+            size = max(t[1].shape[0] for t in terms)
+            alpha, beta = np.zeros((size, 4, C)), np.zeros((size, 4, C))
+            mag_alpha, mag_beta = np.zeros((size, 4, C)), np.zeros((size, 4, C))
+            degree = np.zeros((4, C))
+            for c, a, b, ma, mb, t in terms:
+                k = a.shape[0]
+                alpha[:k, :, c] += a
+                beta[:k, :, c] += b
+                mag_alpha[:k, :, c] += ma
+                mag_beta[:k, :, c] += mb
+                degree[:, c] = t
+            for values, mags in ((alpha, mag_alpha), (beta, mag_beta)):
+                cancelled = np.abs(values) <= CANCELLED * mags
+                values[cancelled] = 0.0
+                mags[cancelled] = 0.0
+            self.groups.append((weight, src, alpha, beta, mag_alpha, mag_beta, degree))
+
+
+@lru_cache(maxsize=256)
+def _unit_plan(n: int, regular: bool) -> _UnitPlan:
+    return _UnitPlan(n, regular)
+
+
+class _SeriesBlockPlan:
+    """The series block of one layer (n, regular, radii) as one product:
+    vals = [w_g(omega) * y_src^e]_(g, e) @ B, vals flattened as (R, 4, C), y = x r_max^2.
+
+    B is the radius-free :class:`_UnitPlan` scaled to the radii: B[e] at radius r_i is
+    rho_i^(2e) r_i^t (alpha[e] + l_i beta[e]), rho_i = r_i / r_max, l_i = log(r_i / 2 r_c) (a
+    few array operations: a slider that moves a radius builds a new plan at every step).  Only
+    the powers that matter for the batch's largest |y| are used: for each group, the number of
+    powers needed at ln max|y| (rounded up to a grid of step ``_LOG_STEP``) is worked out on first
+    use and cached with the rows of B it selects."""
+
+    def __init__(self, n: int, regular: bool, r: tuple[float, ...], r_c: float):
+        unit = _unit_plan(n, regular)
+        rr = np.array(r)
+        self.r_max = max(r)
+        self.R, self.C = len(r), unit.C
+        rho = rr / self.r_max
+        ell = np.log(rr / (2 * r_c))
         self.groups, rows, magnitudes, offset = [], [], [], 0
-        for (weight, src), parts in blocks.items():
-            size = max(blk.shape[0] for _, blk, _ in parts)
-            acc = np.zeros((size, R, 4, C))
-            magnitude = np.zeros((size, R, 4, C))
-            for c, blk, mag in parts:
-                acc[: blk.shape[0], :, :, c] += blk.reshape(-1, R, 4)
-                magnitude[: blk.shape[0], :, :, c] += mag.reshape(-1, R, 4)
-            cancelled = np.abs(acc) <= CANCELLED * magnitude
-            acc[cancelled] = 0.0
-            magnitude[cancelled] = 0.0
+        for weight, src, alpha, beta, mag_alpha, mag_beta, degree in unit.groups:
+            size = alpha.shape[0]
+            # (size, R, 4, C): rho^(2e) r^t (alpha + l beta)
+            scale = (rho[None, :] ** (2 * np.arange(size))[:, None])[:, :, None, None] * \
+                rr[None, :, None, None] ** degree[None, None]
+            acc = scale * (alpha[:, None] + ell[None, :, None, None] * beta[:, None])
+            mag = scale * (mag_alpha[:, None] + np.abs(ell)[None, :, None, None] * mag_beta[:, None])
             acc = acc.reshape(size, -1)
-            magnitudes.append(magnitude.reshape(size, -1))
             used = np.abs(acc).max(axis=0) > 0
             with np.errstate(divide="ignore"):
                 log_size = np.log(np.abs(acc[:, used]))      # per power and entry: -inf where 0
             self.groups.append((weight, src, offset, log_size))
             rows.append(acc)
+            magnitudes.append(mag.reshape(size, -1))
             offset += size
         self.B = np.concatenate(rows)
         #: sums of the magnitudes of the products each coefficient of B was computed from
         self.B_magnitudes = np.concatenate(magnitudes)
+        # every group's log_size padded to one (groups, powers, entries) array, -inf outside
+        sizes = [g[3].shape for g in self.groups]
+        self._log_sizes = np.full((len(sizes), max(s[0] for s in sizes), max(s[1] for s in sizes) or 1),
+                                  -np.inf)
+        for i, (_, _, _, log_size) in enumerate(self.groups):
+            self._log_sizes[i, :log_size.shape[0], :log_size.shape[1]] = log_size
+        self._from_p = np.array([g[1] == "p" for g in self.groups])
         self._cache: dict[tuple[int, int], tuple] = {}
 
-    @staticmethod
-    def _needed(log_size: np.ndarray, log_y: float) -> int:
-        """Powers y^0 .. y^(k-1) whose terms matter at |y| = exp(log_y): for every entry, the
-        terms above SERIES_TOL times that entry's largest term (an entry may be many orders
-        below the others of its group, e.g. the log part of Yt_n at large n)."""
-        if log_size.size == 0:
-            return 1
-        terms = log_size + np.arange(log_size.shape[0])[:, None] * log_y
-        keep = terms > terms.max(axis=0, keepdims=True) + math.log(SERIES_TOL)
-        rows = np.flatnonzero(keep.any(axis=1))
-        return int(rows[-1]) + 1 if rows.size else 1
+    def _needed(self, log_y_p: float, log_y_s: float) -> list[int]:
+        """For each group, the powers y^0 .. y^(k-1) whose terms matter at |y| = exp(log_y): for
+        every entry, the terms above SERIES_TOL times that entry's largest term (an entry may be
+        many orders below the others of its group, e.g. the log part of Yt_n at large n)."""
+        log_y = np.where(self._from_p, log_y_p, log_y_s)[:, None, None]
+        with np.errstate(invalid="ignore"):
+            terms = self._log_sizes + np.arange(self._log_sizes.shape[1])[None, :, None] * log_y
+            keep = terms > terms.max(axis=1, keepdims=True) + math.log(SERIES_TOL)
+        rows = keep.any(axis=2)                                     # (groups, powers)
+        last = rows.shape[1] - np.argmax(rows[:, ::-1], axis=1)
+        return [int(k) if r.any() else 1 for k, r in zip(last, rows)]
 
     def _layout(self, ip: int, i_s: int):
         key = (ip, i_s)
         if key not in self._cache:
-            log_y = {"p": _LOG_MIN + ip * _LOG_STEP, "s": _LOG_MIN + i_s * _LOG_STEP}
-            used = [(w, src, self._needed(log_size, log_y[src])) for w, src, _, log_size in self.groups]
+            needed = self._needed(_LOG_MIN + ip * _LOG_STEP, _LOG_MIN + i_s * _LOG_STEP)
+            used = [(w, src, k) for (w, src, _, _), k in zip(self.groups, needed)]
             spans = [(g[2], k) for g, (_, _, k) in zip(self.groups, used)]
             rows = np.concatenate([np.arange(off, off + k) for off, k in spans])
             top = {src: max([k for _, s2, k in used if s2 == src], default=1) for src in ("p", "s")}

@@ -88,7 +88,8 @@ def test_a_round_off_crossing_of_the_mpmath_determinant_is_not_taken_for_a_hidde
             assert w is not None and agree >= 10
             assert abs(w - m.Omega) <= max(m.error_estimate, 1e-13) * abs(w)
     tiny = ms.modes[0].Omega
-    assert ms.certified and tiny.real == 0 and not any(abs(m.Omega.imag - 2.5388e-9) < 1e-12 for m in ms.modes)
+    assert ms.certified and tiny.real == 0
+    assert not any(abs(m.Omega.imag - 2.5388e-9) < 1e-12 for m in ms.modes)
     colloc = min(collocation_roots(p, case, vessel, n, count=2), key=abs) * p.time_scale
     assert abs(colloc.imag - tiny.imag) <= 1e-6 * tiny.imag
     for dps in (60, 240):

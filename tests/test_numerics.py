@@ -115,3 +115,31 @@ def test_search_stops_honestly_at_the_longitudinal_singularity():
     many = find_modes(p, "both", "rigid", 2, 8, high_precision=False)
     assert not many.certified
     assert any("longitudinal modulus" in note for note in many.notes)
+
+
+def test_series_plan_scaled_from_the_unit_plan_equals_the_series_at_the_radii():
+    """The series block's plan at any radii is the radius-free unit plan scaled (every entry is
+    homogeneous in r): the block equals the series of Jt_n / Yt_n summed at those radii through
+    the row operators, entry by entry, to rounding."""
+    from solver import layers, media
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n = int(rng.integers(0, 25))
+        regular = bool(rng.integers(0, 2))
+        r = (1.0,) if regular else (1.0, float(1 + rng.uniform(0.01, 2)))
+        r_c = 0.5 * r[0]
+        medium = media.Fluid(1000.0, 1e-3, 1500.0) if rng.random() < 0.5 else media.Solid(1200.0, 2e6, 0.4)
+        omega = np.array([2e3 * (1 + 1j * rng.random())])
+        st = media.state(medium, omega, 1e-5, 1e5)
+        if np.abs(st.ks2).max() * max(r) ** 2 > layers.series_limit(n):
+            continue
+        vals, mags = layers._series_block_plan(n, regular, r, r_c).block(st, magnitudes=True)
+        direct, logs = layers._direct_block(n, st, np.array(r), r_c, r[0] if not regular else 0.0,
+                                            max(r), regular)
+        direct = direct * np.exp(logs)[:, None, None, :]
+        # the columns both bases share: phi[Jt] (and phi[Yt]); for n = 0 all of them
+        same = slice(None) if n == 0 else [0] if regular else [0, 2]
+        vals, direct, mags = vals[..., same], direct[..., same], mags[..., same]
+        scale = np.abs(direct).max(axis=(1, 2), keepdims=True)
+        assert np.all(np.abs(vals - direct) <= 1e-9 * scale + 1e3 * np.finfo(float).eps * mags)
