@@ -114,10 +114,14 @@ def _omega_scale(p: Parameters) -> float:
 _SNAP_WIDTHS = (1e-9, 1e-7, 1e-5, 1e-3)
 
 
-#: the error estimate (:func:`_error_estimate`): ERROR_FACTOR scales its componentwise and noise
-#: parts, ERROR_FLOOR bounds it below (calibrated on stress samples against mpmath references)
-ERROR_FACTOR = 3.0
-ERROR_FLOOR = 16 * EPS
+#: the error estimate (:func:`_error_estimate`) is the largest of ENTRIES_FACTOR x the running
+#: bound of the entries' rounding, NOISE_FACTOR x the measured noise of D and ERROR_FLOOR:
+#: calibrated on the first 1,000 samples of stress seed 905 against mpmath references (958
+#: roots: every ratio estimate / max(true error, eps) >= 1.31, median 9.4; docs/validation.md
+#: section 7)
+ENTRIES_FACTOR = 1.25
+NOISE_FACTOR = 8.0
+ERROR_FLOOR = 4 * EPS
 #: relative spacing and offsets of the stencil along which the noise of D is measured
 NOISE_STEP = 1e-7
 _NOISE_OFFSETS = np.arange(8) - 3.5
@@ -125,8 +129,8 @@ _NOISE_OFFSETS = np.arange(8) - 3.5
 
 def _error_estimate(z: complex, M: np.ndarray, x: np.ndarray, y: np.ndarray, sens: float,
                     log_d: np.ndarray, magnitudes: np.ndarray) -> float:
-    """Estimated relative error of the double-precision root z: ERROR_FACTOR times the larger of
-    two first-order root shifts, relative to |z|, between ERROR_FLOOR and 1.
+    """Estimated relative error of the double-precision root z: the larger of two first-order
+    root shifts, relative to |z|, times their factors, between ERROR_FLOOR and 1.
 
     * entries: each entry of M in error by up to eps times the sum of the magnitudes of the terms
       it is made of (``magnitudes``, :func:`solver.system.assemble`) moves the root by
@@ -136,6 +140,10 @@ def _error_estimate(z: complex, M: np.ndarray, x: np.ndarray, y: np.ndarray, sen
     * noise: the rounding noise of D measured on a stencil of 8 points around z (``log_d``,
       :func:`solver.roots.noise_level`), over |D'|: it catches the noise of Bessel functions at
       large arguments and of the LU factorisation, which the first misses.
+
+    The first is a bound (a sum of worst cases, typically 5x the true error); the second is the
+    standard deviation of a noise whose draw at the root can be 3-4x it (a complex Gaussian
+    exceeds 3.5 sigma once in 2 x 10^5).
 
     (A normwise bound, eps ||M|| / sens, was the floor once: entries of the series with a
     cancelled leading term carried rounding far above their size, stress seed 905 samples 85,
@@ -147,7 +155,7 @@ def _error_estimate(z: complex, M: np.ndarray, x: np.ndarray, y: np.ndarray, sen
     mid = d.size // 2
     slope = abs(d[mid] - d[mid - 1]) / (NOISE_STEP * abs(z))
     noise = rootfind.noise_level(d) / slope if slope > 0 else math.inf
-    err = ERROR_FACTOR * max(entries, noise) / abs(z)
+    err = max(ENTRIES_FACTOR * entries, NOISE_FACTOR * noise) / abs(z)
     return float(min(max(err, ERROR_FLOOR), 1.0))
 
 
