@@ -42,6 +42,8 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "poisson1": (0.0, 0.49, False), "poisson2": (0.0, 0.49, False),
 }
 TOLERANCE = 1e-10
+#: precision of the second try of the mpmath reference where 30 digits fail
+REFERENCE_DIGITS_RETRY = 120
 
 
 def random_case(rng: np.random.Generator, corner_fraction: float = 0.25):
@@ -91,7 +93,9 @@ def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: i
     """The rows of sample ``s``: each double-precision root against the mpmath reference, the
     root count against the collocation (pure: runs on a cluster worker as well as here)."""
     rows: list[Row] = []
-    params = ";".join(f"{k}={v:.6g}" for k, v in p.as_dict().items())
+    # every digit: a root can be recomputed from the CSV (at 6 digits, sample 142's root moved
+    # by 5e-6 and looked wrong against a 180-digit reference)
+    params = ";".join(f"{k}={float(v)!r}" for k, v in p.as_dict().items())
     t0 = time.perf_counter()
     try:
         ms = find_modes(p, case, vessel, n, count, high_precision=False)
@@ -101,6 +105,11 @@ def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: i
         zs = [m.Omega for m in ms.modes]
         for m in ms.modes:
             ref, digits = polish_root_mp(stack, n, m.Omega, 30)
+            if ref is None:
+                # the plain-Bessel determinant can lose 60+ digits (oscillatory roots with |Omega|
+                # 1e4-1e5: D is 0 or noise at 30 and 60 digits); ~1-2 min a root, a few per 1,000
+                ref, digits = polish_root_mp(stack, n, m.Omega, REFERENCE_DIGITS_RETRY,
+                                             max_digits=2 * REFERENCE_DIGITS_RETRY)
             err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
             flagged = (not m.certified) or m.error_estimate > TOLERANCE
             dup = sum(abs(z - m.Omega) <= 1e-8 * abs(m.Omega) for z in zs) > 1
