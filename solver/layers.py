@@ -95,10 +95,15 @@ def _series_coefficients(n: int, kind: str, rest: bool):
         b = [mp.mpf(1) if n == 0 else -2 / (mp.factorial(n - 1) * mp.factorial(n) * mp.mpf(4) ** n)]
         for i in range(1, terms):
             b.append(-b[-1] * quarter / (i * (n + i)))
+        # digamma(k + 1) = H_k - gamma (harmonic numbers, summed here)
+        harmonic = [mp.mpf(0)]
+        for k in range(1, n + terms):
+            harmonic.append(harmonic[-1] + mp.mpf(1) / k)
+        psi = [h - mp.euler for h in harmonic]
         if n:
-            d = [-b[i] * (mp.digamma(i + 1) + mp.digamma(n + i + 1)) / 2 for i in range(terms)]
+            d = [-b[i] * (psi[i] + psi[n + i]) / 2 for i in range(terms)]
         else:
-            d = [-b[i] * mp.digamma(i + 1) for i in range(terms)]
+            d = [-b[i] * psi[i] for i in range(terms)]
         b_d, d_d = np.array([float(v) for v in b]), np.array([float(v) for v in d])
         powers = (2 * mm + n).astype(float)
         coef, expo, pw, logs = [b_d, d_d], [mm + n - shift, mm + n - shift], [powers, powers], \
