@@ -260,22 +260,6 @@ def phi_rows(n: int, f, f1, f2, lam_lap, mu, r):
     return np.stack([f1, -n * f / rr, lam_lap + 2 * mu * f2, 2 * mu * n * (f / rr**2 - f1 / rr)], axis=-1)
 
 
-def phi_rows_magnitudes(n: int, f, f1, f2, lam_lap, mu, r):
-    """:func:`phi_rows` for the magnitudes of the terms (f, f1, f2, lam_lap, mu >= 0): the
-    sums of the magnitudes of each row's terms."""
-    rr = r[None, :]
-    mu = mu[:, None]
-    return np.stack([f1, n * f / rr, lam_lap + 2 * mu * f2, 2 * mu * n * (f / rr**2 + f1 / rr)], axis=-1)
-
-
-def psi_rows_magnitudes(n: int, g, g1, g2, mu, r):
-    """:func:`psi_rows` for the magnitudes of the terms (all >= 0)."""
-    rr = r[None, :]
-    mu = mu[:, None]
-    return np.stack([n * g / rr, g1, 2 * mu * n * (g1 / rr + g / rr**2),
-                     mu * (g1 / rr + g2 + n**2 * g / rr**2)], axis=-1)
-
-
 def psi_rows(n: int, g, g1, g2, mu, r):
     """(U, V, S, T) of psi = g sin(n theta); shape (P, R, 4)."""
     rr = r[None, :]
@@ -310,6 +294,23 @@ _COLUMNS_0 = {   # n = 0: phi[Jt] over rho omega^2, psi[Jt] over ks^2, phi[Yt], 
     2: [("1", "p", _Y, "phi1", 1), ("mu", "p", _Y, "phimu", 1), ("lam_kp2", "p", _Y, "philam", 1)],
     3: [("1", "s", _Y, "psi1", 1), ("mu", "s", _Y, "psimu", 1)],
 }
+
+
+@lru_cache(maxsize=1024)
+def _row_operator_magnitudes(n: int, op: str, r: tuple[float, ...]) -> np.ndarray:
+    """|:func:`_row_operator`|: (f, f', f'') magnitudes at R radii -> the sums of the magnitudes of
+    the terms of rows U, V, S, T, (3R, 4R)."""
+    return np.abs(_row_operator(n, op, np.array(r)))
+
+
+def _rows_magnitudes(n: int, ops: tuple[str, ...], weights, f, f1, f2, r) -> np.ndarray:
+    """Sums of the magnitudes of the terms of the rows sum_i weights[i] op_i[f] (weights (P,),
+    f, f1, f2 magnitudes (P, R)); shape (P, R, 4) as :func:`phi_rows`."""
+    P, R = f.shape
+    inputs = np.stack([f, f1, f2], axis=1).reshape(P, 3 * R)      # (f, f', f'') x radius
+    total = sum(np.abs(w)[:, None] * (inputs @ _row_operator_magnitudes(n, op, tuple(r)))
+                for op, w in zip(ops, weights))
+    return total.reshape(P, R, 4)
 
 
 def _row_operator(n: int, op: str, r: np.ndarray) -> np.ndarray:
@@ -606,19 +607,19 @@ def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=F
     P_pot = _potential_pair(n, st.kp2, r, r_c, r_in, r_out, regular, magnitudes)
     S_pot = _potential_pair(n, st.ks2, r, r_c, r_in, r_out, regular, magnitudes)
     cols, logs, mags = [], [], []
-    abs_mu, abs_lam_kp2 = np.abs(mu), np.abs(st.lam_kp2)[:, None]
+    one = np.ones_like(st.lam_kp2)
     for j in range(len(P_pot)):
         f, f1, f2, lg = P_pot[j][:4]
         cols.append(phi_rows(n, f, f1, f2, -st.lam_kp2[:, None] * f, mu, r))
         logs.append(lg)
         if magnitudes:
-            mf, mf1, mf2 = P_pot[j][4:]
-            mags.append(phi_rows_magnitudes(n, mf, mf1, mf2, abs_lam_kp2 * mf, abs_mu, r))
+            mags.append(_rows_magnitudes(n, ("phi1", "phimu", "philam"), (one, mu, st.lam_kp2),
+                                         *P_pot[j][4:], r))
         g, g1, g2, lg = S_pot[j][:4]
         cols.append(psi_rows(n, g, g1, g2, mu, r))
         logs.append(lg)
         if magnitudes:
-            mags.append(psi_rows_magnitudes(n, *S_pot[j][4:], abs_mu, r))
+            mags.append(_rows_magnitudes(n, ("psi1", "psimu"), (one, mu), *S_pot[j][4:], r))
     vals = np.stack(cols, axis=-1)
     logs = np.stack(logs, axis=-1)
     # normalisation to the series basis

@@ -127,8 +127,8 @@ NOISE_STEP = 1e-7
 _NOISE_OFFSETS = np.arange(8) - 3.5
 
 
-def _error_estimate(z: complex, M: np.ndarray, x: np.ndarray, y: np.ndarray, sens: float,
-                    log_d: np.ndarray, magnitudes: np.ndarray) -> float:
+def _error_estimate(z: complex, x: np.ndarray, y: np.ndarray, sens: float, log_d: np.ndarray,
+                    magnitudes: np.ndarray) -> float:
     """Estimated relative error of the double-precision root z: the larger of two first-order
     root shifts, relative to |z|, times their factors, between ERROR_FLOOR and 1.
 
@@ -179,6 +179,8 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
     h = 1e-7 * np.abs(chosen)
     stencil = (chosen[:, None] * (1 + NOISE_STEP * _NOISE_OFFSETS[None, :])).ravel()
     pts = np.concatenate([chosen, chosen + h, chosen - h, stencil, np.array(snap_pts, dtype=complex)])
+    # the magnitudes are needed at the k roots only, but one batch for all points costs ~0.1 ms
+    # against ~0.4-0.6 ms for a second assembly
     M, logscale, magnitudes = system.assemble(stack, n, pts, magnitudes=True)
     k = chosen.size
     m = _NOISE_OFFSETS.size
@@ -190,7 +192,7 @@ def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vac
         u, s, vh = np.linalg.svd(M[i])
         x, y = vh[-1].conj(), u[:, -1]
         sens = abs(y.conj() @ ((M[k + i] - M[2 * k + i]) / (2 * h[i])) @ x)
-        err = _error_estimate(chosen[i], M[i], x, y, sens, log_d[i], magnitudes[i])
+        err = _error_estimate(chosen[i], x, y, sens, log_d[i], magnitudes[i])
         quality.append((float(s[-1] / s[0]), err))
     snap_from = 3 * k + k * m
     roots = list(mirrored)

@@ -107,7 +107,8 @@ def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: i
             ref, digits = polish_root_mp(stack, n, m.Omega, 30)
             if ref is None:
                 # the plain-Bessel determinant can lose 60+ digits (oscillatory roots with |Omega|
-                # 1e4-1e5: D is 0 or noise at 30 and 60 digits); ~1-2 min a root, a few per 1,000
+                # 1e4-1e5: D is 0 or noise at 30 and 60 digits); 10 s - 5 min a root, 10 in the
+                # 2,000 samples of seed 905 (6 of them then referenced)
                 ref, digits = polish_root_mp(stack, n, m.Omega, REFERENCE_DIGITS_RETRY,
                                              max_digits=2 * REFERENCE_DIGITS_RETRY)
             err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
