@@ -1,6 +1,7 @@
 """The 3-D scene of a mode, rendered off screen by PyVista into PNG bytes (runs on a compute worker;
-no Panel here): the deformed ring and vessel extruded, coloured by displacement, with a fluid slice
-coloured by vorticity."""
+no Panel here): the deformed solids extruded (the first, the paper's ring, coloured by
+displacement; the others translucent), the fluid layers as a slice coloured by vorticity, the
+rigid wall as a translucent cylinder."""
 
 from __future__ import annotations
 
@@ -61,42 +62,43 @@ def render_png(shape, phase: float) -> bytes:
     from PIL import Image
 
     ph = phase if shape.oscillates else 0.0
-    bounds = {name: (a, b) for name, a, b in shape.boundaries()}
-    a1, a2 = bounds["ring"]
-    height = 1.2 * a2
-    ring = _band(shape, a1, a2, "displacement", height, ph, 4, 180, 6, True)
+    bounds = [(a, b) for _, a, b in shape.boundaries()]
+    solids = shape.indices("solid")
+    height = 1.2 * (bounds[solids[0]][1] if solids else shape.outer_radius)
+    # the first solid (the paper's ring) coloured by |u|, the other solids translucent grey
+    structure = [
+        _band(shape, max(bounds[i][0], 1e-3 * bounds[i][1]), bounds[i][1], "displacement", height, ph,
+              4 if k == 0 else 3, 180, 6 if k == 0 else 4, True)
+        for k, i in enumerate(solids)
+    ]
     fluids = [
         _band(shape, max(a, 1e-3 * b), b, "vorticity", 0.0, ph, 40, 180, 1, False)
-        for name, (a, b) in bounds.items()
-        if "fluid" in name
+        for a, b in (bounds[i] for i in shape.indices("fluid"))
     ]
     with _LOCK:
         p = _plotter()
         p.clear()
         p.set_background("white")
-        p.add_mesh(
-            ring,
-            scalars="displacement",
-            cmap="plasma",
-            show_edges=False,
-            scalar_bar_args={
-                "title": "|u| (m)",
-                "vertical": True,
-                "position_x": 0.8,
-                "width": 0.08,
-                "fmt": "%.2g",
-            },
-        )
+        for k, band in enumerate(structure):
+            if k == 0:
+                p.add_mesh(
+                    band,
+                    scalars="displacement",
+                    cmap="plasma",
+                    show_edges=False,
+                    scalar_bar_args={
+                        "title": "|u| (m)",
+                        "vertical": True,
+                        "position_x": 0.8,
+                        "width": 0.08,
+                        "fmt": "%.2g",
+                    },
+                )
+            else:
+                p.add_mesh(band, color="#999999", opacity=0.35)
         for f in fluids:
             p.add_mesh(f, scalars="vorticity", cmap="RdBu_r", opacity=0.9, show_scalar_bar=False)
-        if "vessel" in bounds:
-            a3, a4 = bounds["vessel"]
-            p.add_mesh(
-                _band(shape, a3, a4, "displacement", height, ph, 3, 180, 4, True),
-                color="#999999",
-                opacity=0.35,
-            )
-        else:
+        if shape.stack.outer == "rigid":
             import pyvista as pv
 
             r3 = shape.outer_radius * 1e6

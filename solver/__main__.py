@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
+from . import stack as stack_mod
 from .modes import find_modes
 from .params import CASES, VESSELS, ParameterError, Parameters, names, preset
 from .reference import TABLE2, TABLE2_MISPRINTS, TABLE2_TOLERANCE
@@ -65,6 +67,30 @@ def parse_sets(preset_name: str, sets: list[str]) -> Parameters:
     return p.replace(**changes)
 
 
+def configuration(args):
+    """(find_modes' leading arguments, a JSON description) of --stack or --case/--vessel."""
+    if getattr(args, "stack", None):
+        if os.path.exists(args.stack) or args.stack.endswith(".json"):
+            if args.set or args.preset != "paper":
+                raise UsageError("--set and --preset apply to the paper's parameters, not to a --stack file")
+            st = stack_mod.load(args.stack)
+        else:
+            st = stack_mod.preset(args.stack, parse_sets(args.preset, args.set))
+        info = {"stack": st.as_dict(), "stack_name": st.name}
+    else:
+        p = parse_sets(args.preset, args.set)
+        st = stack_mod.paper(p, args.case, args.vessel)
+        info = {"parameters": p.as_dict(), "case": args.case, "vessel": args.vessel, "preset": args.preset}
+    info.update(nu_reference=st.nu, nu_source=st.nu_source(), length_scale=st.length)
+    return st, info
+
+
+def _stack_option(sub: argparse.ArgumentParser) -> None:
+    sub.add_argument("--stack", default=None, metavar="FILE.json|PRESET",
+                     help="any concentric stack: a JSON file (see examples/) or a preset "
+                     f"({', '.join(stack_mod.EXAMPLES)}); replaces --case and --vessel")
+
+
 def _common(sub: argparse.ArgumentParser) -> None:
     sub.add_argument("--preset", default="paper", help="parameter preset (paper, water, glycerol, ...)")
     sub.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -98,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     m = subs.add_parser("modes", help="eigenfrequencies of one configuration")
     m.add_argument("--case", default="both", choices=CASES)
     m.add_argument("--vessel", default="rigid", choices=VESSELS)
+    _stack_option(m)
     m.add_argument("--n", default="0-10", help="2, 0-10 or 1,3,5")
     m.add_argument("--count", type=int, default=1, help="roots per n (lowest |omega| first)")
     m.add_argument("--precision", type=int, default=None,
@@ -111,6 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     f = subs.add_parser("field", help="one field of a mode on a Cartesian grid (.npz, optional .png)")
     f.add_argument("--case", default="both", choices=CASES)
     f.add_argument("--vessel", default="rigid", choices=VESSELS)
+    _stack_option(f)
     f.add_argument("--n", type=int, default=2)
     f.add_argument("--index", type=int, default=0, help="root number for that n (0 = lowest |omega|)")
     f.add_argument("--quantity", default="vorticity", help="a field name; 'list' prints them")
@@ -146,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_modes(args) -> int:
-    p = parse_sets(args.preset, args.set)
+    st, info = configuration(args)
     ns = parse_n(args.n)
     if args.count < 1 or args.count > 50:
         raise UsageError(f"count must be between 1 and 50 (got --count {args.count})")
@@ -155,22 +183,23 @@ def cmd_modes(args) -> int:
     if not 1e-30 <= args.tol < 1e-2:
         raise UsageError(f"tol must be between 1e-30 and 1e-2 (got --tol {args.tol:g})")
     t0 = time.perf_counter()
-    sets = [find_modes(p, args.case, args.vessel, n, args.count,
+    sets = [find_modes(st, n, args.count,
                        high_precision=True if args.precision else None, digits=args.precision,
                        tol=args.tol)
             for n in ns]
     elapsed = time.perf_counter() - t0
     modes = [m for s in sets for m in s.modes]
     if args.json:
-        out = {"parameters": p.as_dict(), "case": args.case, "vessel": args.vessel,
-               "preset": args.preset, "timing_s": elapsed, "tol": args.tol,
+        out = {**info, "timing_s": elapsed, "tol": args.tol,
                "certified": all(s.certified for s in sets),
                "notes": [f"n={s.n}: {note}" for s in sets for note in s.notes],
                "modes": [m.as_dict() for m in modes]}
         print(json.dumps(out, indent=1))
         return 0
-    print(f"case={args.case} vessel={args.vessel} preset={args.preset}  "
-          f"(Omega = omega a1^2/nu, nu = eta2/rho_f2 = {p.nu2:.4g} m^2/s)")
+    where = (f"stack={st.name}" if "stack" in info
+             else f"case={args.case} vessel={args.vessel} preset={args.preset}")
+    print(f"{where}  (Omega = omega L^2/nu, L = {st.length:.4g} m, nu = {st.nu:.4g} m^2/s: "
+          f"{st.nu_source()})")
     print(f"{'n':>3} {'#':>2} {'Re Omega':>14} {'Im Omega':>14} {'|Omega|':>12} {'f (Hz)':>11} "
           f"{'zeta':>8} {'kind':>11} {'cert':>4} {'err':>7}")
     for m in modes:
@@ -229,8 +258,8 @@ def cmd_field(args) -> int:
     from .fields import QUANTITIES, mode_shape
 
     if args.quantity == "list":
-        for name, (label, unit, where) in QUANTITIES.items():
-            print(f"{name:24s} {label} [{unit or '-'}] ({where})")
+        for name, q in QUANTITIES.items():
+            print(f"{name:24s} {q.label} [{q.unit or '-'}] ({q.where})")
         return 0
     if args.quantity not in QUANTITIES:
         raise UsageError(f"quantity must be one of {', '.join(QUANTITIES)} (got {args.quantity!r})")
@@ -238,19 +267,20 @@ def cmd_field(args) -> int:
         raise UsageError(f"grid must be between 8 and 2000 points (got --grid {args.grid})")
     if args.index < 0 or args.index > 49:
         raise UsageError(f"index must be between 0 and 49 (got --index {args.index})")
-    p = parse_sets(args.preset, args.set)
-    ms = find_modes(p, args.case, args.vessel, parse_n(str(args.n))[0], args.index + 1)
+    st, info = configuration(args)
+    ms = find_modes(st, parse_n(str(args.n))[0], args.index + 1)
     if len(ms.modes) <= args.index:
         raise UsageError(f"only {len(ms.modes)} roots found for n={args.n}")
     mode = ms.modes[args.index]
-    shape = mode_shape(p, args.case, args.vessel, mode)
+    shape = mode_shape(st, mode)
     if args.phase is not None and not shape.oscillates:
         raise UsageError("phase: this mode is overdamped (it decays without oscillating): it has no phase")
     g = shape.grid(args.quantity, args.grid, args.phase)
     np.savez(args.out, x=g.x, y=g.y, region=g.region, omega=np.complex128(mode.omega),
-             **{args.quantity: g.values})
+             n=np.int64(mode.n), omega_nd=np.complex128(mode.Omega),
+             configuration=np.str_(json.dumps(info)), **{args.quantity: g.values})
     print(f"n={mode.n} index={mode.index} omega={mode.omega:.6g} rad/s ({mode.kind}), "
-          f"|omega| a1^2/nu={mode.abs_nd:.6g}; {args.quantity} on {args.grid}x{args.grid} -> {args.out}")
+          f"|omega| L^2/nu={mode.abs_nd:.6g}; {args.quantity} on {args.grid}x{args.grid} -> {args.out}")
     if args.png:
         png = args.out.rsplit(".", 1)[0] + ".png"
         _quicklook(shape, g, png)
@@ -276,10 +306,10 @@ def _quicklook(shape, grid, path: str) -> None:
                          cmap="RdBu_r" if signed else "viridis", vmin=-lim if signed else 0, vmax=lim)
     for x, y in shape.outlines(0.1).values():
         ax.plot(x * 1e6, y * 1e6, "k", lw=1)
-    label, unit, _ = QUANTITIES[grid.quantity]
-    fig.colorbar(mesh, ax=ax, label=f"{label} [{unit or '-'}]")
+    q = QUANTITIES[grid.quantity]
+    fig.colorbar(mesh, ax=ax, label=f"{q.label} [{q.unit or '-'}]")
     m = shape.mode
-    ax.set_title(f"n={m.n}, root {m.index}: omega a1^2/nu = {m.Omega:.5g} ({m.kind})", fontsize=9)
+    ax.set_title(f"n={m.n}, root {m.index}: omega L^2/nu = {m.Omega:.5g} ({m.kind})", fontsize=9)
     ax.set_xlabel("x [um]")
     ax.set_ylabel("y [um]")
     ax.set_aspect("equal")

@@ -11,8 +11,9 @@ and the Lamé constants (lengths over a1, stresses over the stack's stress scale
     sigma_thetatheta = lam e + 2 mu (U + n V)/r                 (times cos n theta)
     p  = -rho c^2 e = -(lam e + (2/3) mu e)     (fluid; exact also for c = inf)
 
-Normalisation: the ring's largest radial displacement is ``amplitude`` (m, default 1 nm) and
-real at theta = 0, so every field is physical for that amplitude.  The time dependence is
+Normalisation: the first solid's (the paper's ring's) largest radial displacement is
+``amplitude`` (m, default 1 nm) and real at theta = 0 (without a solid: the largest of all),
+so every field is physical for that amplitude.  The time dependence is
 exp(j omega t): the real field at phase omega t = phi is Re[A exp(j phi)].  An overdamped mode
 (omega = j sigma) does not oscillate: its shape is real and decays as exp(-sigma t); there is no
 phase to animate (``ModeShape.oscillates`` is False).
@@ -24,6 +25,7 @@ Grids evaluate the radial amplitudes on Chebyshev nodes of each layer and interp
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -31,36 +33,135 @@ import numpy as np
 
 from . import media, system
 from .layers import layer_block
-from .modes import Mode
 from .params import Parameters
+from .stack import Stack, configuration
 from .threads import single_threaded
 
-#: quantity -> (label, unit, where: 'all' | 'fluid' | 'solid')
-QUANTITIES: dict[str, tuple[str, str, str]] = {
-    "velocity_r": ("radial velocity", "m/s", "all"),
-    "velocity_theta": ("azimuthal velocity", "m/s", "all"),
-    "velocity_x": ("x velocity", "m/s", "all"),
-    "velocity_y": ("y velocity", "m/s", "all"),
-    "speed": ("velocity magnitude |v|", "m/s", "all"),
-    "displacement_r": ("radial displacement", "m", "all"),
-    "displacement_theta": ("azimuthal displacement", "m", "all"),
-    "displacement_x": ("x displacement", "m", "all"),
-    "displacement_y": ("y displacement", "m", "all"),
-    "displacement": ("displacement magnitude |u|", "m", "all"),
-    "vorticity": ("vorticity (curl v)_z", "1/s", "all"),
-    "dilatation": ("dilatation div u", "", "all"),
-    "pressure": ("pressure", "Pa", "fluid"),
-    "stream_function": ("stream function of the velocity", "m^2/s", "fluid"),
-    "stress_rr": ("normal stress sigma_rr", "Pa", "all"),
-    "stress_rtheta": ("shear stress sigma_rtheta", "Pa", "all"),
-    "stress_thetatheta": ("hoop stress sigma_thetatheta", "Pa", "all"),
-    "viscous_stress_rr": ("viscous normal stress sigma_rr + p", "Pa", "fluid"),
-    "viscous_stress_rtheta": ("viscous shear stress", "Pa", "fluid"),
-    "von_mises": ("von Mises stress (plane strain)", "Pa", "solid"),
-}
+
+@dataclass(frozen=True)
+class Frame:
+    """What a quantity is evaluated from: the points (nondimensional r, theta, layer index
+    ``region``), the radial amplitudes ``d`` (physical, :meth:`ModeShape.radial` keys) and the
+    mode (n, j omega); ``real(a)`` is the real field at the phase asked for (a itself when none)."""
+
+    shape: ModeShape
+    r_nd: np.ndarray
+    theta: np.ndarray
+    region: np.ndarray
+    d: dict[str, np.ndarray]
+    phase: float | None
+
+    @property
+    def jw(self) -> complex:
+        return 1j * self.shape.omega
+
+    def cos(self) -> np.ndarray:
+        return np.cos(self.shape.n * self.theta)
+
+    def sin(self) -> np.ndarray:
+        return np.sin(self.shape.n * self.theta)
+
+    def real(self, a):
+        return a if self.phase is None else (a * np.exp(1j * self.phase)).real
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One field of a mode: ``name``, display ``label``, SI ``unit``, the layers ``where`` it is
+    defined ('all', 'fluid' or 'solid'), the radial amplitudes it ``needs`` and ``evaluate``
+    (Frame -> the complex amplitude, or for a quantity that is not ``linear`` in the amplitude
+    the real field at the frame's phase)."""
+
+    name: str
+    label: str
+    unit: str
+    where: str
+    needs: tuple[str, ...]
+    evaluate: Callable[[Frame], np.ndarray]
+    linear: bool = True
+
+    @property
+    def signed(self) -> bool:
+        """A linear quantity changes sign (a diverging colour map); a magnitude does not."""
+        return self.linear
+
+
+def _polar_parts(f: Frame, kind: str):
+    k = f.jw if kind == "velocity" else 1.0
+    return k * f.d["U"] * f.cos(), k * f.d["V"] * f.sin()
+
+
+def _vector(kind: str, component: str) -> Callable[[Frame], np.ndarray]:
+    """A component (r, theta, x, y) of the displacement u or the velocity v = j omega u."""
+    def evaluate(f: Frame) -> np.ndarray:
+        ur, ut = _polar_parts(f, kind)
+        c, s = np.cos(f.theta), np.sin(f.theta)
+        return {"r": ur, "theta": ut, "x": ur * c - ut * s, "y": ur * s + ut * c}[component]
+    return evaluate
+
+
+def _magnitude(kind: str) -> Callable[[Frame], np.ndarray]:
+    """|u| or |v| of the real field at the phase."""
+    def evaluate(f: Frame) -> np.ndarray:
+        return np.hypot(f.real(_vector(kind, "x")(f)), f.real(_vector(kind, "y")(f)))
+    return evaluate
+
+
+def _scalar(keys: str, angular: str, times_jw: bool = False):
+    """The sum of the radial amplitudes ``keys`` (space-separated) times cos or sin(n theta)
+    (times j omega: a rate)."""
+    def evaluate(f: Frame) -> np.ndarray:
+        value = sum(f.d[k] for k in keys.split()) * (f.cos() if angular == "cos" else f.sin())
+        return f.jw * value if times_jw else value
+    return evaluate
+
+
+def _von_mises(f: Frame) -> np.ndarray:
+    """Plane strain: sigma_zz = nu (sigma_rr + sigma_thetatheta)."""
+    srr, stt, srt = f.real(f.d["S"] * f.cos()), f.real(f.d["Stt"] * f.cos()), f.real(f.d["T"] * f.sin())
+    szz = np.zeros_like(srr)
+    for i, layer in enumerate(f.shape.stack.layers):
+        if not f.shape._is_fluid(i):
+            sel = f.region == i
+            szz[sel] = layer.medium.poisson * (srr[sel] + stt[sel])
+    return np.sqrt(0.5 * ((srr - stt) ** 2 + (stt - szz) ** 2 + (szz - srr) ** 2) + 3 * srt**2)
+
+
+def _stream(f: Frame) -> np.ndarray:
+    return f.shape._stream_function(f.r_nd, f.theta, f.d)
+
+
+def _registry(*quantities: Quantity) -> dict[str, Quantity]:
+    return {q.name: q for q in quantities}
+
+
+#: every field of a mode, by name: a new quantity is one entry here
+QUANTITIES: dict[str, Quantity] = _registry(
+    *(Quantity(f"velocity_{c}", f"{w} velocity", "m/s", "all", ("U", "V"), _vector("velocity", c))
+      for c, w in (("r", "radial"), ("theta", "azimuthal"), ("x", "x"), ("y", "y"))),
+    Quantity("speed", "velocity magnitude |v|", "m/s", "all", ("U", "V"), _magnitude("velocity"), False),
+    *(Quantity(f"displacement_{c}", f"{w} displacement", "m", "all", ("U", "V"), _vector("displacement", c))
+      for c, w in (("r", "radial"), ("theta", "azimuthal"), ("x", "x"), ("y", "y"))),
+    Quantity("displacement", "displacement magnitude |u|", "m", "all", ("U", "V"),
+             _magnitude("displacement"), False),
+    Quantity("vorticity", "vorticity (curl v)_z", "1/s", "all", ("W",), _scalar("W", "sin", True)),
+    Quantity("dilatation", "dilatation div u", "", "all", ("e",), _scalar("e", "cos")),
+    Quantity("pressure", "pressure", "Pa", "fluid", ("p",), _scalar("p", "cos")),
+    Quantity("stream_function", "stream function of the velocity", "m^2/s", "fluid", ("U", "V"), _stream),
+    Quantity("stress_rr", "normal stress sigma_rr", "Pa", "all", ("S",), _scalar("S", "cos")),
+    Quantity("stress_rtheta", "shear stress sigma_rtheta", "Pa", "all", ("T",), _scalar("T", "sin")),
+    Quantity("stress_thetatheta", "hoop stress sigma_thetatheta", "Pa", "all", ("Stt",),
+             _scalar("Stt", "cos")),
+    Quantity("viscous_stress_rr", "viscous normal stress sigma_rr + p", "Pa", "fluid", ("S", "p"),
+             _scalar("S p", "cos")),
+    Quantity("viscous_stress_rtheta", "viscous shear stress", "Pa", "fluid", ("T",),
+             _scalar("T", "sin")),
+    Quantity("von_mises", "von Mises stress (plane strain)", "Pa", "solid", ("S", "Stt", "T"),
+             _von_mises, False),
+)
 
 #: quantities that are not linear in the mode amplitude: only defined as a real field
-NONLINEAR = {"speed", "displacement", "von_mises"}
+NONLINEAR = {name for name, q in QUANTITIES.items() if not q.linear}
 
 
 @dataclass
@@ -102,37 +203,31 @@ def _interpolate(nodes: np.ndarray, weights: np.ndarray, values: np.ndarray, x: 
 
 # radial amplitude rows: U V S T e W lam_e sigma_tt p
 _ROWS = ("U", "V", "S", "T", "e", "W", "lam_e", "Stt", "p")
-#: radial amplitudes each quantity needs (default U, V)
-_NEEDS = {"vorticity": ("W",), "dilatation": ("e",), "pressure": ("p",), "stream_function": ("U", "V"),
-          "stress_rr": ("S",), "stress_rtheta": ("T",), "stress_thetatheta": ("Stt",),
-          "viscous_stress_rr": ("S", "p"), "viscous_stress_rtheta": ("T",), "von_mises": ("S", "Stt", "T")}
-#: scalar quantities: (amplitude, angular factor, times j omega)
-_SCALAR = {"vorticity": ("W", "sin", True), "dilatation": ("e", "cos", False),
-           "pressure": ("p", "cos", False), "stress_rr": ("S", "cos", False),
-           "stress_rtheta": ("T", "sin", False), "stress_thetatheta": ("Stt", "cos", False),
-           "viscous_stress_rr": ("S", "cos", False), "viscous_stress_rtheta": ("T", "sin", False)}
-
 
 class ModeShape:
-    """The fields of one mode (see the module docstring)."""
+    """The fields of one mode (see the module docstring): ``ModeShape(stack, mode,
+    amplitude=1e-9)`` or ``ModeShape(params, case, vessel, mode, amplitude=1e-9)``."""
 
-    def __init__(self, params: Parameters, case: str, vessel: str, mode: Mode, amplitude: float = 1e-9):
-        self.params, self.case, self.vessel, self.mode = params, case, vessel, mode
+    def __init__(self, config: Stack | Parameters, *args, **keywords):
+        description, (mode, amplitude), _, _ = configuration(config, args, ("mode", "amplitude"), (1e-9,),
+                                                             keywords)
+        self.description, self.mode = description, mode
         self.n = mode.n
         self.Omega = complex(mode.Omega)
         self.omega = complex(mode.omega)
         self.amplitude = float(amplitude)
-        self.stack = system.build_stack(params, case, vessel)
+        self.stack = system.model(description)
         coefs, self.residual = system.null_vector(self.stack, self.n, self.Omega)
         self._states = [media.state(layer.medium, np.array([self.omega]), self.stack.length,
                                     self.stack.stress) for layer in self.stack.layers]
         self._coefs = coefs
-        # normalise: the ring's largest radial displacement is 1 (real, positive)
-        ring = self.layer_index("ring")
-        lay = self.stack.layers[ring]
-        probe = np.linspace(lay.r_in, lay.r_out, 33)
-        rows = self._rows(ring, probe)
-        U, V = rows[:, 0], rows[:, 1]
+        # normalise: the first solid's (the paper's ring's) largest radial displacement is 1
+        # (real, positive); without a solid, the largest over every layer
+        solids = self.indices("solid")
+        probes = [(i, np.linspace(max(lay.r_in, 1e-3 * lay.r_out), lay.r_out, 33))
+                  for i, lay in enumerate(self.stack.layers) if not solids or i == solids[0]]
+        U = np.concatenate([self._rows(i, r)[:, 0] for i, r in probes])
+        V = np.concatenate([self._rows(i, r)[:, 1] for i, r in probes])
         ref = U[np.argmax(np.abs(U))]
         if abs(ref) < 1e-8 * np.abs(V).max():   # no radial motion (n = 0 torsion): use u_theta
             ref = V[np.argmax(np.abs(V))]
@@ -146,22 +241,23 @@ class ModeShape:
 
     @property
     def layer_names(self) -> list[str]:
-        return [layer.name for layer in self.stack.layers]
+        """Display labels of the layers (:meth:`solver.stack.Stack.labels`)."""
+        return self.description.labels()
 
-    def layer_index(self, name: str) -> int:
-        return self.layer_names.index(name)
+    def indices(self, medium: str) -> list[int]:
+        """Indices of the fluid or solid layers."""
+        return self.description.indices(medium)
 
     def boundaries(self) -> list[tuple[str, float, float]]:
-        """(layer name, r_in, r_out) in m."""
-        L = self.stack.length
-        return [(layer.name, layer.r_in * L, layer.r_out * L) for layer in self.stack.layers]
+        """(layer label, r_in, r_out) in m."""
+        return [(label, a, b) for label, (a, b) in zip(self.layer_names, self.description.bounds)]
 
     @property
     def outer_radius(self) -> float:
-        return self.stack.layers[-1].r_out * self.stack.length
+        return self.description.outer_radius
 
     def _is_fluid(self, i: int) -> bool:
-        return isinstance(self.stack.layers[i].medium, media.Fluid)
+        return self.description.layers[i].is_fluid
 
     # ---- radial amplitudes -----------------------------------------------------------------
     def _rows(self, i: int, r: np.ndarray) -> np.ndarray:
@@ -179,16 +275,15 @@ class ModeShape:
         p = -(lam_e + (2.0 / 3.0) * mu * e) if self._is_fluid(i) else np.full_like(U, np.nan)
         return np.stack([U, V, S, T, e, W, lam_e, Stt, p], axis=1)
 
-    def radial(self, r: np.ndarray, layer: int | str | None = None) -> dict[str, np.ndarray]:
+    def radial(self, r: np.ndarray, layer: int | None = None) -> dict[str, np.ndarray]:
         """Exact radial amplitudes at radii r (m) in physical units for ``amplitude``.
 
         Keys: U, V (m), S, T, Stt, p (Pa), e (-), W (-: rotation of u), lam_e (Pa).  ``layer``
-        (index or name) forces the layer, e.g. to evaluate both sides of an interface."""
+        (index) forces the layer, e.g. to evaluate both sides of an interface."""
         r = np.atleast_1d(np.asarray(r, dtype=float)) / self.stack.length
         out = np.full((r.size, len(_ROWS)), np.nan, complex)
         if layer is not None:
-            i = self.layer_index(layer) if isinstance(layer, str) else layer
-            out[:] = self._rows(i, r)
+            out[:] = self._rows(layer, r)
         else:
             region = self._region(r)
             for i in range(len(self.stack.layers)):
@@ -238,12 +333,12 @@ class ModeShape:
                exact: bool, phase: float | None) -> np.ndarray:
         if quantity not in QUANTITIES:
             raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)} (got {quantity!r})")
-        if quantity in NONLINEAR and phase is None:
+        q = QUANTITIES[quantity]
+        if not q.linear and phase is None:
             phase = 0.0
         if phase is not None and not self.oscillates and phase != 0.0:
             raise ValueError("an overdamped mode does not oscillate: it has no phase (use phase 0)")
-        need = _NEEDS.get(quantity, ("U", "V"))
-        cols = [_ROWS.index(k) for k in need]
+        cols = [_ROWS.index(k) for k in q.needs]
         if exact:
             rows = np.full((r_nd.size, len(_ROWS)), np.nan, complex)
             for i in range(len(self.stack.layers)):
@@ -253,53 +348,13 @@ class ModeShape:
                     rows[sel] = self._rows(i, ru)[inv]
         else:
             rows = self._rows_interp(r_nd, region, cols)
-        d = self._physical(rows, need)
-        n = self.n
-        jw = 1j * self.omega
-        fluid = np.isin(region, [i for i in range(len(self.stack.layers)) if self._is_fluid(i)])
-        solid = (region >= 0) & ~fluid
-
-        def real(a):
-            return a if phase is None else (a * np.exp(1j * phase)).real
-
-        def cos():
-            return np.cos(n * theta)
-
-        def sin():
-            return np.sin(n * theta)
-
-        if quantity == "von_mises":
-            srr, stt, srt = real(d["S"] * cos()), real(d["Stt"] * cos()), real(d["T"] * sin())
-            szz = np.zeros_like(srr)
-            for i, layer in enumerate(self.stack.layers):
-                if not self._is_fluid(i):
-                    sel = region == i
-                    szz[sel] = layer.medium.poisson * (srr[sel] + stt[sel])
-            vm = np.sqrt(0.5 * ((srr - stt) ** 2 + (stt - szz) ** 2 + (szz - srr) ** 2) + 3 * srt**2)
-            return np.where(solid, vm, np.nan)
-        if quantity in _SCALAR:
-            key, trig, factor = _SCALAR[quantity]
-            amp = d[key] if quantity != "viscous_stress_rr" else d["S"] + d["p"]
-            value = (jw if factor else 1.0) * amp * (cos() if trig == "cos" else sin())
-        elif quantity == "stream_function":
-            value = self._stream_function(r_nd, theta, d)
-        else:   # vector components of displacement or velocity
-            ur, ut = d["U"] * cos(), d["V"] * sin()
-            k = jw if quantity.startswith("velocity") or quantity == "speed" else 1.0
-            comp = quantity.rsplit("_", 1)[-1]
-            if comp == "r":
-                value = k * ur
-            elif comp == "theta":
-                value = k * ut
-            else:
-                ct, st = np.cos(theta), np.sin(theta)
-                if comp in ("speed", "displacement"):
-                    vx, vy = real(k * (ur * ct - ut * st)), real(k * (ur * st + ut * ct))
-                    return np.where(region >= 0, np.hypot(vx, vy), np.nan)
-                value = k * (ur * ct - ut * st) if comp == "x" else k * (ur * st + ut * ct)
-        where = QUANTITIES[quantity][2]
-        mask = fluid if where == "fluid" else solid if where == "solid" else region >= 0
-        return np.where(mask, real(value), np.nan)
+        frame = Frame(self, r_nd, theta, region, self._physical(rows, q.needs), phase)
+        value = q.evaluate(frame)
+        if q.linear:
+            value = frame.real(value)
+        fluid = np.isin(region, self.indices("fluid"))
+        mask = {"fluid": fluid, "solid": (region >= 0) & ~fluid, "all": region >= 0}[q.where]
+        return np.where(mask, value, np.nan)
 
     def _stream_function(self, r_nd, theta, d):
         """Psi with v_r = (1/r) dPsi/dtheta, v_theta = -dPsi/dr (exact where div v = 0)."""
@@ -357,18 +412,29 @@ class ModeShape:
             cache[key] = (r_nd, np.arctan2(Y, X).ravel(), self._region(r_nd), x)
         return cache[key]
 
+    def surfaces(self) -> list[tuple[str, int, int]]:
+        """The surfaces that move: (label, layer index, 0 inner / 1 outer): every boundary of a
+        solid (an interface of two solids once, as the inner one's outer surface) and each free
+        surface of a fluid (a bore, a free outer boundary)."""
+        out = []
+        last = len(self.stack.layers) - 1
+        for i, (label, layer) in enumerate(zip(self.layer_names, self.stack.layers)):
+            solid = not self._is_fluid(i)
+            after_solid = i > 0 and not self._is_fluid(i - 1)
+            if layer.r_in > 0 and (solid and not after_solid or i == 0 and self.stack.inner == "free"):
+                out.append((f"{label} inner", i, 0))
+            if solid or i == last and self.stack.outer == "free":
+                out.append((f"{label} outer", i, 1))
+        return out
+
     def outlines(self, scale: float = 0.1, phase: float = 0.0, points: int = 256) -> dict[str, tuple]:
-        """Deformed surfaces of the ring and the vessel (x, y in m): the displacement is drawn
-        ``scale`` * a1 at its largest in the ring; undeformed rigid wall as 'vessel wall'."""
+        """Deformed surfaces (:meth:`surfaces`; x, y in m): the displacement is drawn ``scale`` * L
+        at its largest in the first solid; the undeformed rigid wall as 'vessel wall'."""
         th = np.linspace(0, 2 * np.pi, points)
         L = self.stack.length
         k = scale * L / self.amplitude
         out = {}
-        surfaces = [("ring inner", "ring", 0), ("ring outer", "ring", 1)]
-        if "vessel" in self.layer_names:
-            surfaces += [("vessel inner", "vessel", 0), ("vessel outer", "vessel", 1)]
-        for label, name, side in surfaces:
-            i = self.layer_index(name)
+        for label, i, side in self.surfaces():
             layer = self.stack.layers[i]
             r0 = layer.r_out if side else layer.r_in
             d = self.radial(np.array([r0 * L]), layer=i)
@@ -390,14 +456,16 @@ class ModeShape:
         uy = self.at_points(x, y, "displacement_y", phase)
         r_nd = np.hypot(x, y) / self.stack.length
         region = self._region(np.asarray(r_nd).ravel()).reshape(np.shape(x))
-        solid = np.isin(region, [i for i in range(len(self.stack.layers)) if not self._is_fluid(i)])
+        solid = np.isin(region, self.indices("solid"))
         return np.where(solid, x + k * np.nan_to_num(ux), x), np.where(solid, y + k * np.nan_to_num(uy), y)
 
 
 @single_threaded
-def mode_shape(params: Parameters, case: str, vessel: str, mode: Mode, amplitude: float = 1e-9) -> ModeShape:
-    """The fields of ``mode`` (from :func:`solver.modes.find_modes` with the same configuration)."""
-    return ModeShape(params, case, vessel, mode, amplitude)
+def mode_shape(config: Stack | Parameters, *args, **keywords) -> ModeShape:
+    """``mode_shape(stack, mode, amplitude=1e-9)`` or ``mode_shape(params, case, vessel, mode,
+    amplitude=1e-9)``: the fields of ``mode`` (from :func:`solver.modes.find_modes` with the
+    same configuration)."""
+    return ModeShape(config, *args, **keywords)
 
 
 def streamlines(shape: ModeShape, phase: float = 0.0, density: float = 1.0, size: int = 100,
@@ -412,8 +480,7 @@ def streamlines(shape: ModeShape, phase: float = 0.0, density: float = 1.0, size
     gy = shape.grid("velocity_y", size, phase)
     mask = gx.region < 0
     if fluid_only:
-        fluid = [i for i in range(len(shape.stack.layers)) if shape._is_fluid(i)]
-        mask |= ~np.isin(gx.region, fluid)
+        mask |= ~np.isin(gx.region, shape.indices("fluid"))
     u = np.where(mask, 0.0, np.nan_to_num(gx.values))
     v = np.where(mask, 0.0, np.nan_to_num(gy.values))
     if method == "auto":

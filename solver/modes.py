@@ -1,6 +1,7 @@
 """Eigenfrequencies of one configuration and circumferential number n: the public solver API.
 
-``find_modes(params, case, vessel, n, count)`` returns the ``count`` lowest-|omega| physical
+``find_modes(stack, n, count)`` (or ``find_modes(params, case, vessel, n, count)`` for the paper's
+configurations) returns the ``count`` lowest-|omega| physical
 roots of det M(omega) = 0 (Im omega >= 0, zero-frequency roots excluded, each pair omega,
 -conj(omega) once, with Re omega >= 0), each certified by the argument principle: the number of
 zeros of the analytic determinant D (:mod:`solver.system`) in the disk searched equals the
@@ -14,12 +15,14 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
+from typing import overload
 
 import numpy as np
 
 from . import media, system
 from . import roots as rootfind
-from .params import PAPER, Parameters, check_case, check_n
+from .params import Parameters, check_n
+from .stack import Stack, canonical, configuration, topology
 from .threads import single_threaded
 
 EPS = np.finfo(float).eps
@@ -104,10 +107,13 @@ class ModeSet:
         return d
 
 
-def _omega_scale(p: Parameters) -> float:
-    """A nondimensional frequency scale: the ring's shear-wave frequency sqrt(mu/rho)/a1."""
-    mu = p.E1 / (2 * (1 + p.poisson1))
-    return math.sqrt(mu / p.rho_s1) / p.a1 * p.time_scale
+def omega_scale(stack: Stack) -> float:
+    """A nondimensional frequency scale: the first solid's shear-wave frequency sqrt(mu/rho)/L
+    (the paper's ring); 1 (the viscous scale nu/L^2) without a solid."""
+    for layer in stack.layers:
+        if not layer.is_fluid:
+            return math.sqrt(layer.material.lame[1] / layer.rho) / stack.length * stack.time_scale
+    return 1.0
 
 
 #: half-widths (relative) of the brackets that test for a root on an axis
@@ -159,7 +165,7 @@ def _error_estimate(z: complex, x: np.ndarray, y: np.ndarray, sens: float, log_d
     return float(min(max(err, ERROR_FLOOR), 1.0))
 
 
-def _finalize(stack: system.Stack, n: int, found: list[complex], count: int, vacuum: bool):
+def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vacuum: bool):
     """Snap axis roots, keep Re >= 0, and estimate the quality of the ``count`` lowest: one batch.
 
     Quality: residual = smallest / largest singular value of M, and the relative error
@@ -235,24 +241,24 @@ def _circles_near_origin(logf, scale: float):
 
 
 @lru_cache(maxsize=256)
-def structural_origin_zeros(case: str, vessel: str, n: int, c1_inf: bool, c2_inf: bool) -> int:
+def structural_origin_zeros(key: tuple, n: int) -> int:
     """Order of the zero of D at Omega = 0 (rigid-body and static modes): a property of the
-    configuration, not of the values.  Measured once on the paper's parameters, where no root is
+    stack's :func:`solver.stack.topology` ``key``, not of the values.  Measured once on a
+    well-conditioned stack of that topology (:func:`solver.stack.canonical`), where no root is
     below 1e-3 of the frequency scale: the winding number of the circles of 1e-5 .. 1e-3 of the
     scale (which must agree).  (Smaller circles are blurred by round-off: a double zero, the
     rigid translation of a free assembly, splits into two at ~sqrt(eps).)"""
-    inf = math.inf
-    p = PAPER.replace(c1=inf if c1_inf else PAPER.c1, c2=inf if c2_inf else PAPER.c2)
-    stack = system.build_stack(p, case, vessel)
-    scale = _omega_scale(p)
+    stack = canonical(key)
+    model = system.model(stack)
+    scale = omega_scale(stack)
     windings = set()
     for k in (-5, -4, -3):
-        c, _ = rootfind.sample_circle(lambda z: system.log_det(stack, n, z), scale * 10.0**k,
+        c, _ = rootfind.sample_circle(lambda z: system.log_det(model, n, z), scale * 10.0**k,
                                       points=32, max_points=512)
         if c.resolved:
             windings.add(c.winding)
     if len(windings) != 1:
-        raise RuntimeError(f"zero-frequency multiplicity of {case}/{vessel} n={n} not established")
+        raise RuntimeError(f"zero-frequency multiplicity of the topology {key} n={n} not established")
     return windings.pop()
 
 
@@ -296,7 +302,7 @@ def _origin_circle(logf, scale: float, zeros: int):
 _HIDDEN_DECADES = 12
 
 
-def _hidden_axis_roots(stack: system.Stack, n: int, radius: float, expected: int,
+def _hidden_axis_roots(stack: system.Model, n: int, radius: float, expected: int,
                        decades: int = _HIDDEN_DECADES) -> list[complex] | None:
     """The ``expected`` roots of D inside |Omega| < ``radius`` that double precision cannot
     resolve (a circle's winding counts them), located on the imaginary axis with the mpmath
@@ -330,7 +336,7 @@ def _hidden_axis_roots(stack: system.Stack, n: int, radius: float, expected: int
 NEAR_ORIGIN_TRUSTED = 1e-8
 
 
-def _check_near_origin(stack: system.Stack, n: int, roots: list[complex], scale: float,
+def _check_near_origin(stack: system.Model, n: int, roots: list[complex], scale: float,
                        quality: list[tuple[float, float]]):
     """Roots with Im omega < 0, and the reported roots (``quality``: their (residual, error
     estimate)) within 1e-3 of the frequency scale whose estimate exceeds ``NEAR_ORIGIN_TRUSTED``,
@@ -364,7 +370,7 @@ def _check_near_origin(stack: system.Stack, n: int, roots: list[complex], scale:
     return refuted, unconfirmed, corrected
 
 
-def _relocate_near_origin(stack: system.Stack, n: int, roots: list[complex], refuted: list[complex],
+def _relocate_near_origin(stack: system.Model, n: int, roots: list[complex], refuted: list[complex],
                           scale: float) -> list[complex] | None:
     """Roots on the imaginary axis below 1e-3 of the frequency scale, down to 1e-16 of it, found
     in mpmath (:func:`_hidden_axis_roots`), that stand for the ``refuted`` ones: as many as were
@@ -382,11 +388,25 @@ def _count_with_mirrors(zs: list[complex]) -> int:
     return sum(1 if z.real == 0 else 2 for z in zs)
 
 
+@overload
+def find_modes(config: Stack, n: int, count: int = 3, *, guesses: list[complex] | None = None,
+               high_precision: bool | None = None, digits: int | None = None,
+               tol: float = HIGH_PRECISION_THRESHOLD) -> ModeSet: ...
+
+
+@overload
+def find_modes(config: Parameters, case: str, vessel: str, n: int, count: int = 3, *,
+               guesses: list[complex] | None = None, high_precision: bool | None = None,
+               digits: int | None = None, tol: float = HIGH_PRECISION_THRESHOLD) -> ModeSet: ...
+
+
 @single_threaded
-def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 3,
-               *, guesses: list[complex] | None = None, high_precision: bool | None = None,
-               digits: int | None = None, tol: float = HIGH_PRECISION_THRESHOLD) -> ModeSet:
-    """The ``count`` lowest-|omega| physical eigenfrequencies of configuration (case, vessel, n).
+def find_modes(config, *args, n=None, count=None, guesses=None, high_precision=None, digits=None,
+               tol=HIGH_PRECISION_THRESHOLD):
+    """The ``count`` lowest-|omega| physical eigenfrequencies of a stack and circumferential
+    number n: ``find_modes(stack, n, count=3)``, or for the paper's configurations
+    ``find_modes(params, case, vessel, n, count=3)`` (= ``find_modes(stack.paper(params, case,
+    vessel), n, count)``).
 
     ``guesses`` (nondimensional roots with Re >= 0, e.g. ``previous.guesses()`` from a nearby
     parameter set) warm-start the search: they are polished and certified by one circle; if the
@@ -396,19 +416,21 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
     ``digits`` (default 34); ``high_precision`` forces (True) or forbids (False) the polish.
     """
     t_start = time.perf_counter()
-    check_case(case, vessel)
+    description, (n, count), case, vessel = configuration(config, args, ("n", "count"), (3,),
+                                                          {"n": n, "count": count})
     n = check_n(n)
     if not isinstance(count, int) or count < 1:
         raise ValueError(f"count must be a positive integer (got {count!r})")
     if not (isinstance(tol, (int, float)) and 0 < tol < 1):
         raise ValueError(f"tol must be a relative error between 0 and 1 (got {tol!r})")
-    stack = system.build_stack(params, case, vessel)
+    stack = system.model(description)
+    vacuum = not description.indices("fluid")   # undamped: the roots are real
 
     def logf(z):
         return system.log_det(stack, n, z)
 
-    scale = _omega_scale(params)
-    key = (case, vessel, n, math.isinf(params.c1), math.isinf(params.c2))
+    scale = omega_scale(description)
+    key = (topology(description), n)
     notes: list[str] = []
     result = None
     limit = 0.7 * singular_radius(stack)
@@ -417,21 +439,22 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
         warm = _warm(logf, guesses, count, zeros)
         if warm is not None and warm[1] < limit:
             found, radius, in_disk, evals = warm
-            positive, quality, more = _finalize(stack, n, found, count, case == "vacuum")
+            positive, quality, more = _finalize(stack, n, found, count, vacuum)
             if not more and in_disk > _count_with_mirrors(positive) and positive:
                 # the circle holds roots beyond the guesses: locate them in the annulus between
                 # the largest root and the circle, then check the count again
                 extra, ev = _roots_beyond(logf, positive, radius, zeros)
                 evals += ev
                 if extra:
-                    positive, quality, more = _finalize(stack, n, positive + extra, count, case == "vacuum")
+                    positive, quality, more = _finalize(stack, n, positive + extra, count, vacuum)
             if not more and _count_with_mirrors(positive) == in_disk:
                 result = positive, quality, True, radius, in_disk, evals, [], math.inf
     if result is None:
         found, certified, radius, in_disk, evals, more, complete_to = _cold(
             logf, scale, count, key, limit,
-            hidden_roots=lambda radius, k: _hidden_axis_roots(stack, n, radius, k))
-        positive, quality, more2 = _finalize(stack, n, found, count, case == "vacuum")
+            hidden_roots=lambda radius, k, decades=_HIDDEN_DECADES: _hidden_axis_roots(
+                stack, n, radius, k, decades))
+        positive, quality, more2 = _finalize(stack, n, found, count, vacuum)
         certified &= not more2 and _count_with_mirrors(positive) == in_disk
         if more2:
             complete_to = 0.0
@@ -444,7 +467,7 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
                      "(double precision is round-off there): "
                      + ", ".join(f"{z.imag:.3g}j -> {w.imag:.6g}j" for z, w in corrected.items()))
         positive = sorted((corrected.get(z, z) for z in positive), key=abs)
-        positive, quality, _ = _finalize(stack, n, positive, count, case == "vacuum")
+        positive, quality, _ = _finalize(stack, n, positive, count, vacuum)
     if refuted:
         # a round-off zero of D near 0 that the winding counts may stand for a genuine root on
         # the imaginary axis that double precision misplaces: look for it there in mpmath
@@ -454,7 +477,7 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
                          "(round-off there) located on the imaginary axis by the mpmath determinant: "
                          + ", ".join(f"{w.imag:.6g}j" for w in relocated))
             positive = sorted([z for z in positive if z not in refuted] + relocated, key=abs)
-            positive, quality, _ = _finalize(stack, n, positive, count, case == "vacuum")
+            positive, quality, _ = _finalize(stack, n, positive, count, vacuum)
             refuted = []
     if refuted:
         certified = False
@@ -462,7 +485,7 @@ def find_modes(params: Parameters, case: str, vessel: str, n: int, count: int = 
                      f"({', '.join(f'{z:.3g}' for z in refuted)}) not found by the mpmath "
                      "determinant up to 340 digits: round-off, dropped; the count is not certified")
         positive = [z for z in positive if z not in refuted]
-        positive, quality, _ = _finalize(stack, n, positive, count, case == "vacuum")
+        positive, quality, _ = _finalize(stack, n, positive, count, vacuum)
         complete_to = 0.0
     if unconfirmed:
         certified = False
@@ -502,7 +525,7 @@ def _kind(z: complex) -> str:
     return "undamped" if z.imag == 0 else "oscillatory"
 
 
-def _mode(stack: system.Stack, n: int, index: int, z: complex, residual: float, certified: bool,
+def _mode(stack: system.Model, n: int, index: int, z: complex, residual: float, certified: bool,
           err: float, precision: str, text: str = "") -> Mode:
     omega = complex(stack.omega(z))
     return Mode(n=n, index=index, Omega=z, omega=omega, kind=_kind(z),
@@ -510,7 +533,7 @@ def _mode(stack: system.Stack, n: int, index: int, z: complex, residual: float, 
                 error_estimate=err, precision=precision, digits=text)
 
 
-def _polish_mp(stack: system.Stack, n: int, z: complex, err: float, digits: int | None):
+def _polish_mp(stack: system.Model, n: int, z: complex, err: float, digits: int | None):
     """The mpmath polish of root z (double-precision error estimate ``err``): (root, error
     estimate, 'mp<digits>', all agreeing digits as text), or None when it does not improve z."""
     from .mp import digits_text, polish_root_mp
@@ -526,12 +549,13 @@ def _polish_mp(stack: system.Stack, n: int, z: complex, err: float, digits: int 
 
 
 @single_threaded
-def refine_mode(params: Parameters, case: str, vessel: str, mode: Mode, digits: int | None = None) -> Mode:
-    """``mode`` polished with the mpmath determinant (as ``find_modes(..., high_precision=True)``
-    does): for a root found in double precision and shown at once, refined later.  Returns
-    ``mode`` itself when the polish does not improve it."""
-    check_case(case, vessel)
-    stack = system.build_stack(params, case, vessel)
+def refine_mode(config: Stack | Parameters, *args, **keywords) -> Mode:
+    """``refine_mode(stack, mode, digits=None)`` or ``refine_mode(params, case, vessel, mode,
+    digits=None)``: ``mode`` polished with the mpmath determinant (as ``find_modes(...,
+    high_precision=True)`` does): for a root found in double precision and shown at once, refined
+    later.  Returns ``mode`` itself when the polish does not improve it."""
+    description, (mode, digits), _, _ = configuration(config, args, ("mode", "digits"), (None,), keywords)
+    stack = system.model(description)
     polished = _polish_mp(stack, mode.n, mode.Omega, mode.error_estimate, digits)
     if polished is None:
         return mode
@@ -539,7 +563,7 @@ def refine_mode(params: Parameters, case: str, vessel: str, mode: Mode, digits: 
     return _mode(stack, mode.n, mode.index, z, mode.residual, mode.certified, err, precision, text)
 
 
-def singular_radius(stack: system.Stack) -> float:
+def singular_radius(stack: system.Model) -> float:
     """|Omega| of the nearest essential singularity of D: where a fluid's longitudinal modulus
     rho c^2 + (4/3) j omega eta vanishes, omega = 3 j rho c^2 / (4 eta), kp -> infinity and
     compressional roots accumulate.  The argument principle holds only inside this radius."""
@@ -566,8 +590,8 @@ _GROWTH = 4.0
 
 def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_roots=None):
     """Expanding circles from the origin until ``count`` roots (Re >= 0) are found, within
-    ``limit`` (nondimensional radius).  ``hidden_roots(radius, count)``: locates the roots inside
-    a circle around 0 that double precision cannot (or returns None).  Returns (roots,
+    ``limit`` (nondimensional radius).  ``hidden_roots(radius, count, decades)``: locates the
+    roots in the ``decades`` below ``radius`` that double precision cannot (or returns None).  Returns (roots,
     certified, radius, count in the disk, evaluations, notes, radius below which every root is
     located even when not all are)."""
     notes: list[str] = []
@@ -629,6 +653,17 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_r
         skipped = 0
         new, cert, ev = rootfind.roots_in_annulus(logf, inner, outer)
         evals += ev
+        if not cert and hidden_roots is not None and R <= 1e-2 * scale:
+            # close to Omega = 0 double precision may resolve the circles (the count) and not the
+            # roots between them (D is round-off there): they lie on the imaginary axis
+            k = outer.winding - inner.winding
+            decades = max(1, math.ceil(math.log10(outer.radius / inner.radius)))
+            axis = hidden_roots(outer.radius, k, decades)
+            if axis is not None and all(abs(w) >= inner.radius for w in axis):
+                new, cert = axis, True
+                notes.append(f"{k} root(s) in {inner.radius:.3g} <= |Omega| < {R:.3g}, where the "
+                             "double-precision determinant is round-off, located on the imaginary "
+                             "axis by the mpmath determinant")
         if not cert:
             certified = False
             complete_to = min(complete_to, inner.radius)

@@ -13,12 +13,12 @@ from __future__ import annotations
 import mpmath as mp
 
 from . import budget, media
-from .system import Stack, layer_radii, placements
+from .system import Model, layer_radii, placements
 
 DEFAULT_DIGITS = 34
 
 
-def _medium(medium: media.Medium, omega, stack: Stack):
+def _medium(medium: media.Medium, omega, stack: Model):
     """(kp^2, ks^2, mu, lam kp^2, lam/M) nondimensional, in mpmath."""
     L, S = mp.mpf(stack.length), mp.mpf(stack.stress)
     rho = mp.mpf(medium.rho)
@@ -58,7 +58,7 @@ def _potential(n: int, kind: str, k, r):
     return zn, f1, f2
 
 
-def _columns(n: int, layer, omega, stack: Stack, r):
+def _columns(n: int, layer, omega, stack: Model, r):
     kp2, ks2, mu, lam_kp2, lam_over_M = _medium(layer.medium, omega, stack)
     kp, ks = mp.sqrt(kp2), mp.sqrt(ks2)
     cols = []
@@ -74,8 +74,9 @@ def _columns(n: int, layer, omega, stack: Stack, r):
     return cols   # list of columns, each [U, V, S, T]
 
 
-def matrix_mp(stack: Stack, n: int, Omega) -> mp.matrix:
-    """M(Omega) in mpmath at the current precision (columns scaled to unit max entry)."""
+def matrix_mp(stack: Model, n: int, Omega) -> mp.matrix:
+    """M(Omega) in mpmath at the current precision (columns of two or more nonzero entries
+    scaled to unit max entry)."""
     omega = mp.mpc(Omega) / mp.mpf(stack.time_scale)
     N = stack.size
     M = mp.matrix(N, N)
@@ -88,8 +89,11 @@ def matrix_mp(stack: Stack, n: int, Omega) -> mp.matrix:
             for q, value in enumerate(column[quantities]):
                 M[row + q, col + c] = sign * value
     for j in range(N):
-        scale = max(abs(M[i, j]) for i in range(N))
-        if scale:
+        entries = [abs(M[i, j]) for i in range(N)]
+        # a column with one nonzero entry (a single layer's n = 0 columns decouple) is left as
+        # it is: divided by its own size it would lose its zero
+        if sum(1 for e in entries if e) > 1:
+            scale = max(entries)
             for i in range(N):
                 M[i, j] /= scale
     return M
@@ -104,7 +108,7 @@ def _det(M: mp.matrix):
         return mp.mpf(0)
 
 
-def det_mp(stack: Stack, n: int, Omega, digits: int = DEFAULT_DIGITS):
+def det_mp(stack: Model, n: int, Omega, digits: int = DEFAULT_DIGITS):
     """det M(Omega) at ``digits`` significant digits (an mpc)."""
     with mp.workdps(digits):
         return _det(matrix_mp(stack, n, Omega))
@@ -118,7 +122,7 @@ def _agreement(root, previous, previous_dps: int) -> int:
     return int(min(previous_dps - 10, -mp.log10(diff) if diff > 0 else previous_dps - 10))
 
 
-def polish_root_mp(stack: Stack, n: int, z: complex, digits: int | None = None,
+def polish_root_mp(stack: Model, n: int, z: complex, digits: int | None = None,
                    on_axis: bool | None = None, want: int = 16, max_digits: int | None = None,
                    as_mp: bool = False, tol_digits: int | None = None):
     """Refine a root ``z`` (nondimensional) with the mpmath determinant.
@@ -175,7 +179,7 @@ def digits_text(z, digits: int) -> str:
     return f"{parts[0]}{'' if im.startswith('-') else '+'}{im}j"
 
 
-def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool, tol_digits: int | None = None):
+def _polish_once(stack: Model, n: int, z, dps: int, on_axis: bool, tol_digits: int | None = None):
     """Secant iteration on det M at ``dps`` digits from z (complex or mpc); None if it fails.
 
     mpmath's ``findroot`` tests |f| and the step against absolute tolerances, so it runs here on
@@ -218,7 +222,7 @@ def _polish_once(stack: Stack, n: int, z, dps: int, on_axis: bool, tol_digits: i
             return None
 
 
-def _across_bracket(stack: Stack, n: int, phase, a, b, scale):
+def _across_bracket(stack: Model, n: int, phase, a, b, scale):
     """The rotated D on the axis as a function of u in [0, 1] across the bracket [a, b], of order
     1.  One argument only: ``mp.findroot`` first calls f(*starting points) to tell a
     multidimensional f, and a closure with default arguments (a=a, b=b, ...) took the second
@@ -230,7 +234,7 @@ def _across_bracket(stack: Stack, n: int, phase, a, b, scale):
     return f
 
 
-def axis_roots_mp(stack: Stack, n: int, t_lo: float, t_hi: float, dps: int, points: int = 48) -> list:
+def axis_roots_mp(stack: Model, n: int, t_lo: float, t_hi: float, dps: int, points: int = 48) -> list:
     """Roots j t of D on the imaginary axis with t_lo < t < t_hi, at ``dps`` digits: D is a
     constant phase times a real function there, so its sign changes on a log-spaced grid bracket
     them (independent of any double-precision estimate); each is refined inside its bracket.
@@ -266,7 +270,7 @@ def axis_roots_mp(stack: Stack, n: int, t_lo: float, t_hi: float, dps: int, poin
         return found
 
 
-def confirm_axis_root_mp(stack: Stack, n: int, t: float, want: int = 8, max_digits: int = 340):
+def confirm_axis_root_mp(stack: Model, n: int, t: float, want: int = 8, max_digits: int = 340):
     """The root of D on the imaginary axis nearest (in log |t|) to j t, found by
     :func:`axis_roots_mp` in [t/100, 100 t] at rising precision (30, 40, 60, 100, 180, 340 digits)
     until two precisions agree to ``want`` digits.  Returns (t as float, agreeing digits) or

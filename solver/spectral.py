@@ -78,7 +78,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from .params import Parameters, check_case, check_n
+from .params import Parameters, check_n
+from .stack import Stack, configuration
 from .threads import single_threaded_blas
 
 #: Relative agreement between the two resolutions for an eigenvalue to count as converged.
@@ -104,30 +105,25 @@ class _Layer:
     inv_kappa: float = 0.0   # fluid: (eta2/T) / (rho c^2), 0 for c = inf
 
 
-def _layers(params: Parameters, case: str, vessel: str) -> list[_Layer]:
-    p = params
-    L, T = p.a1, p.time_scale
-    S = p.eta2 / T                       # stress scale, Pa; density scale S T^2/L^2 = rho_f2
-
-    def solid(r_in: float, r_out: float, E: float, nu: float, rho: float) -> _Layer:
-        lam = E * nu / ((1 + nu) * (1 - 2 * nu))
-        mu = E / (2 * (1 + nu))
-        return _Layer(True, r_in / L, r_out / L, lam / S, mu / S, rho / p.rho_f2)
-
-    def fluid(r_in: float, r_out: float, rho: float, eta: float, c: float) -> _Layer:
-        eta_t = eta / (S * T)
-        inv_kappa = 0.0 if math.isinf(c) else S / (rho * c**2)
-        return _Layer(False, r_in / L, r_out / L, -2.0 / 3.0 * eta_t, eta_t, rho / p.rho_f2, inv_kappa)
-
-    layers = []
-    if case == "both":
-        layers.append(fluid(0.0, p.a1, p.rho_f1, p.eta1, p.c1))
-    layers.append(solid(p.a1, p.a2, p.E1, p.poisson1, p.rho_s1))
-    if case in ("outer", "both"):
-        layers.append(fluid(p.a2, p.a3, p.rho_f2, p.eta2, p.c2))
-        if vessel == "elastic":
-            layers.append(solid(p.a3, p.a4, p.E2, p.poisson2, p.rho_s2))
-    return layers
+def _layers(stack: Stack) -> list[_Layer]:
+    """The layers nondimensional: lengths by L, time by T = L^2 / nu (``stack.time_scale``),
+    densities by rho_ref (the outermost fluid's, else the first layer's), stresses by
+    rho_ref L^2 / T^2 (for the paper: eta2 / T)."""
+    L, T = stack.length, stack.time_scale
+    fluids = stack.indices("fluid")
+    rho_ref = stack.layers[fluids[-1] if fluids else 0].rho
+    S = rho_ref * L**2 / T**2
+    out = []
+    for layer, (r_in, r_out) in zip(stack.layers, stack.bounds):
+        if layer.is_fluid:
+            eta_t = layer.eta / (S * T)
+            inv_kappa = 0.0 if math.isinf(layer.c) else S / (layer.rho * layer.c**2)
+            out.append(_Layer(False, r_in / L, r_out / L, -2.0 / 3.0 * eta_t, eta_t,
+                              layer.rho / rho_ref, inv_kappa))
+        else:
+            lam, mu = layer.material.lame
+            out.append(_Layer(True, r_in / L, r_out / L, lam / S, mu / S, layer.rho / rho_ref))
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -230,7 +226,9 @@ def _block(layer: _Layer, n: int, points: int) -> _Block:
         rows = np.zeros((4, size))
         rows[np.arange(4), np.arange(4) * nv + b] = 1.0
         vel = 1 if layer.solid else 0        # velocity = s U for a solid, U for a fluid
-        return {"u": (vel, rows[0]), "v": (vel, rows[1]), "srr": (0, rows[2]), "srt": (0, rows[3])}
+        # "du", "dv": a solid's displacement (its contact with a solid or with the rigid wall)
+        return {"u": (vel, rows[0]), "v": (vel, rows[1]), "srr": (0, rows[2]), "srt": (0, rows[3]),
+                "du": (0, rows[0]), "dv": (0, rows[1])}
 
     bnd = {"out": functionals(nv - 1)}
     if not core:
@@ -239,18 +237,21 @@ def _block(layer: _Layer, n: int, points: int) -> _Block:
     if core:                                 # keep r > 0, fold the columns of r < 0 by parity
         keep = np.arange(points, nv)
         keep_p = np.arange(points - 1, nv - 2)
-        idx = np.concatenate([k * nv + keep for k in range(4)] + [4 * nv + keep_p])
-        idx_m = np.concatenate([k * nv + nv - 1 - keep for k in range(4)] + [4 * nv + nv - 3 - keep_p])
+        pressure = [] if layer.solid else [4 * nv + keep_p]
+        pressure_m = [] if layer.solid else [4 * nv + nv - 3 - keep_p]
+        idx = np.concatenate([k * nv + keep for k in range(4)] + pressure)
+        idx_m = np.concatenate([k * nv + nv - 1 - keep for k in range(4)] + pressure_m)
         odd_n = n % 2 == 1
         s_uv, s_stress = (1.0, -1.0) if odd_n else (-1.0, 1.0)
-        sign = np.concatenate([np.full(2 * points, s_uv), np.full(3 * points - 1, s_stress)])
+        sign = np.concatenate([np.full(2 * points, s_uv),
+                               np.full(idx.size - 2 * points, s_stress)])
 
         def fold(A: np.ndarray) -> np.ndarray:
             return A[..., idx] + sign * A[..., idx_m]
 
         eqs = [fold(A[idx]) for A in eqs]
         bnd = {end: {k: (pw, fold(row)) for k, (pw, row) in f.items()} for end, f in bnd.items()}
-        nv, npr = points, points - 1
+        nv, npr = points, 0 if layer.solid else points - 1
     return _Block(nv, npr, eqs, bnd)
 
 
@@ -258,7 +259,7 @@ def _block(layer: _Layer, n: int, points: int) -> _Block:
 # assembly, zero-frequency deflation, eigenvalues
 # ---------------------------------------------------------------------------------------------
 
-def _assemble(layers: list[_Layer], n: int, points: int) -> list[np.ndarray]:
+def _assemble(layers: list[_Layer], n: int, points: int, outer: str) -> list[np.ndarray]:
     """Equilibrated [K, C, M] of the whole system, boundary and interface rows included."""
     blocks = [_block(layer, n, points) for layer in layers]
     offsets = [0]
@@ -286,14 +287,15 @@ def _assemble(layers: list[_Layer], n: int, points: int) -> list[np.ndarray]:
 
     last = len(blocks) - 1
     for i in range(last):                    # interfaces: velocity on one side, traction on the other
-        set_rows(i, "out", ("u", "v"), (i + 1, "in"))
+        kinematic = ("du", "dv") if layers[i].solid and layers[i + 1].solid else ("u", "v")
+        set_rows(i, "out", kinematic, (i + 1, "in"))
         set_rows(i + 1, "in", ("srr", "srt"), (i, "out"))
     if "in" in blocks[0].bnd:                # vacuum inside the ring: traction-free
         set_rows(0, "in", ("srr", "srt"), None)
-    if layers[last].solid:                   # traction-free outer surface
+    if outer == "free":                      # traction-free outer surface
         set_rows(last, "out", ("srr", "srt"), None)
     else:                                    # rigid wall: no slip
-        set_rows(last, "out", ("u", "v"), None)
+        set_rows(last, "out", ("du", "dv") if layers[last].solid else ("u", "v"), None)
     return _equilibrate(mats)
 
 
@@ -308,43 +310,81 @@ def _equilibrate(mats: list[np.ndarray]) -> list[np.ndarray]:
     return [A * r[:, None] for A in mats]
 
 
-def _zero_structure(layers: list[_Layer], n: int) -> list[int]:
+def _runs(solid: list[bool]) -> list[tuple[bool, int, int]]:
+    """Maximal runs of adjacent layers of one medium: (solid, first index, last index)."""
+    runs: list[tuple[bool, int, int]] = []
+    for i, s in enumerate(solid):
+        if runs and runs[-1][0] == s:
+            runs[-1] = (s, runs[-1][1], i)
+        else:
+            runs.append((s, i, i))
+    return runs
+
+
+def _zero_structure(layers: list[_Layer], n: int, outer: str) -> list[int]:
     """Sizes of the successive null spaces deflated at s = 0 (the partial multiplicities).
 
-    At s = 0 the fluid velocity vanishes (no slip on every solid and on the wall), so null(K) is
-    made of static states of each solid on its own: a rigid translation (n = 1) or rotation
-    (n = 0) per solid, and for n = 0 the response to a uniform pressure in each fluid.  A free
-    system (vacuum, elastic vessel) adds the whole rigid-body motion as a Jordan chain (the
-    double root omega^2 = 0).  For n >= 2 K is nonsingular.
-    """
+    At s = 0 the fluid velocity vanishes on every solid and on a rigid wall, so null(K) is made
+    of static states: a rigid translation (n = 1) or rotation (n = 0) of each solid body (a run
+    of adjacent solid layers) not held by the rigid wall; for n = 0 the response to a uniform
+    pressure in each fluid region (a run of adjacent fluid layers) without a free surface; and
+    the rigid motion of a fluid region bounded only by free surfaces (or the centre).  A free
+    system with a solid adds the whole rigid-body motion as a Jordan chain (the double root
+    omega^2 = 0).  For n >= 2 K is nonsingular."""
     if n >= 2:
         return []
-    solids = sum(layer.solid for layer in layers)
-    steps = [solids + (len(layers) - solids if n == 0 else 0)]
-    if layers[-1].solid:
+    runs = _runs([layer.solid for layer in layers])
+    bore = layers[0].r_in > 0
+    d = 0
+    for k, (solid, first, _) in enumerate(runs):
+        free_inside = first == 0 and bore
+        free_outside = k == len(runs) - 1 and outer == "free"
+        if solid:
+            d += 0 if (k == len(runs) - 1 and outer == "rigid") else 1
+        elif len(runs) == 1 and free_outside:   # a free fluid: its rigid motion
+            d += 1
+        elif n == 0 and not (free_inside or free_outside):
+            d += 1
+    steps = [d] if d else []
+    if outer == "free" and any(layer.solid for layer in layers):
         steps.append(1)
     return steps
 
 
-def _deflate_zero(mats: list[np.ndarray], steps: list[int],
+#: at most this many links of a Jordan chain at s = 0 (a free system's rigid motion has two)
+_MAX_STEPS = 3
+#: a null space is accepted when the next singular value is this much above the null ones
+_NULL_GAP = 1e-8
+
+
+def _deflate_zero(mats: list[np.ndarray], steps: list[int] | None,
                   sigma: float) -> tuple[list[np.ndarray], list[int]]:
     """Move the s = 0 eigenvalues exactly to s = sigma: T(s) -> T(s) ((I - P) + P (s - sigma)/s).
 
     P = Z Z^T projects onto null(K) (its ``d`` smallest right singular vectors).  K Z = 0 makes
     the product the polynomial (K (I-P) - sigma C P) + s (C - sigma M P) + s^2 M, of determinant
     det T ((s - sigma)/s)^d: the other eigenvalues are untouched and, as |s/(s - sigma)| <= 1
-    for Re s <= 0 < sigma, no worse conditioned.  One step per link of the Jordan chains.
-    Returns the deflated [K, C, M] and the steps done.
+    for Re s <= 0 < sigma, no worse conditioned.  One step per link of the Jordan chains, of the
+    sizes ``steps`` (:func:`_zero_structure`); ``steps`` None detects them (the singular values
+    below ``_NULL_CHECK``, separated by ``_NULL_GAP`` from the rest: reliable for moderate
+    stiffness contrasts only, used by the tests to check :func:`_zero_structure`).  Returns the
+    deflated [K, C, M] and the steps done.
     """
     K, C, M = mats
-    done = []
-    for d in steps:
+    done: list[int] = []
+    for step in range(_MAX_STEPS if steps is None else len(steps)):
         _, sv, vh = scipy.linalg.svd(K)
-        if sv[-d] > _NULL_CHECK * sv[0]:     # not the null space expected: leave the pencil alone
-            warnings.warn(f"zero-frequency deflation skipped: singular value {sv[-d] / sv[0]:.1e} "
-                          "(relative) where an exact null vector was expected", RuntimeWarning,
-                          stacklevel=4)
-            break
+        if steps is None:   # detect: the singular values below _NULL_CHECK, separated from the rest
+            d = int(np.count_nonzero(sv <= _NULL_CHECK * sv[0]))
+            if d == 0 or d < sv.size and sv[-d - 1] <= sv[-d] / _NULL_GAP:
+                break
+        else:
+            d = steps[step]
+            if sv[-d] > _NULL_CHECK * sv[0]:     # not the null space expected: leave the pencil alone
+                warnings.warn(f"zero-frequency deflation skipped: singular value {sv[-d] / sv[0]:.1e} "
+                              "(relative) where an exact null vector was expected", RuntimeWarning,
+                              stacklevel=4)
+                break
         Z = vh[-d:].T
         # The null vectors live on a few layers' unknowns: recompute them on that support so
         # that round-off does not spread the correction over every column.
@@ -363,19 +403,19 @@ def _deflate_zero(mats: list[np.ndarray], steps: list[int],
 
 
 @functools.lru_cache(maxsize=128)
-def _s_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
-                   points: int) -> tuple[np.ndarray, int]:
+def _s_eigenvalues(stack: Stack, n: int, points: int) -> tuple[np.ndarray, int]:
     """Finite nonzero eigenvalues s T (nondimensional, s = j omega) and the number of zero ones."""
     with single_threaded_blas():
-        return _s_eigenvalues_uncached(params, case, vessel, n, points)
+        return _s_eigenvalues_uncached(stack, n, points)
 
 
-def _s_eigenvalues_uncached(params: Parameters, case: str, vessel: str, n: int,
-                            points: int) -> tuple[np.ndarray, int]:
-    layers = _layers(params, case, vessel)
-    steps = _zero_structure(layers, n)
-    (K, C, M), steps = _deflate_zero(_assemble(layers, n, points), steps, _SIGMA)
-    gamma = math.sqrt(np.linalg.norm(K) / np.linalg.norm(M))   # eigenvalue scaling: s = gamma s'
+def _s_eigenvalues_uncached(stack: Stack, n: int, points: int) -> tuple[np.ndarray, int]:
+    layers = _layers(stack)
+    steps = _zero_structure(layers, n, stack.outer_boundary)
+    (K, C, M), steps = _deflate_zero(_assemble(layers, n, points, stack.outer_boundary), steps, _SIGMA)
+    norm_M = np.linalg.norm(M)
+    # eigenvalue scaling s = gamma s' (without a solid the pencil is linear: K + s C)
+    gamma = math.sqrt(np.linalg.norm(K) / norm_M) if norm_M else np.linalg.norm(K) / np.linalg.norm(C)
     C, M = gamma * C, gamma**2 * M
     sel = np.flatnonzero(np.abs(M).max(axis=0) > 0)      # inertia acts on the solid U, V only
     size, k = K.shape[0], sel.size
@@ -397,25 +437,24 @@ def _s_eigenvalues_uncached(params: Parameters, case: str, vessel: str, n: int,
     return s, zeros
 
 
-def _check(params: Parameters, case: str, vessel: str, n: int, points: int) -> int:
-    if not isinstance(params, Parameters):
-        raise TypeError(f"params must be a Parameters instance (got {type(params).__name__})")
-    check_case(case, vessel)
-    n = check_n(n)
+def _check(config, args: tuple, names: tuple[str, ...], defaults: tuple, keywords: dict) -> tuple:
+    """(stack, n, the other arguments) of a public call (see :func:`solver.stack.configuration`)."""
+    stack, rest, _, _ = configuration(config, args, names, defaults, keywords)
+    n = check_n(rest[0])
+    points = rest[-1]
     if not _is_int(points) or points < 8:
         raise ValueError(f"points must be an integer >= 8 (got {points!r})")
-    return n
+    return (stack, n, *rest[1:-1], int(points))
 
 
 def _is_int(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
-def _converged(params: Parameters, case: str, vessel: str, n: int,
-               points: int) -> tuple[np.ndarray, np.ndarray]:
+def _converged(stack: Stack, n: int, points: int) -> tuple[np.ndarray, np.ndarray]:
     """(converged non-growing, unconverged) eigenvalues s T at ``points``, checked at points + 4."""
-    s1, _ = _s_eigenvalues(params, case, vessel, n, points)
-    s2, _ = _s_eigenvalues(params, case, vessel, n, points + _EXTRA)
+    s1, _ = _s_eigenvalues(stack, n, points)
+    s2, _ = _s_eigenvalues(stack, n, points + _EXTRA)
     if s1.size == 0 or s2.size == 0:
         return s1[:0], s1
     dist = np.abs(s1[:, None] - s2[None, :]).min(axis=1)
@@ -431,29 +470,31 @@ def _warn_unconverged(bad: np.ndarray, limit: float, where: str, points: int) ->
                       f"(now {points})", RuntimeWarning, stacklevel=3)
 
 
-def collocation_eigenvalues(params: Parameters, case: str, vessel: str, n: int,
-                            points: int = 24) -> np.ndarray:
-    """All finite eigenvalues omega (rad/s, complex) of the collocation pencil, ``points`` per layer.
+def collocation_eigenvalues(config: Stack | Parameters, *args, **keywords) -> np.ndarray:
+    """``collocation_eigenvalues(stack, n, points=24)`` or ``(params, case, vessel, n,
+    points=24)``: all finite eigenvalues omega (rad/s, complex) of the collocation pencil,
+    ``points`` per layer.
 
     Unfiltered (unresolved ones included); the zero-frequency eigenvalues (static states and
     rigid-body motions) are returned as exact zeros.
     """
-    n = _check(params, case, vessel, n, points)
-    s, zeros = _s_eigenvalues(params, case, vessel, n, int(points))
-    return np.concatenate([np.zeros(zeros, complex), -1j * s / params.time_scale])
+    stack, n, points = _check(config, args, ("n", "points"), (24,), keywords)
+    s, zeros = _s_eigenvalues(stack, n, points)
+    return np.concatenate([np.zeros(zeros, complex), -1j * s / stack.time_scale])
 
 
-def collocation_roots(params: Parameters, case: str, vessel: str, n: int, count: int = 3,
-                      points: int = 24) -> list[complex]:
-    """The ``count`` lowest-|omega| converged physical roots omega (rad/s), sorted by |omega|.
+def collocation_roots(config: Stack | Parameters, *args, **keywords) -> list[complex]:
+    """``collocation_roots(stack, n, count=3, points=24)`` or ``(params, case, vessel, n,
+    count=3, points=24)``: the ``count`` lowest-|omega| converged physical roots omega (rad/s),
+    sorted by |omega|.
 
     Of each pair (omega, -conj omega) the one with Re omega >= 0 is listed once; Im omega >= 0
     up to round-off (decaying modes); zero-frequency and unconverged eigenvalues are excluded.
     """
-    n = _check(params, case, vessel, n, points)
+    stack, n, count, points = _check(config, args, ("n", "count", "points"), (3, 24), keywords)
     if not _is_int(count) or count < 0:
         raise ValueError(f"count must be a non-negative integer (got {count!r})")
-    good, bad = _converged(params, case, vessel, n, int(points))
+    good, bad = _converged(stack, n, points)
     good = good[good.imag >= 0.0]            # Re omega = Im s (real s come out exactly real)
     good = good[np.argsort(np.abs(good), kind="stable")][:count]
     if good.size < count:
@@ -461,14 +502,15 @@ def collocation_roots(params: Parameters, case: str, vessel: str, n: int, count:
                       f"points (now {points})", RuntimeWarning, stacklevel=2)
     elif count > 0:
         _warn_unconverged(bad, np.abs(good[-1]), "below the roots returned", points)
-    return [complex(-1j * x / params.time_scale) for x in good]
+    return [complex(-1j * x / stack.time_scale) for x in good]
 
 
-def count_roots_in_disk(params: Parameters, case: str, vessel: str, n: int, radius_omega: float,
-                        points: int = 24) -> int:
-    """Number of converged physical roots with |omega| < radius_omega (rad/s), both members of pairs."""
-    n = _check(params, case, vessel, n, points)
-    good, bad = _converged(params, case, vessel, n, int(points))
-    radius = float(radius_omega) * params.time_scale
+def count_roots_in_disk(config: Stack | Parameters, *args, **keywords) -> int:
+    """``count_roots_in_disk(stack, n, radius_omega, points=24)`` or ``(params, case, vessel, n,
+    radius_omega, points=24)``: the number of converged physical roots with |omega| <
+    radius_omega (rad/s), both members of pairs."""
+    stack, n, radius_omega, points = _check(config, args, ("n", "radius_omega", "points"), (24,), keywords)
+    good, bad = _converged(stack, n, points)
+    radius = float(radius_omega) * stack.time_scale
     _warn_unconverged(bad, radius, "inside the disk", points)
     return int(np.count_nonzero(np.abs(good) < radius))

@@ -25,12 +25,14 @@ import numpy as np
 
 from . import budget, media
 from .layers import layer_block
-from .params import Parameters, check_case
+from .params import Parameters
+from .stack import Stack, paper
 
 
 @dataclass(frozen=True)
 class Layer:
-    """One homogeneous layer; radii nondimensional (over a1), r_in = 0 for a fluid core."""
+    """One homogeneous layer of a :class:`Model`; radii nondimensional (over the length scale),
+    r_in = 0 for a layer that holds the centre.  ``name``: for display only."""
 
     name: str
     medium: media.Medium
@@ -47,9 +49,10 @@ class Layer:
 
 
 @dataclass(frozen=True)
-class Stack:
-    """Layers from the centre outwards with the inner (``centre``/``free``) and outer
-    (``free``/``rigid``) conditions, and the scales: length (m), stress (Pa), time (s)."""
+class Model:
+    """A :class:`solver.stack.Stack` nondimensional: layers from the centre outwards with the
+    inner (``centre``/``free``) and outer (``free``/``rigid``) conditions, and the scales:
+    length (m), stress (Pa), time (s)."""
 
     layers: tuple[Layer, ...]
     inner: str
@@ -63,35 +66,39 @@ class Stack:
         return sum(layer.ncols for layer in self.layers)
 
     def omega(self, Omega):
-        """Physical angular frequency (rad/s) of the nondimensional Omega = omega a1^2 / nu."""
+        """Physical angular frequency (rad/s) of the nondimensional Omega = omega L^2 / nu."""
         return np.asarray(Omega) / self.time_scale
 
 
-def build_stack(p: Parameters, case: str, vessel: str) -> Stack:
-    """The layer stack of configuration (case, vessel) for parameters ``p``."""
-    check_case(case, vessel)
-    L = p.a1
-    ring = media.Solid(p.rho_s1, p.E1, p.poisson1)
-    layers = []
-    if case == "both":
-        layers.append(Layer("inner fluid", media.Fluid(p.rho_f1, p.eta1, p.c1), 0.0, 1.0))
-    layers.append(Layer("ring", ring, 1.0, p.a2 / L))
-    outer = "free"
-    if case != "vacuum":
-        layers.append(Layer("outer fluid", media.Fluid(p.rho_f2, p.eta2, p.c2), p.a2 / L, p.a3 / L))
-        if vessel == "elastic":
-            layers.append(Layer("vessel", media.Solid(p.rho_s2, p.E2, p.poisson2), p.a3 / L, p.a4 / L))
-        else:
-            outer = "rigid"
-    inner = "centre" if case == "both" else "free"
-    stress = ring.lame[1]
-    return Stack(tuple(layers), inner, outer, L, stress, p.time_scale)
+def stress_scale(stack: Stack) -> float:
+    """Pa: the first solid's shear modulus (the paper's ring), else the viscous stress
+    eta nu / L^2 of the outermost fluid."""
+    for layer in stack.layers:
+        if not layer.is_fluid:
+            return layer.material.lame[1]
+    fluid = stack.layers[stack.indices("fluid")[-1]]
+    return fluid.eta / stack.time_scale
+
+
+def model(stack: Stack) -> Model:
+    """The nondimensional model of a stack description."""
+    L = stack.length
+    labels = stack.labels()
+    layers = tuple(Layer(labels[i], layer.material, r_in / L, r_out / L)
+                   for i, (layer, (r_in, r_out)) in enumerate(zip(stack.layers, stack.bounds)))
+    inner = "free" if stack.inner_radius > 0 else "centre"
+    return Model(layers, inner, stack.outer_boundary, L, stress_scale(stack), stack.time_scale)
+
+
+def build_stack(p: Parameters, case: str, vessel: str) -> Model:
+    """The model of the paper's configuration (case, vessel) for parameters ``p``."""
+    return model(paper(p, case, vessel))
 
 
 _U, _V, _S, _T = range(4)
 
 
-def placements(stack: Stack) -> list[tuple[int, int, int, int, slice, float]]:
+def placements(stack: Model) -> list[tuple[int, int, int, int, slice, float]]:
     """Where each layer's rows go in M: (row, col, layer, radius position 0/-1, quantities, sign).
 
     Rows: traction-free inner surface (2), continuity at each interface (4), the outer
@@ -119,7 +126,7 @@ def layer_radii(layer: Layer) -> np.ndarray:
     return np.array([layer.r_out]) if layer.regular else np.array([layer.r_in, layer.r_out])
 
 
-def assemble(stack: Stack, n: int, Omega, magnitudes: bool = False):
+def assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
     """M for each Omega (array, nondimensional frequency): returns (M, logscale) with
     D(Omega) = det(M) * exp(logscale); M has shape (P, N, N), equilibrated.  With ``magnitudes``
     also |M|~, scaled alike: the sum of the magnitudes of the terms that make each entry, so that
@@ -129,7 +136,7 @@ def assemble(stack: Stack, n: int, Omega, magnitudes: bool = False):
     return (out[0], out[1], out[3]) if magnitudes else out[:2]
 
 
-def _assemble(stack: Stack, n: int, Omega, magnitudes: bool = False):
+def _assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
     """(equilibrated M, logscale, column scales[, term magnitudes]): the basis coefficients of a
     null vector x of the equilibrated M are x / column scales."""
     Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
@@ -164,7 +171,7 @@ def _assemble(stack: Stack, n: int, Omega, magnitudes: bool = False):
     return M, logscale, cs
 
 
-def null_vector(stack: Stack, n: int, Omega: complex) -> tuple[list[np.ndarray], float]:
+def null_vector(stack: Model, n: int, Omega: complex) -> tuple[list[np.ndarray], float]:
     """Coefficients of the mode at a root Omega in each layer's basis (:func:`layer_block`
     columns), from the right singular vector of the smallest singular value; returns
     (coefficients per layer, sigma_min / sigma_max)."""
@@ -178,7 +185,7 @@ def null_vector(stack: Stack, n: int, Omega: complex) -> tuple[list[np.ndarray],
     return out, float(s[-1] / s[0])
 
 
-def log_det(stack: Stack, n: int, Omega) -> np.ndarray:
+def log_det(stack: Model, n: int, Omega) -> np.ndarray:
     """log D(Omega) (complex, defined up to 2 pi j); -inf real part where M is exactly singular.
     Raises :class:`solver.budget.ComputationTimeout` past the caller's time limit."""
     budget.check()

@@ -41,8 +41,9 @@ def _scale(sh, key):
 
 
 def test_normalisation(shape):
-    ring = [b for b in shape.boundaries() if b[0] == "ring"][0]
-    d = shape.radial(np.linspace(ring[1], ring[2], 200), layer="ring")
+    i = shape.indices("solid")[0]          # the ring
+    _, a, b = shape.boundaries()[i]
+    d = shape.radial(np.linspace(a, b, 200), layer=i)
     if shape.n != 0 or np.abs(d["U"]).max() > 1e-8 * np.abs(d["V"]).max():
         assert np.abs(d["U"]).max() == pytest.approx(shape.amplitude, rel=1e-3)
     assert shape.residual < 1e-12
@@ -51,24 +52,24 @@ def test_normalisation(shape):
 def test_interface_continuity(shape):
     """u (so v = j omega u in the fluid), sigma_rr and sigma_rtheta continuous, <= 1e-9 of scale."""
     b = shape.boundaries()
-    for (left, _, r), (right, r2, _) in zip(b[:-1], b[1:], strict=True):
+    for i, ((left, _, r), (right, r2, _)) in enumerate(zip(b[:-1], b[1:], strict=True)):
         assert r == r2
-        L = shape.radial(np.array([r]), layer=left)
-        R = shape.radial(np.array([r]), layer=right)
+        L = shape.radial(np.array([r]), layer=i)
+        R = shape.radial(np.array([r]), layer=i + 1)
         for key in "UVST":
             assert abs(L[key][0] - R[key][0]) <= 1e-9 * _scale(shape, key), (left, right, key)
 
 
 def test_boundary_conditions(shape):
-    last_name, _, r_out = shape.boundaries()[-1]
-    d = shape.radial(np.array([r_out]), layer=last_name)
+    _, _, r_out = shape.boundaries()[-1]
+    d = shape.radial(np.array([r_out]), layer=len(shape.boundaries()) - 1)
     if shape.stack.outer == "rigid":      # no slip at the rigid wall
         assert abs(d["U"][0]) <= 1e-9 * _scale(shape, "U") and abs(d["V"][0]) <= 1e-9 * _scale(shape, "V")
     else:                                  # traction-free outer surface
         assert abs(d["S"][0]) <= 1e-9 * _scale(shape, "S") and abs(d["T"][0]) <= 1e-9 * _scale(shape, "T")
     if shape.stack.inner == "free":       # traction-free inner surface of the ring (vacuum inside)
-        name, r_in, _ = shape.boundaries()[0]
-        d = shape.radial(np.array([r_in]), layer=name)
+        _, r_in, _ = shape.boundaries()[0]
+        d = shape.radial(np.array([r_in]), layer=0)
         assert abs(d["S"][0]) <= 1e-9 * _scale(shape, "S") and abs(d["T"][0]) <= 1e-9 * _scale(shape, "T")
 
 
@@ -85,12 +86,12 @@ def test_momentum_equation_residual(shape):
     layer, with e' and W' by a 4th-order central difference of the exact fields."""
     w = shape.omega
     n = shape.n
-    for layer, (name, a, b) in zip(shape.stack.layers, shape.boundaries(), strict=True):
+    for i, (layer, (name, a, b)) in enumerate(zip(shape.stack.layers, shape.boundaries(), strict=True)):
         M, mu = _lame(layer.medium, w)
         rho = layer.medium.rho
         r = np.linspace(a + 0.2 * (b - a), b - 0.2 * (b - a), 5)
         h = 1e-3 * (b - a)
-        st = [shape.radial(r + k * h, layer=name) for k in (-2, -1, 0, 1, 2)]
+        st = [shape.radial(r + k * h, layer=i) for k in (-2, -1, 0, 1, 2)]
 
         def deriv(key, st=st, h=h):
             return (st[0][key] - 8 * st[1][key] + 8 * st[3][key] - st[4][key]) / (12 * h)

@@ -24,20 +24,20 @@ from bokeh.models import (
 from bokeh.palettes import RdBu11, Viridis256
 from bokeh.plotting import figure
 
-from solver.fields import NONLINEAR, QUANTITIES
+from solver.fields import QUANTITIES, Quantity
 
 from .common import LiveHTML, add_glyph
 
 #: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
-SIGNED = set(QUANTITIES) - NONLINEAR
+SIGNED = {name for name, q in QUANTITIES.items() if q.signed}
 
 
 class FieldView:
-    def __init__(self, quantities: dict[str, tuple[str, str, str]], on_change: Callable[[], None]) -> None:
+    def __init__(self, quantities: dict[str, Quantity], on_change: Callable[[], None]) -> None:
         self.quantities = quantities
         self.quantity = pn.widgets.Select(
             name="field",
-            options={v[0]: k for k, v in quantities.items()},
+            options={q.label: k for k, q in quantities.items()},
             value="speed" if "speed" in quantities else next(iter(quantities)),
             width=220,
         )
@@ -123,7 +123,8 @@ class FieldView:
         self.phase.visible = data["oscillates"]
         self.decay.visible = not data["oscillates"]
         self._draw(data, 1.0)
-        label, unit, where = self.quantities.get(data["quantity"], (data["quantity"], "", ""))
+        q = self.quantities.get(data["quantity"])
+        label, unit = (q.label, q.unit) if q else (data["quantity"], "")
         if data["oscillates"]:
             text = (
                 f"{label} ({unit}) at phase ωt = {data['phase']:.2f} rad; ring displacement drawn "
