@@ -31,6 +31,7 @@ except ImportError:  # the field module is optional: the views say so
 
 SPECTRUM_INPUTS = [
     "case",
+    "stack",
     "vessel",
     "n_min",
     "n_max",
@@ -55,7 +56,7 @@ SPECTRUM_INPUTS = [
     "c1",
     "c2",
 ]
-DISCRETE = ["case", "vessel", "n_min", "n_max", "count", "overlay", "eta_linked", "incompressible"]
+DISCRETE = ["case", "stack", "vessel", "n_min", "n_max", "count", "overlay", "eta_linked", "incompressible"]
 TAB_FIELD, TAB_3D, TAB_SWEEP, TAB_ROOTS = 0, 1, 2, 3
 
 
@@ -186,8 +187,9 @@ class Explorer:
         st = self.state
         ns = tuple(sorted(set(st.ns()) | {st.n}))
         count = max(1, st.index + 1) if live else max(st.count, st.index + 1)
-        cases = ("vacuum", "outer", "both") if (st.overlay and not live) else (st.case,)
-        req = SpectrumRequest(p, st.case, st.vessel, ns, count, cases, live, index=st.index)
+        case = st.configuration
+        cases = ("vacuum", "outer", "both") if (st.overlay and not live and not st.stack) else (case,)
+        req = SpectrumRequest(p, case, st.vessel, ns, count, cases, live, index=st.index)
         self.jobs.run("spectrum", self._spectrum_work, req)
         self.status.set("busy", "computing roots…")
 

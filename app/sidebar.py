@@ -6,23 +6,30 @@ import panel as pn
 from bokeh.models import CustomJSTickFormatter
 
 from solver.params import PRESET_NOTES, PRESETS
+from solver.stack import StackError
 
+from .configs import CASE_LABELS, STACKS, compact, is_json, label, parse
+from .layer_editor import build_layer_editor
 from .limits import DEFAULT, Limits
 from .state import ExplorerState
-from .units import SPEC
+from .units import SPEC, log_formatter
 
-_LOG_JS = """
-const v = Math.pow(10, tick);
-const p = [[1e9, 'G'], [1e6, 'M'], [1e3, 'k'], [1, ''], [1e-3, 'm'], [1e-6, 'µ'], [1e-9, 'n']];
-for (const [f, s] of p) { if (v >= f * 0.9995) return (v / f).toPrecision(3) + ' ' + s + UNIT; }
-return v.toExponential(2) + ' ' + UNIT;
-"""
+#: what each stack is made of, and which sliders act on it
+STACK_NOTES = {
+    "coated-ring": "Inner fluid, the ring, a 50 nm gold film (79 GPa, 19.3 g/cm³) on its outer face, "
+                   "the outer fluid, a rigid wall at a3. Sliders: a1, ring, gap, ring material, fluids.",
+    "two-layer-vessel": "Inner fluid, ring, outer fluid, a 0.5 µm liner of the ring's material, then the "
+                        "elastic vessel (free outside). Sliders: every one (the liner follows the ring's).",
+    "drop": "A drop of the inner fluid held by the ring, nothing outside (a free surface, no surface "
+            "tension). Sliders: a1, ring, ring material, inner fluid.",
+}
+
 
 
 def _formatter(attr: str) -> CustomJSTickFormatter:
     s = SPEC[attr]
     if s.log:
-        return CustomJSTickFormatter(code=_LOG_JS.replace("UNIT", repr(s.unit)))
+        return log_formatter(s.unit)
     digits = 2 if s.step < 1 else 0
     return CustomJSTickFormatter(code=f"return tick.toFixed({digits}) + ' {s.unit}';")
 
@@ -90,6 +97,41 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
             css_classes=["md-vessel"],
         ),
     )
+    choices = {"the paper's case (above)": "", **{CASE_LABELS[s]: s for s in STACKS}}
+
+    def _options() -> dict[str, str]:
+        extra = {f"uploaded: {label(state.stack)}": state.stack} if is_json(state.stack) else {}
+        return {**choices, **extra}
+
+    stacks = pn.widgets.Select(name="or a stack of layers", options=_options(), value=state.stack,
+                               css_classes=["md-stack"])
+    stacks.param.watch(lambda e: setattr(state, "stack", e.new), "value")
+    upload = pn.widgets.FileInput(accept=".json", multiple=False, css_classes=["md-stack-upload"])
+    stack_note = pn.pane.HTML("", styles={"font-size": "0.8em"})
+
+    def _uploaded(event) -> None:
+        try:
+            text = event.new.decode("utf-8") if isinstance(event.new, bytes) else str(event.new)
+            state.stack = compact(parse(text))
+        except (StackError, UnicodeDecodeError) as exc:
+            stack_note.object = f"<span style='color:#b00'>upload: {exc}</span>"
+
+    upload.param.watch(_uploaded, "value")
+
+    def _stack_note(*_):
+        stacks.options = _options()
+        stacks.value = state.stack
+        if is_json(state.stack):
+            s = parse(state.stack)
+            stack_note.object = (f"{label(state.stack)}: Ω = ω L²/ν with L = "
+                                 f"{s.length * 1e6:.4g} µm, ν = {s.nu:.4g} m²/s ({s.nu_source()}); "
+                                 "the sliders do not act on it.")
+        else:
+            stack_note.object = STACK_NOTES.get(state.stack, "")
+        vessel.disabled = bool(state.stack)
+
+    state.param.watch(_stack_note, "stack")
+    _stack_note()
     units = _bind(
         state,
         "units",
@@ -166,12 +208,16 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
         note,
         case,
         vessel,
+        stacks,
+        pn.Row(pn.pane.HTML("<small>or upload one (JSON)</small>"), upload),
+        stack_note,
         pn.pane.HTML("<small>frequency unit</small>"),
         units,
         nrange,
         pn.Row(n, index),
         count,
         overlay,
+        build_layer_editor(state),
         geometry,
         solids,
         fluids,

@@ -9,6 +9,7 @@ import param
 
 from solver.params import CASES, N_MAX, PRESETS, VESSELS, ParameterError, Parameters, names
 
+from .configs import STACKS, compact, is_json, parse
 from .limits import DEFAULT, Limits
 from .units import SLIDERS, SPEC
 
@@ -38,6 +39,7 @@ class ExplorerState(param.Parameterized):
     preset = param.Selector(default="paper", objects=list(PRESETS))
     case = param.Selector(default="both", objects=list(CASES))
     vessel = param.Selector(default="rigid", objects=list(VESSELS))
+    stack = param.String(default="", doc="a stack instead of the paper's case: a preset or compact JSON")
     n_min = param.Integer(0, bounds=(0, N_MAX))
     n_max = param.Integer(10, bounds=(0, N_MAX))
     n = param.Integer(2, bounds=(0, N_MAX), doc="selected circumferential number")
@@ -102,6 +104,11 @@ class ExplorerState(param.Parameterized):
             self.param[name].bounds = (0, limits.n_max)
         self.param["index"].bounds = (0, limits.index_max)
         self.param["count"].bounds = (1, limits.count_max)
+
+    @property
+    def configuration(self) -> str:
+        """The configuration key the solver tasks take: the stack, or the paper's case."""
+        return self.stack or self.case
 
     def ns(self) -> list[int]:
         lo, hi = sorted((self.n_min, self.n_max))
@@ -198,6 +205,18 @@ def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFA
             if clamped:
                 messages.append(clamped)
             updates[attr] = v
+    if "stack" in args:
+        text = args["stack"]
+        try:
+            if is_json(text):
+                updates["stack"] = compact(parse(text))
+            elif text in STACKS:
+                updates["stack"] = text
+            else:
+                raise ParameterError(f"stack must be one of {', '.join(STACKS)} or a stack as JSON "
+                                     f"(got {text[:40]!r})")
+        except ParameterError as exc:
+            messages.append(f"URL: {exc}; using the paper's case")
     if "overlay" in args:
         updates["overlay"] = args["overlay"] in ("1", "true", "True", "yes")
     base = PRESETS[preset]
@@ -228,7 +247,8 @@ def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFA
     unknown = sorted(
         set(args)
         - set(names())
-        - {"preset", "case", "vessel", "units", "quantity", "n", "index", "nmin", "nmax", "count", "overlay"}
+        - {"preset", "case", "vessel", "stack", "units", "quantity", "n", "index", "nmin", "nmax", "count",
+           "overlay"}
     )
     if unknown:
         messages.append(f"URL: unknown key(s) ignored: {', '.join(unknown)}")
@@ -241,6 +261,8 @@ def to_query(state: ExplorerState) -> str:
     if state.preset != "paper":
         q["preset"] = state.preset
     q.update(case=state.case, vessel=state.vessel, n=str(state.n), index=str(state.index))
+    if state.stack:
+        q["stack"] = state.stack
     if state.units != "nondim":
         q["units"] = state.units
     if (state.n_min, state.n_max) != (0, 10):

@@ -14,9 +14,10 @@ import numpy as np
 
 from solver.budget import time_limit
 from solver.modes import Mode, ModeSet, find_modes, refine_mode
-from solver.params import Parameters
+from solver.params import CASES, Parameters
 from solver.sweep import SweepPoint, follow_step
 
+from .configs import configuration
 from .trace import trace
 
 FIELD_SIZE = 160  # px: the field view's grid (size x size)
@@ -60,7 +61,8 @@ def solve_modes(params: Parameters, case: str, vessel: str, n: int, count: int,
     """The ``count`` lowest certified roots of (case, vessel, n) in double precision (a plot needs
     no mpmath polish), warm-started from ``guesses`` (nondimensional) when given."""
     with time_limit(seconds):
-        return find_modes(params, case, vessel, n, count, guesses=guesses, high_precision=False)
+        return find_modes(*configuration(params, case, vessel), n, count, guesses=guesses,
+                          high_precision=False)
 
 
 def solve_modes_many(params: Parameters, case: str, vessel: str, ns: tuple[int, ...], count: int,
@@ -83,7 +85,7 @@ def mode_shape(params: Parameters, case: str, vessel: str, mode: Mode):
     key = (params, case, vessel, mode.n, mode.index, mode.Omega)
     shape = _shapes.get(key)
     if shape is None:
-        shape = _shapes[key] = fields.mode_shape(params, case, vessel, mode)
+        shape = _shapes[key] = fields.mode_shape(*configuration(params, case, vessel), mode)
         while len(_shapes) > SHAPES_KEPT:
             _shapes.popitem(last=False)
     else:
@@ -126,6 +128,7 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
             "values": np.asarray(g.values, np.float32),  # display data: half the bytes to ship and keep
             "region": np.asarray(g.region, np.int8),
             "outlines": shape.outlines(0.1, ph),
+            "primary": [label for label, i, _ in shape.surfaces() if i in shape.indices("solid")[:1]],
             "oscillates": shape.oscillates,
             "quantity": quantity,
             "phase": ph,
@@ -158,6 +161,9 @@ def sweep_point(params: Parameters | str, value: float, case: str, vessel: str, 
                 guesses: list[complex] | None, seconds: float | None) -> tuple[SweepPoint, list[complex]]:
     """One step of a continuation sweep (:func:`solver.sweep.follow_step`): the point and the
     guesses for the next step."""
+    if case not in CASES:
+        raise ValueError("the sweep follows the paper's configurations (vacuum, outer, both): "
+                         "choose one of them instead of a stack")
     with time_limit(seconds):
         return follow_step(params, value, case, vessel, n, index, guesses)
 
@@ -166,4 +172,4 @@ def refine(params: Parameters, case: str, vessel: str, mode: Mode, seconds: floa
     """``mode`` polished with the mpmath determinant (the readout refines a root shown in double
     precision whose error estimate is above what a table needs)."""
     with time_limit(seconds):
-        return refine_mode(params, case, vessel, mode)
+        return refine_mode(*configuration(params, case, vessel), mode)

@@ -78,3 +78,18 @@ SLIDERS: tuple[SliderSpec, ...] = (
 )
 
 SPEC = {s.attr: s for s in SLIDERS}
+
+
+LOG_TICK_JS = """
+const v = Math.pow(10, tick);
+const p = [[1e9, 'G'], [1e6, 'M'], [1e3, 'k'], [1, ''], [1e-3, 'm'], [1e-6, 'µ'], [1e-9, 'n']];
+for (const [f, s] of p) { if (v >= f * 0.9995) return (v / f).toPrecision(3) + ' ' + s + UNIT; }
+return v.toExponential(2) + ' ' + UNIT;
+"""
+
+
+def log_formatter(unit: str):
+    """A Bokeh formatter that shows a log10 slider value as the SI value with a prefix."""
+    from bokeh.models import CustomJSTickFormatter
+
+    return CustomJSTickFormatter(code=LOG_TICK_JS.replace("UNIT", repr(unit)))

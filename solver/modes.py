@@ -240,26 +240,37 @@ def _circles_near_origin(logf, scale: float):
     return circles, evals
 
 
+class DegenerateStack(ValueError):
+    """D(Omega) vanishes identically for this stack and n (e.g. n = 0 of an incompressible fluid
+    sealed by rigid walls: its uniform pressure is undetermined)."""
+
+
 @lru_cache(maxsize=256)
 def structural_origin_zeros(key: tuple, n: int) -> int:
-    """Order of the zero of D at Omega = 0 (rigid-body and static modes): a property of the
-    stack's :func:`solver.stack.topology` ``key``, not of the values.  Measured once on a
-    well-conditioned stack of that topology (:func:`solver.stack.canonical`), where no root is
-    below 1e-3 of the frequency scale: the winding number of the circles of 1e-5 .. 1e-3 of the
-    scale (which must agree).  (Smaller circles are blurred by round-off: a double zero, the
-    rigid translation of a free assembly, splits into two at ~sqrt(eps).)"""
+    """Order of the zero of D at Omega = 0 (rigid-body and static modes, and a factor omega per
+    traction row that only a fluid carries: a free fluid surface, a fluid-fluid interface): a
+    property of the stack's :func:`solver.stack.topology` ``key``, not of the values.  Measured
+    once on a well-conditioned stack of that topology (:func:`solver.stack.canonical`): the
+    winding number of circles of 1e-6 .. 1e-3 of the frequency scale, the smallest two
+    successive decades that agree (a slower genuine root of the canonical stack lies above
+    them; smaller circles are blurred by round-off: a double zero, the rigid translation of a
+    free assembly, splits into two at ~sqrt(eps))."""
     stack = canonical(key)
     model = system.model(stack)
     scale = omega_scale(stack)
-    windings = set()
-    for k in (-5, -4, -3):
+    windings = {}
+    for k in (-6, -5, -4, -3):
         c, _ = rootfind.sample_circle(lambda z: system.log_det(model, n, z), scale * 10.0**k,
                                       points=32, max_points=512)
-        if c.resolved:
-            windings.add(c.winding)
-    if len(windings) != 1:
-        raise RuntimeError(f"zero-frequency multiplicity of the topology {key} n={n} not established")
-    return windings.pop()
+        windings[k] = c.winding if c.resolved else None
+    for k in (-6, -5, -4):
+        if windings[k] is not None and windings[k] == windings[k + 1]:
+            return windings[k]
+    if all(w is None for w in windings.values()):
+        raise DegenerateStack(f"n = {n}: the determinant of this stack vanishes identically (an "
+                              "incompressible fluid sealed by rigid walls has an undetermined uniform "
+                              "pressure at n = 0): give the fluid a finite speed of sound")
+    raise RuntimeError(f"zero-frequency multiplicity of the topology {key} n={n} not established")
 
 
 def _origin_circle(logf, scale: float, zeros: int):

@@ -425,8 +425,11 @@ def topology(stack: Stack) -> tuple:
 
 
 def canonical(key: tuple) -> Stack:
-    """A well-conditioned stack of the given :func:`topology` (Table 1's materials, radii 1, 2, 3
-    ... um past a 1 um bore): its zeros at Omega = 0 are those of every stack of that topology."""
+    """A well-conditioned stack of the given :func:`topology`: its zeros at Omega = 0 are those of
+    every stack of that topology.  Layers 1 um thick (radii 1, 2, 3 ... um past a 1 um bore),
+    Table 1's fluid, solids of Table 1's density and Poisson ratio with E = 200 MPa (stiff enough
+    that the slow overdamped roots of thin soft bodies lie above 1e-5 of the frequency scale, the
+    n = 2, 3 roots of an 8-layer stack included; 2 MPa put them at 1e-4)."""
     bore, boundary, media_ = key
     p = PAPER
     layers, r = [], 1e-6 * (2 if bore else 1)
@@ -434,6 +437,6 @@ def canonical(key: tuple) -> Stack:
         if medium == "fluid":
             layers.append(Layer.fluid(r, p.rho_f2, p.eta2, math.inf if incompressible else p.c2))
         else:
-            layers.append(Layer.solid(r, p.rho_s1, p.E1, p.poisson1))
+            layers.append(Layer.solid(r, p.rho_s1, 2e8, p.poisson1))
         r += 1e-6
     return Stack(tuple(layers), 1e-6 if bore else 0.0, boundary, p.nu2, name="canonical")

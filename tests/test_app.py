@@ -12,6 +12,7 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.parse
 import urllib.request
 from pathlib import Path
 
@@ -265,3 +266,83 @@ def test_sweep_runs_by_continuation(server, page):
     page.locator(".md-sweep-info div", has_text="of 6 points").wait_for(timeout=90_000)
     assert "6 of 6 points" in page.locator(".md-sweep-info div").first.inner_text()
     shot(page, "app-sweep", page.locator(".md-sweep"))
+
+
+def test_a_stack_of_layers_from_the_url_and_the_sidebar(server, page):
+    """?stack=coated-ring solves the coated ring (a certified oscillatory n = 2 root, the solver's
+    value), draws its field with the coating's outline, and the sidebar's choice goes back to
+    the paper's case."""
+    from solver import stack as stack_mod
+    from solver.modes import find_modes
+    from solver.params import PAPER
+
+    expected = abs(find_modes(stack_mod.preset("coated-ring").replace(nu_reference=PAPER.nu2), 2, 1)
+                   .modes[0].Omega)
+    page.goto(server + "?stack=coated-ring&n=2")
+    page.locator(".md-readout div", has_text="n = 2,").wait_for(timeout=60_000)
+    deadline = time.time() + 60
+    while time.time() < deadline and abs(abs_nd(page) - expected) > 5e-6 * expected:   # 6 digits shown
+        page.wait_for_timeout(200)
+    assert abs(abs_nd(page) - expected) <= 5e-6 * expected
+    chosen = page.locator(".md-stack select").evaluate("s => s.options[s.selectedIndex].text")
+    assert "coated ring" in chosen
+    wait_field(page)
+    shot(page, "app-stack-coated-ring")
+    assert "stack=coated-ring" in page.evaluate("() => window.location.search")
+    # back to the paper's case from the sidebar
+    page.locator(".md-stack select").select_option(label="the paper's case (above)")
+    deadline = time.time() + 60
+    while time.time() < deadline and abs(abs_nd(page) - PAPER_N2) > 5e-7:
+        page.wait_for_timeout(200)
+    assert abs(abs_nd(page) - PAPER_N2) < 5e-7
+    deadline = time.time() + 20          # the URL is written once the lowest roots are shown
+    while time.time() < deadline and "stack=" in page.evaluate("() => window.location.search"):
+        page.wait_for_timeout(200)
+    assert "stack=" not in page.evaluate("() => window.location.search")
+
+
+def test_a_stack_uploaded_as_json_is_solved(server, page):
+    from solver import stack as stack_mod
+    from solver.modes import find_modes
+
+    path = str(ROOT / "examples" / "solid-core.json")
+    expected = abs(find_modes(stack_mod.load(path), 2, 1).modes[0].Omega)
+    page.goto(server)
+    wait_readout(page, 2)
+    page.locator(".md-stack-upload input[type=file]").set_input_files(path)
+    deadline = time.time() + 60
+    while time.time() < deadline and abs(abs_nd(page) - expected) > 5e-6 * expected:
+        page.wait_for_timeout(200)
+    assert abs(abs_nd(page) - expected) <= 5e-6 * expected
+    chosen = page.locator(".md-stack select").evaluate("s => s.options[s.selectedIndex].text")
+    assert "uploaded: solid-core (2 layers)" in chosen
+    shot(page, "app-stack-uploaded")
+
+
+def test_the_layer_editor_changes_a_layer_of_the_stack(server, page):
+    """Coated ring: the coating's thickness dragged in the layer editor gives another root, and
+    the edited stack goes into the URL as JSON."""
+    page.goto(server + "?stack=coated-ring&n=2")
+    page.locator(".md-readout div", has_text="n = 2,").wait_for(timeout=60_000)
+    page.wait_for_timeout(1500)
+    before = abs_nd(page)
+    page.locator(".md-layer select").select_option(label="2: coating (solid)")
+    page.wait_for_timeout(500)
+    handle = page.locator(".md-layer-thickness .noUi-handle").first
+    box = handle.bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    for dx in range(10, 60, 10):
+        page.mouse.move(box["x"] + dx, box["y"] + box["height"] / 2)
+        page.wait_for_timeout(30)
+    page.mouse.up()
+    deadline = time.time() + 60
+    while time.time() < deadline and (abs_nd(page) == before
+                                      or "computing" in page.locator(".md-status div").first.inner_text()):
+        page.wait_for_timeout(200)
+    assert abs_nd(page) != before
+    deadline = time.time() + 20
+    while time.time() < deadline and "stack=%7B" not in page.url:
+        page.wait_for_timeout(200)
+    assert "stack=%7B" in page.url and "edited" in urllib.parse.unquote(page.url)
+    shot(page, "app-layer-editor")

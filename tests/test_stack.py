@@ -217,3 +217,36 @@ def test_the_quantity_registry_carries_what_the_explorer_needs():
         assert q.name == name and q.label and q.where in ("all", "fluid", "solid") and q.needs
         assert q.signed == q.linear
     assert not solver.QUANTITIES["speed"].signed and solver.QUANTITIES["vorticity"].signed
+
+
+def _eight_layers() -> st.Stack:
+    layers, r = [], 2e-6
+    for i in range(8):
+        r += 1e-6 if i % 2 == 0 else 0.4e-6
+        layers.append(st.Layer.fluid(r, **WATER) if i % 2 == 0 else
+                      st.Layer.solid(r, 1200.0, 2e6 * (1 + i), 0.4))
+    return st.Stack(tuple(layers), 0.0, "rigid")
+
+
+@pytest.mark.parametrize("n", [0, 2, 3])
+def test_eight_layers_four_rings_in_fluid(n):
+    """Four soft rings separated by fluid: the n >= 2 roots are slow (1e-4 of the lowest n = 0
+    one) and still certified, right to their estimate against mpmath, and counted alike by the
+    collocation."""
+    stack = _eight_layers()
+    ms = find_modes(stack, n, 3, high_precision=False)
+    assert ms.certified and len(ms.modes) == 3
+    model = system.model(stack)
+    for m in ms.modes:
+        ref, _ = polish_root_mp(model, n, m.Omega, 30, want=14)
+        assert abs(ref - m.Omega) <= m.error_estimate * abs(m.Omega)
+    radius = 1.01 * abs(ms.modes[-1].Omega)
+    assert spectral.count_roots_in_disk(stack, n, radius / stack.time_scale, 24) == \
+        _count_with_mirrors([z for z in ms.roots if abs(z) < radius])
+
+
+def test_a_stack_whose_determinant_vanishes_identically_is_refused_with_a_reason():
+    sealed = st.Stack((st.Layer.fluid(5e-6, 1000.0, 0.01),), 0.0, "rigid")   # incompressible, rigid wall
+    with pytest.raises(ValueError, match="undetermined uniform pressure"):
+        find_modes(sealed, 0, 1)
+    assert find_modes(sealed, 1, 1).certified

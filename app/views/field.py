@@ -161,10 +161,11 @@ class FieldView:
             "dh": [y[-1] - y[0]],
         }
         xs, ys, colors = [], [], []
+        primary = set(data.get("primary", ()))   # the first solid's surfaces (the paper's ring)
         for name, (ox, oy) in data["outlines"].items():
             xs.append(np.asarray(ox) * 1e6)
             ys.append(np.asarray(oy) * 1e6)
-            colors.append("#d62728" if name.startswith("ring") else "#444444")
+            colors.append("#d62728" if name in primary else "#444444")
         self.lines.data = {"xs": xs, "ys": ys, "color": colors}
         sx, sy = data["stream_xy"]
         self.stream_src.data = {"x": sx, "y": sy}

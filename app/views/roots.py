@@ -11,6 +11,8 @@ import panel as pn
 from solver.modes import ModeSet
 from solver.params import Parameters
 
+from ..configs import description
+
 COLUMNS = [
     "n",
     "index",
@@ -62,12 +64,8 @@ class RootsView:
     def update(self, params: Parameters, case: str, vessel: str, main: dict[int, ModeSet]) -> None:
         self.stale = False
         self._records = [m.as_dict() for ms in main.values() for m in ms.modes]
-        self._meta = {
-            "parameters": params.as_dict(),
-            "case": case,
-            "vessel": vessel,
-            "certified": all(ms.certified for ms in main.values()),
-        }
+        certified = all(ms.certified for ms in main.values())
+        self._meta = {**description(params, case, vessel), "certified": certified}
         df = pd.DataFrame(self._records, columns=list(self._records[0]) if self._records else COLUMNS)
         self.table.value = df[[c for c in COLUMNS if c in df.columns]]
 

@@ -13,10 +13,10 @@ from solver.modes import ModeSet
 from solver.params import PRESETS
 from solver.reference import TABLE2
 
+from ..configs import label as config_label
 from .common import TOOLTIPS, FrequencyAxis, LiveHTML, add_glyph, axis_label, empty_rows, rows
 
 CASE_COLORS = {"vacuum": "#7f7f7f", "outer": "#2ca02c", "both": "#1f77b4"}
-CASE_LABELS = {"vacuum": "vacuum", "outer": "outer fluid", "both": "both fluids"}
 
 
 def same_parameters(a, b) -> bool:
@@ -44,7 +44,7 @@ class SpectrumView:
         self.overlays = {c: ColumnDataSource(empty_rows()) for c in CASE_COLORS}
         for case, src in self.overlays.items():
             add_glyph(self.fig, Line(x="n", y="y", line_color=CASE_COLORS[case], line_dash="dashed",
-                                     line_alpha=0.7), src, legend=f"{CASE_LABELS[case]} (lowest)")
+                                     line_alpha=0.7), src, legend=f"{config_label(case)} (lowest)")
         self.lowest = ColumnDataSource(empty_rows(), name="md-lowest")  # name: benchmarks/bench_app.py
         self.higher = ColumnDataSource(empty_rows(), name="md-higher")
         self.table2 = ColumnDataSource({"n": [], "y": []})
@@ -108,15 +108,16 @@ class SpectrumView:
                 rows([ms.modes[0] for ms in other.values() if ms.modes], units) if other else empty_rows()
             )
         self.y_axis.set(units)
-        self.fig.title.text = f"Spectrum: {CASE_LABELS[case]}, {vessel} vessel"
-        self.line.glyph.line_color = CASE_COLORS[case]
+        paper_case = case in CASE_COLORS
+        self.fig.title.text = f"Spectrum: {config_label(case)}" + (f", {vessel} vessel" if paper_case else "")
+        self.line.glyph.line_color = CASE_COLORS.get(case, "#9467bd")
         notes = []
         if lowest and all(m.kind == "overdamped" for m in lowest):
             notes.append(
                 "All lowest roots are <b>overdamped</b> (purely imaginary ω: the motion decays "
                 "without oscillating), as in the paper: the plot shows |ω|."
             )
-        show_table = vessel == "rigid" and same_parameters(params, PRESETS["paper"])
+        show_table = paper_case and vessel == "rigid" and same_parameters(params, PRESETS["paper"])
         ref = TABLE2.get(case, {}) if show_table else {}
         scale = {
             "nondim": 1.0,
@@ -144,7 +145,7 @@ class SpectrumView:
             "higher roots": bool(higher),
             "paper Table 2": bool(tn),
             "selected": bool(self.selected.data["n"]),
-            **{f"{CASE_LABELS[c]} (lowest)": bool(len(src.data["n"])) for c, src in self.overlays.items()},
+            **{f"{config_label(c)} (lowest)": bool(len(src.data["n"])) for c, src in self.overlays.items()},
         }
         for label, item in self.items.items():
             visible = shown.get(label, True)
