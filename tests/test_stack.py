@@ -250,3 +250,24 @@ def test_a_stack_whose_determinant_vanishes_identically_is_refused_with_a_reason
     with pytest.raises(ValueError, match="undetermined uniform pressure"):
         find_modes(sealed, 0, 1)
     assert find_modes(sealed, 1, 1).certified
+
+
+def test_the_fluid_force_reads_any_stack():
+    """The hydrodynamic function of the paper's ring equals that of its stack; an annulus split
+    in two identical fluid layers, and the outer fluid of the coated ring (the force on the
+    ring-and-coating body), follow from the same stack code."""
+    from solver.force import hydrodynamic_function
+
+    omega = np.array([1e4, 1e6, 1e8])
+    paper_h = hydrodynamic_function(PAPER, omega)
+    ring = st.Stack((st.Layer.solid(PAPER.a2, **RING), st.Layer.fluid(PAPER.a3, **WATER)), PAPER.a1, "rigid")
+    split = st.Stack((st.Layer.solid(PAPER.a2, **RING), st.Layer.fluid(8e-6, **WATER),
+                      st.Layer.fluid(PAPER.a3, **WATER)), PAPER.a1, "rigid")
+    assert np.allclose(hydrodynamic_function(ring, omega), paper_h, rtol=1e-12)
+    assert np.allclose(hydrodynamic_function(split, omega), paper_h, rtol=1e-9)
+    coated = st.preset("coated-ring")
+    outer = st.Stack((st.Layer.solid(coated.layers[2].outer_radius, **RING),
+                      st.Layer.fluid(PAPER.a3, **WATER)), PAPER.a1, "rigid")
+    assert np.allclose(hydrodynamic_function(coated, omega), hydrodynamic_function(outer, omega), rtol=1e-12)
+    with pytest.raises(ValueError, match="no solid"):
+        hydrodynamic_function(st.Stack((st.Layer.fluid(5e-6, **WATER),), 0.0, "rigid"), omega)
