@@ -142,6 +142,7 @@ class Explorer:
         st.param.watch(self._selection, ["n", "index"])
         st.param.watch(lambda e: self._redraw(), "units")
         st.param.watch(lambda e: self.extras.refresh(), "quantity")
+        self._bind_field(st)
         self.sidebar = build_sidebar(st, self.limits)
         self.main = [
             pn.Column(self.readout.panel, self.status.panel, sizing_mode="stretch_width"),
@@ -153,6 +154,18 @@ class Explorer:
         if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
             pn.state.on_session_destroyed(self._destroyed)
         self._url_dirty = bool(messages)
+
+    def _bind_field(self, st: ExplorerState) -> None:
+        """The field view's quantity and phase are the state's (so the URL has them, both ways)."""
+        field = self.extras.field
+        if field is None:
+            return
+        field.quantity.value, field.phase.value = st.quantity, st.phase
+        field.quantity.param.watch(lambda e: setattr(st, "quantity", e.new), "value")
+        st.param.watch(lambda e: setattr(field.quantity, "value", e.new), "quantity")
+        field.phase.param.watch(lambda e: setattr(st, "phase", e.new), "value_throttled")
+        st.param.watch(lambda e: setattr(field.phase, "value", e.new), "phase")
+        st.param.watch(lambda e: self.update_url(), ["quantity", "phase"])
 
     # ---- session life cycle ----------------------------------------------------------------------
     def _connected(self) -> None:

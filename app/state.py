@@ -7,24 +7,15 @@ from urllib.parse import urlencode
 
 import param
 
+from solver.fields import QUANTITIES
 from solver.params import CASES, N_MAX, PRESETS, VESSELS, ParameterError, Parameters, names
 
 from .configs import STACKS, compact, is_json, parse
 from .limits import DEFAULT, Limits
 from .units import SLIDERS, SPEC
 
-QUANTITY_DEFAULTS = (
-    "speed",
-    "velocity_x",
-    "velocity_y",
-    "velocity_r",
-    "velocity_theta",
-    "vorticity",
-    "pressure",
-    "displacement",
-    "stress_rr",
-    "von_mises",
-)
+#: the field view's quantities (the solver's registry); the URL's ``quantity`` takes these names
+QUANTITY_NAMES = tuple(QUANTITIES)
 
 
 def _num(attr: str, default: float) -> param.Number:
@@ -49,7 +40,7 @@ class ExplorerState(param.Parameterized):
     overlay = param.Boolean(False, doc="overlay the other cases on the spectrum")
     eta_linked = param.Boolean(True, doc="one viscosity for both fluids")
     incompressible = param.Boolean(False, doc="c1 = c2 = inf")
-    quantity = param.Selector(default="speed", objects=list(QUANTITY_DEFAULTS))
+    quantity = param.Selector(default="speed", objects=list(QUANTITY_NAMES), doc="the field view's quantity")
     phase = param.Number(0.0, bounds=(0.0, 2 * math.pi))
     commit = param.Event(doc="a slider was released: expensive views update")
 
@@ -171,7 +162,7 @@ def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFA
         ("case", CASES),
         ("vessel", VESSELS),
         ("units", ("nondim", "Hz", "rad/s")),
-        ("quantity", QUANTITY_DEFAULTS),
+        ("quantity", QUANTITY_NAMES),
     ):
         if key in args:
             if args[key] in allowed:
@@ -217,6 +208,15 @@ def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFA
                                      f"(got {text[:40]!r})")
         except ParameterError as exc:
             messages.append(f"URL: {exc}; using the paper's case")
+    if "phase" in args:
+        try:
+            ph = _parse_float(args["phase"])
+            if not 0.0 <= ph <= 2 * math.pi:
+                raise ValueError
+            updates["phase"] = ph
+        except ValueError:
+            messages.append(f"URL: phase must be a number from 0 to 2 pi rad (got {args['phase']!r}); "
+                            "using 0")
     if "overlay" in args:
         updates["overlay"] = args["overlay"] in ("1", "true", "True", "yes")
     base = PRESETS[preset]
@@ -247,8 +247,8 @@ def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFA
     unknown = sorted(
         set(args)
         - set(names())
-        - {"preset", "case", "vessel", "stack", "units", "quantity", "n", "index", "nmin", "nmax", "count",
-           "overlay"}
+        - {"preset", "case", "vessel", "stack", "units", "quantity", "phase", "n", "index", "nmin", "nmax",
+           "count", "overlay"}
     )
     if unknown:
         messages.append(f"URL: unknown key(s) ignored: {', '.join(unknown)}")
@@ -273,6 +273,8 @@ def to_query(state: ExplorerState) -> str:
         q["overlay"] = "1"
     if state.quantity != "speed":
         q["quantity"] = state.quantity
+    if state.phase != 0.0:
+        q["phase"] = f"{state.phase:.6g}"
     try:
         p = state.parameters()
     except ParameterError:

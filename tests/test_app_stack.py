@@ -53,3 +53,42 @@ def test_a_stack_as_compact_json_in_the_url():
     bad = ExplorerState()
     messages = from_query(bad, {"stack": '{"layers": [{"medium": "fluid", "outer_radius": -1}]}'})
     assert bad.configuration == "both" and any("layer 0" in m for m in messages)
+
+
+def test_the_field_quantity_and_phase_round_trip_through_the_url(monkeypatch):
+    """?quantity=vorticity&phase=1.5 reaches the field view's widgets, and a change of the
+    dropdown reaches the URL (the quantity bug of the explorer issue)."""
+    import asyncio
+
+    pn = pytest.importorskip("panel")
+    from bokeh.document import Document
+    from test_app_session import GatedEngine
+
+    from app.__main__ import build_page
+    from app.limits import Limits
+    from app.session import LIVE
+
+    monkeypatch.setattr(pn.state, "onload", lambda cb, threaded=False: None)
+
+    async def main():
+        doc = Document()
+        token = pn.state._curdoc.set(doc)
+        try:
+            build_page({"quantity": "vorticity", "phase": "1.5"}, GatedEngine(), Limits(),
+                       "3-D disabled in tests")
+            ex = next(e for e in LIVE if e.jobs.doc is doc)
+            field = ex.extras.field
+            assert field.quantity.value == "vorticity" and field.phase.value == pytest.approx(1.5)
+            field.quantity.value = "pressure"
+            assert ex.state.quantity == "pressure" and "quantity=pressure" in to_query(ex.state)
+            assert "phase=1.5" in to_query(ex.state)
+        finally:
+            pn.state._curdoc.reset(token)
+
+    asyncio.run(main())
+
+
+def test_a_bad_phase_in_the_url_is_reported():
+    st = ExplorerState()
+    messages = from_query(st, {"phase": "9"})
+    assert st.phase == 0.0 and any("phase must be" in m for m in messages)
