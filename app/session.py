@@ -20,6 +20,7 @@ from .sidebar import build_sidebar
 from .state import ExplorerState, apply_parameters, from_query, to_query
 from .trace import trace
 from .views.complex_plane import ComplexPlaneView
+from .views.extras import TAB_ROOTS
 from .views.readout import ReadoutView, StatusView
 from .views.roots import RootsView
 from .views.spectrum import SpectrumView
@@ -57,7 +58,6 @@ SPECTRUM_INPUTS = [
     "c2",
 ]
 DISCRETE = ["case", "stack", "vessel", "n_min", "n_max", "count", "overlay", "eta_linked", "incompressible"]
-TAB_FIELD, TAB_3D, TAB_SWEEP, TAB_ROOTS = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -125,11 +125,12 @@ class Explorer:
         # the hidden tabs' views are built, and join the page, when first shown: a new session builds
         # and sends about a quarter fewer Bokeh models (page creation runs on the server's event loop)
         self._tab_contents = [lambda: self.extras.field_panel, lambda: self.extras.three_d_panel,
-                              lambda: self.extras.sweep.panel, lambda: self._roots_view().panel]
+                              lambda: self.extras.sweep.panel, lambda: self._roots_view().panel,
+                              lambda: self.extras.profiles.panel]
         self._tab_slots = [pn.Column(self._tab_contents[0](), sizing_mode="stretch_width")] + [
             pn.Column(sizing_mode="stretch_width") for _ in self._tab_contents[1:]]
         self.tabs = pn.Tabs(
-            *zip(("Mode field", "3-D", "Sweep", "Roots table"), self._tab_slots),
+            *zip(("Mode field", "3-D", "Sweep", "Roots table", "Profiles"), self._tab_slots),
             dynamic=False,
             sizing_mode="stretch_width",
         )

@@ -147,6 +147,30 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
     return out
 
 
+def profile_data(params: Parameters, case: str, vessel: str, mode: Mode, quantities: tuple[str, ...],
+                 theta: float, phase: float | None, seconds: float | None) -> dict:
+    """The radial profiles of ``quantities`` at ``theta`` (rad): real at ``phase`` (rad) or the
+    complex amplitude (``phase`` None), every layer on its own radii (µm), the interfaces and the
+    continuity readout (:meth:`solver.fields.ModeShape.continuity`)."""
+    from solver.fields import QUANTITIES
+
+    with time_limit(seconds):
+        shape = mode_shape(params, case, vessel, mode)
+        prof = shape.profile(list(quantities), theta, 64, phase if shape.oscillates or phase is None else 0.0)
+        bounds = shape.boundaries()
+        return {
+            "r": prof["r"] * 1e6,
+            "layer": prof["layer"],
+            "values": {q: prof[q] for q in quantities},
+            "units": {q: QUANTITIES[q].unit for q in quantities},
+            "labels": {q: QUANTITIES[q].label for q in quantities},
+            "interfaces": [b * 1e6 for _, _, b in bounds[:-1]],
+            "layers": [name for name, _, _ in bounds],
+            "continuity": shape.continuity(),
+            "complex": phase is None,
+        }
+
+
 def render_frame(params: Parameters, case: str, vessel: str, mode: Mode, phase: float,
                  seconds: float | None) -> bytes:
     """The 3-D scene of ``mode`` at ``phase`` (rad) as PNG bytes (off-screen PyVista on the worker)."""

@@ -383,6 +383,48 @@ class ModeShape:
         out = self._field(quantity, r_nd, theta, self._region(r_nd), True, phase)
         return out.reshape(x.shape)
 
+    def profile(self, quantities: list[str], theta: float = 0.0, points: int = 64,
+                phase: float | None = None) -> dict[str, np.ndarray]:
+        """Quantities against r at the angle ``theta`` (rad), evaluated exactly, each layer on its
+        own ``points`` radii from its inner to its outer radius (an interface appears twice, once
+        from each side: the paper's Figs 5-7).  Returns {'r': radii (m), 'layer': layer index,
+        quantity: complex amplitude (``phase`` None) or the real field at ``phase``}; NaN where a
+        quantity is not defined."""
+        unknown = [q for q in quantities if q not in QUANTITIES]
+        if unknown:
+            raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)} (got {unknown[0]!r})")
+        radii, region = [], []
+        for i, layer in enumerate(self.stack.layers):
+            a = layer.r_in if layer.r_in > 0 else 1e-6 * layer.r_out   # the centre as a limit
+            radii.append(np.linspace(a, layer.r_out, points))
+            region.append(np.full(points, i))
+        r_nd, region = np.concatenate(radii), np.concatenate(region)
+        th = np.full(r_nd.shape, float(theta))
+        out = {"r": r_nd * self.stack.length, "layer": region}
+        for q in quantities:
+            out[q] = self._field(q, r_nd, th, region, True, phase)
+        return out
+
+    def continuity(self) -> list[dict]:
+        """At each interface, the jumps of u_r, u_theta, sigma_rr and sigma_rtheta between its two
+        sides relative to the mode's largest |u| and largest |sigma| (the angular factors are
+        common to both sides): {'r' (m), 'inner', 'outer' (layer indices), 'u_r', 'u_theta',
+        'sigma_rr', 'sigma_rtheta'}."""
+        prof = self.profile(["displacement_r"], 0.0, 33)   # sample points for the scales
+        rows = self.radial(prof["r"])
+        u_scale = max(np.nanmax(np.abs(rows["U"])), np.nanmax(np.abs(rows["V"])))
+        s_scale = max(np.nanmax(np.abs(rows["S"])), np.nanmax(np.abs(rows["T"]))) or 1.0
+        out = []
+        for i in range(len(self.stack.layers) - 1):
+            r = np.array([self.stack.layers[i].r_out * self.stack.length])
+            a, b = self.radial(r, layer=i), self.radial(r, layer=i + 1)
+            out.append({"r": float(r[0]), "inner": i, "outer": i + 1,
+                        "u_r": float(abs(a["U"][0] - b["U"][0]) / u_scale),
+                        "u_theta": float(abs(a["V"][0] - b["V"][0]) / u_scale),
+                        "sigma_rr": float(abs(a["S"][0] - b["S"][0]) / s_scale),
+                        "sigma_rtheta": float(abs(a["T"][0] - b["T"][0]) / s_scale)})
+        return out
+
     def polar(self, quantity: str, nr: int = 100, ntheta: int = 180, phase: float | None = None):
         """(r (m), theta, values[nr_total, ntheta]) on a polar grid, nr radii per layer."""
         rs = np.concatenate([np.linspace(max(a, 1e-9 * b), b, nr) for _, a, b in self.boundaries()])

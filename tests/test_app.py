@@ -346,3 +346,28 @@ def test_the_layer_editor_changes_a_layer_of_the_stack(server, page):
         page.wait_for_timeout(200)
     assert "stack=%7B" in page.url and "edited" in urllib.parse.unquote(page.url)
     shot(page, "app-layer-editor")
+
+
+def test_radial_profiles_with_interfaces_and_continuity(server, page):
+    """The paper's Figs 5-7: fields against r at theta across every layer, the continuity of
+    u_r, u_theta, sigma_rr, sigma_rtheta at each interface, and a CSV download."""
+    page.goto(server)
+    wait_readout(page, 2)
+    page.get_by_text("Profiles", exact=True).click()
+    caption = page.locator(".md-profiles-caption div").first
+    caption.wait_for(timeout=60_000)
+    deadline = time.time() + 60
+    while time.time() < deadline and "n = 2" not in caption.inner_text():
+        page.wait_for_timeout(200)
+    assert "n = 2" in caption.inner_text() and "interfaces" in caption.inner_text()
+    page.locator(".md-profiles-continuity td").first.wait_for()
+    cells = [c for c in page.locator(".md-profiles-continuity td").all_inner_texts()
+             if re.fullmatch(r"\d\.\de[-+]\d+", c)]
+    assert len(cells) == 2 * 4 and max(float(c) for c in cells) < 1e-8      # 2 interfaces x 4 jumps
+    page.locator(".md-profiles canvas").first.wait_for()
+    shot(page, "app-profiles", page.locator(".md-profiles").first)
+    with page.expect_download() as info:
+        page.get_by_text("Download profiles (CSV)").click()
+    text = Path(info.value.path()).read_text()
+    assert text.splitlines()[0].startswith("r_um,layer,velocity_r")
+    assert len(text.splitlines()) == 1 + 3 * 64

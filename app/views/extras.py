@@ -11,6 +11,9 @@ from .. import tasks
 from ..engine import FOREGROUND, work_key
 from ..trace import trace
 
+#: the tabs under the spectrum, in their order
+TAB_FIELD, TAB_3D, TAB_SWEEP, TAB_ROOTS, TAB_PROFILES = range(5)
+
 
 class Extras:
     def __init__(self, explorer: Any, fields_module: Any, gl_message: str | None) -> None:
@@ -28,6 +31,7 @@ class Extras:
             self.field = FieldView(fields_module.QUANTITIES, self.refresh)
             self.field_panel = self.field.panel
         self._sweep = None  # built when its tab is first shown
+        self._profiles = None
         from .three_d import ThreeDView
 
         self.three_d = ThreeDView(explorer, fields_module, gl_message)
@@ -44,6 +48,15 @@ class Extras:
             self._sweep = SweepView(self.ex)
         return self._sweep
 
+    @property
+    def profiles(self):
+        """The radial-profiles view (built on first use)."""
+        if self._profiles is None:
+            from .profiles import ProfilesView
+
+            self._profiles = ProfilesView(self.ex)
+        return self._profiles
+
     def context(self):
         ex = self.ex
         mode = ex.selected_mode()
@@ -57,7 +70,7 @@ class Extras:
         ctx = self.context()
         if ctx is None:
             return
-        if active == 0 and self.field is not None:
+        if active == TAB_FIELD and self.field is not None:
             om = ctx[3].Omega
             key = (*ctx[:3], ctx[3].n, ctx[3].index, f"{om.real:.9g},{om.imag:.9g}", *self.field.request())
             if key != self._last.get("field"):
@@ -65,10 +78,12 @@ class Extras:
                 self.ex.status.set("field", "computing field…")
                 trace("field job submitted")
                 self.ex.jobs.run("field", self._field_work, (ctx, self.field.request()))
-        elif active == 1:
+        elif active == TAB_3D:
             self.three_d.refresh(ctx)
-        elif active == 2:
+        elif active == TAB_SWEEP:
             self.sweep.context_changed(ctx)
+        elif active == TAB_PROFILES and self.field is not None:
+            self.profiles.refresh(ctx)
 
     async def _field_work(self, req) -> None:
         """The visible field of the selected mode, computed on the engine (foreground)."""

@@ -1,0 +1,152 @@
+"""Radial profiles (the paper's Figs 5-7): chosen fields of the selected mode against r at an angle
+theta, across every layer, with the interfaces drawn, a continuity readout and a CSV download."""
+
+from __future__ import annotations
+
+import io
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import panel as pn
+from bokeh.models import ColumnDataSource, Span
+from bokeh.plotting import figure
+
+from solver.fields import QUANTITIES
+
+from .. import tasks
+from ..engine import FOREGROUND, work_key
+from .common import LiveHTML
+
+DEFAULT = ["velocity_r", "velocity_theta", "stress_rr"]
+COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
+
+
+def _segments(r: np.ndarray, layer: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """r, y with a NaN between layers: each layer is its own line (an interface's two sides)."""
+    xs, ys = [], []
+    for i in np.unique(layer):
+        sel = layer == i
+        xs += [r[sel], [np.nan]]
+        ys += [y[sel], [np.nan]]
+    return np.concatenate(xs), np.concatenate(ys)
+
+
+class ProfilesView:
+    def __init__(self, explorer: Any) -> None:
+        self.ex = explorer
+        self.quantities = pn.widgets.MultiChoice(
+            name="quantities", options={q.label: name for name, q in QUANTITIES.items() if q.linear},
+            value=list(DEFAULT), max_items=6, sizing_mode="stretch_width",
+            css_classes=["md-profiles-quantities"],
+        )
+        self.theta = pn.widgets.FloatSlider(name="θ (degrees)", start=0.0, end=180.0, step=1.0, value=20.0,
+                                            width=240, css_classes=["md-profiles-theta"])
+        self.show = pn.widgets.RadioButtonGroup(
+            options={"real part at the phase": "real", "magnitude and phase": "complex"}, value="real",
+            css_classes=["md-profiles-show"],
+        )
+        self.csv = pn.widgets.FileDownload(callback=self._csv, filename="microdisk-profiles.csv",
+                                           label="Download profiles (CSV)", width=200)
+        self.caption = LiveHTML("", css_classes=["md-profiles-caption"])
+        self.table = pn.pane.HTML("", css_classes=["md-profiles-continuity"])
+        self.figures = pn.Column(sizing_mode="stretch_width")
+        for w in (self.quantities, self.show):
+            w.param.watch(lambda e: self.ex.extras.refresh(), "value")
+        self.theta.param.watch(lambda e: self.ex.extras.refresh(), "value_throttled")
+        self.panel = pn.Column(
+            pn.Row(self.quantities, sizing_mode="stretch_width"),
+            pn.Row(self.theta, self.show, self.csv),
+            self.caption, self.figures, self.table,
+            sizing_mode="stretch_width", css_classes=["md-profiles"],
+        )
+        self._key: Any = None
+        self._data: dict | None = None
+
+    def request(self) -> tuple[tuple[str, ...], float, float | None]:
+        phase = float(self.ex.state.phase) if self.show.value == "real" else None
+        return tuple(self.quantities.value), math.radians(self.theta.value), phase
+
+    def refresh(self, ctx) -> None:
+        quantities, theta, phase = self.request()
+        if not quantities:
+            self.caption.object = "Choose at least one quantity."
+            return
+        params, case, vessel, mode = ctx
+        key = work_key("profiles", params, case, vessel, mode.n, mode.index, mode.Omega, quantities,
+                       round(theta, 9), None if phase is None else round(phase, 9))
+        if key == self._key:
+            return
+        self._key = key
+        self.ex.status.set("profiles", "computing profiles…")
+        self.ex.jobs.run("profiles", self._work, ctx, (quantities, theta, phase), key)
+
+    async def _work(self, ctx, req, key: str) -> None:
+        gen = self.ex.jobs.current("profiles")
+        params, case, vessel, mode = ctx
+        data = await self.ex.engine.compute(key, tasks.profile_data, params, case, vessel, mode, *req,
+                                            self.ex.limits.time_limit_s, priority=FOREGROUND)
+        self.ex.jobs.apply("profiles", gen, self._apply, ctx, req, key, data)
+
+    def _apply(self, ctx, req, key: str, data: dict) -> None:
+        if key != self._key:
+            return
+        self._data = data
+        mode = ctx[3]
+        quantities, theta, phase = req
+        figs = []
+        x_range = None
+        for k, q in enumerate(quantities):
+            v = np.asarray(data["values"][q])
+            unit = data["units"][q] or "-"
+            parts = [("|" + data["labels"][q] + "|", np.abs(v), unit), ("phase", np.angle(v), "rad")] \
+                if data["complex"] else [(data["labels"][q], np.real(v), unit)]
+            for label, y, u in parts:
+                shared = {"x_range": x_range} if x_range is not None else {}
+                f = figure(height=170 if u != "rad" else 110, sizing_mode="stretch_width", **shared,
+                           toolbar_location="right", tools="pan,wheel_zoom,box_zoom,reset,save,hover",
+                           tooltips=[("r", "@x µm"), (label, "@y")], x_axis_label="r (µm)", y_axis_label=u)
+                x_range = f.x_range
+                xs, ys = _segments(data["r"], data["layer"], y)
+                f.line("x", "y", source=ColumnDataSource({"x": xs, "y": ys}), color=COLORS[k % len(COLORS)],
+                       line_width=2)
+                for r in data["interfaces"]:
+                    f.add_layout(Span(location=r, dimension="height", line_color="#888888",
+                                      line_dash="dashed"))
+                f.title.text = label
+                figs.append(f)
+        self.figures.objects = [pn.pane.Bokeh(f, sizing_mode="stretch_width") for f in figs]
+        if phase is None:
+            where = "complex amplitude"
+        elif mode.kind != "overdamped":
+            where = f"real part at phase ωt = {phase:.2f} rad"
+        else:
+            where = "real shape (overdamped)"
+        self.caption.object = (f"n = {mode.n}, root {mode.index}: {where}, at θ = "
+                               f"{math.degrees(theta):.0f}°; dashed lines: interfaces (each layer is drawn "
+                               "up to its own side).")
+        rows = "".join(
+            f"<tr><td>{c['r'] * 1e6:.4g} µm</td><td>{data['layers'][c['inner']]} | "
+            f"{data['layers'][c['outer']]}</td><td>{c['u_r']:.1e}</td><td>{c['u_theta']:.1e}</td><td>{c['sigma_rr']:.1e}</td>"
+            f"<td>{c['sigma_rtheta']:.1e}</td></tr>" for c in data["continuity"])
+        self.table.object = (
+            "<b>Continuity at the interfaces</b> (jump relative to the largest |u| or |σ| of the mode)"
+            "<table><tr><th>r</th><th>layers</th><th>u_r</th><th>u_θ</th><th>σ_rr</th><th>σ_rθ</th></tr>"
+            f"{rows}</table>" if rows else "")
+        self.ex.status.set("profiles")
+
+    def _csv(self) -> io.StringIO:
+        buf = io.StringIO()
+        d = self._data
+        if d is not None:
+            cols = {"r_um": d["r"], "layer": [d["layers"][i] for i in d["layer"]]}
+            for q, v in d["values"].items():
+                v = np.asarray(v)
+                if d["complex"]:
+                    cols[f"{q}_abs"], cols[f"{q}_phase_rad"] = np.abs(v), np.angle(v)
+                else:
+                    cols[q] = np.real(v)
+            pd.DataFrame(cols).to_csv(buf, index=False)
+        buf.seek(0)
+        return buf
