@@ -111,9 +111,11 @@ def polyline(lines: list[np.ndarray], stride: int = 2) -> tuple[np.ndarray, np.n
 
 
 def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity: str, phase: float,
-               arrows: bool, stream: bool, size: int, seconds: float | None) -> dict:
+               arrows: bool, stream: bool, size: int, seconds: float | None, member: str = "cos") -> dict:
     """Everything the field view draws: ``quantity`` on a ``size`` x ``size`` grid (m, real at phase
-    ``phase`` rad), outlines, optional velocity arrows and streamlines (µm, float32)."""
+    ``phase`` rad), outlines, optional velocity arrows and streamlines (µm, float32); ``member``
+    'sin': the other member of the degenerate pair, on the colour scale of the cos member
+    (``scale``: the largest |value| of the cos member's grid)."""
     from solver.fields import streamlines
 
     with time_limit(seconds):
@@ -121,13 +123,17 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
         shape = mode_shape(params, case, vessel, mode)
         t1 = time.perf_counter()
         ph = phase if shape.oscillates else 0.0
-        g = shape.grid(quantity, size, ph)
+        g = shape.grid(quantity, size, ph, member=member)
+        reference = g if member == "cos" else shape.grid(quantity, size, ph)
+        finite = np.abs(reference.values[np.isfinite(reference.values)])
         out = {
+            "scale": float(finite.max()) if finite.size else 1.0,
+            "member": member,
             "x": g.x,
             "y": g.y,
             "values": np.asarray(g.values, np.float32),  # display data: half the bytes to ship and keep
             "region": np.asarray(g.region, np.int8),
-            "outlines": shape.outlines(0.1, ph),
+            "outlines": shape.outlines(0.1, ph, member=member),
             "primary": [label for label, i, _ in shape.surfaces() if i in shape.indices("solid")[:1]],
             "oscillates": shape.oscillates,
             "quantity": quantity,
@@ -136,12 +142,13 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
             "stream_xy": (np.zeros(0, np.float32), np.zeros(0, np.float32)),
         }
         if arrows:
-            gx = shape.grid("velocity_x", ARROW_SIZE, ph)
-            gy = shape.grid("velocity_y", ARROW_SIZE, ph)
+            gx = shape.grid("velocity_x", ARROW_SIZE, ph, member=member)
+            gy = shape.grid("velocity_y", ARROW_SIZE, ph, member=member)
             out["arrows"] = (gx.x, gx.y, np.asarray(gx.values, float), np.asarray(gy.values, float))
         t2 = time.perf_counter()
         if stream:
-            out["stream_xy"] = polyline(streamlines(shape, ph, density=STREAM_DENSITY, size=STREAM_GRID))
+            out["stream_xy"] = polyline(streamlines(shape, ph, density=STREAM_DENSITY, size=STREAM_GRID,
+                                                    member=member))
         trace(f"  field on the worker: shape {1e3 * (t1 - t0):.0f} ms, grid and arrows "
               f"{1e3 * (t2 - t1):.0f} ms, streamlines {1e3 * (time.perf_counter() - t2):.0f} ms")
     return out

@@ -25,6 +25,7 @@ Grids evaluate the radial amplitudes on Chebyshev nodes of each layer and interp
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -42,7 +43,9 @@ from .threads import single_threaded
 class Frame:
     """What a quantity is evaluated from: the points (nondimensional r, theta, layer index
     ``region``), the radial amplitudes ``d`` (physical, :meth:`ModeShape.radial` keys) and the
-    mode (n, j omega); ``real(a)`` is the real field at the phase asked for (a itself when none)."""
+    mode (n, j omega); ``real(a)`` is the real field at the phase asked for (a itself when none).
+    ``shift`` (rad): the angular factors are taken at theta - shift (pi / 2n: the sin member of the
+    degenerate pair, :data:`MEMBERS`)."""
 
     shape: ModeShape
     r_nd: np.ndarray
@@ -50,16 +53,17 @@ class Frame:
     region: np.ndarray
     d: dict[str, np.ndarray]
     phase: float | None
+    shift: float = 0.0
 
     @property
     def jw(self) -> complex:
         return 1j * self.shape.omega
 
     def cos(self) -> np.ndarray:
-        return np.cos(self.shape.n * self.theta)
+        return np.cos(self.shape.n * (self.theta - self.shift))
 
     def sin(self) -> np.ndarray:
-        return np.sin(self.shape.n * self.theta)
+        return np.sin(self.shape.n * (self.theta - self.shift))
 
     def real(self, a):
         return a if self.phase is None else (a * np.exp(1j * self.phase)).real
@@ -128,7 +132,7 @@ def _von_mises(f: Frame) -> np.ndarray:
 
 
 def _stream(f: Frame) -> np.ndarray:
-    return f.shape._stream_function(f.r_nd, f.theta, f.d)
+    return f.shape._stream_function(f.r_nd, f.theta - f.shift, f.d)
 
 
 def _registry(*quantities: Quantity) -> dict[str, Quantity]:
@@ -159,6 +163,10 @@ QUANTITIES: dict[str, Quantity] = _registry(
     Quantity("von_mises", "von Mises stress (plane strain)", "Pa", "solid", ("S", "Stt", "T"),
              _von_mises, False),
 )
+
+#: the two members of a degenerate pair (n >= 1): u_r ~ cos n theta (the solver's) and the same
+#: mode turned by pi / 2n, u_r ~ sin n theta (the paper's Fig. 9)
+MEMBERS = ("cos", "sin")
 
 #: quantities that are not linear in the mode amplitude: only defined as a real field
 NONLINEAR = {name for name, q in QUANTITIES.items() if not q.linear}
@@ -329,10 +337,19 @@ class ModeShape:
         return out
 
     # ---- fields ----------------------------------------------------------------------------
+    def _shift(self, member: str) -> float:
+        """The angle (rad) by which the ``member`` of the degenerate pair is turned."""
+        if member not in MEMBERS:
+            raise ValueError(f"member must be one of {', '.join(MEMBERS)} (got {member!r})")
+        if member == "sin" and self.n == 0:
+            raise ValueError("n = 0 is not degenerate: it has no sin member")
+        return math.pi / (2 * self.n) if member == "sin" else 0.0
+
     def _field(self, quantity: str, r_nd: np.ndarray, theta: np.ndarray, region: np.ndarray,
-               exact: bool, phase: float | None) -> np.ndarray:
+               exact: bool, phase: float | None, member: str = "cos") -> np.ndarray:
         if quantity not in QUANTITIES:
             raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)} (got {quantity!r})")
+        shift = self._shift(member)
         q = QUANTITIES[quantity]
         if not q.linear and phase is None:
             phase = 0.0
@@ -348,7 +365,7 @@ class ModeShape:
                     rows[sel] = self._rows(i, ru)[inv]
         else:
             rows = self._rows_interp(r_nd, region, cols)
-        frame = Frame(self, r_nd, theta, region, self._physical(rows, q.needs), phase)
+        frame = Frame(self, r_nd, theta, region, self._physical(rows, q.needs), phase, shift)
         value = q.evaluate(frame)
         if q.linear:
             value = frame.real(value)
@@ -436,11 +453,12 @@ class ModeShape:
 
     @single_threaded
     def grid(self, quantity: str, size: int = 200, phase: float | None = None,
-             extent: float | None = None) -> Grid:
+             extent: float | None = None, member: str = "cos") -> Grid:
         """``quantity`` on a size x size Cartesian grid over [-extent, extent]^2 (default: the
-        outer radius): complex amplitude (phase None) or the real field at phase omega t."""
+        outer radius): complex amplitude (phase None) or the real field at phase omega t;
+        ``member`` 'sin': the other member of the degenerate pair (n >= 1, the paper's Fig. 9)."""
         r_nd, theta, region, x = self._grid_geometry(size, extent)
-        vals = self._field(quantity, r_nd, theta, region, False, phase)
+        vals = self._field(quantity, r_nd, theta, region, False, phase, member)
         return Grid(x, x.copy(), region.reshape(size, size), vals.reshape(size, size), quantity, phase)
 
     def _grid_geometry(self, size: int, extent: float | None):
@@ -469,10 +487,13 @@ class ModeShape:
                 out.append((f"{label} outer", i, 1))
         return out
 
-    def outlines(self, scale: float = 0.1, phase: float = 0.0, points: int = 256) -> dict[str, tuple]:
-        """Deformed surfaces (:meth:`surfaces`; x, y in m): the displacement is drawn ``scale`` * L
-        at its largest in the first solid; the undeformed rigid wall as 'vessel wall'."""
+    def outlines(self, scale: float = 0.1, phase: float = 0.0, points: int = 256,
+                 member: str = "cos") -> dict[str, tuple]:
+        """Deformed surfaces (:meth:`surfaces`; x, y in m) of the pair's ``member``: the displacement
+        is drawn ``scale`` * L at its largest in the first solid; the undeformed rigid wall as
+        'vessel wall'."""
         th = np.linspace(0, 2 * np.pi, points)
+        shift = self._shift(member)
         L = self.stack.length
         k = scale * L / self.amplitude
         out = {}
@@ -481,8 +502,8 @@ class ModeShape:
             r0 = layer.r_out if side else layer.r_in
             d = self.radial(np.array([r0 * L]), layer=i)
             ph = np.exp(1j * phase)
-            ur = (d["U"][0] * ph).real * np.cos(self.n * th) * k
-            ut = (d["V"][0] * ph).real * np.sin(self.n * th) * k
+            ur = (d["U"][0] * ph).real * np.cos(self.n * (th - shift)) * k
+            ut = (d["V"][0] * ph).real * np.sin(self.n * (th - shift)) * k
             rr = r0 * L + ur
             out[label] = (rr * np.cos(th) - ut * np.sin(th), rr * np.sin(th) + ut * np.cos(th))
         if self.stack.outer == "rigid":
@@ -511,15 +532,15 @@ def mode_shape(config: Stack | Parameters, *args, **keywords) -> ModeShape:
 
 
 def streamlines(shape: ModeShape, phase: float = 0.0, density: float = 1.0, size: int = 100,
-                fluid_only: bool = False, method: str = "auto") -> list[np.ndarray]:
+                fluid_only: bool = False, method: str = "auto", member: str = "cos") -> list[np.ndarray]:
     """Streamlines of the instantaneous velocity (real field at ``phase``; the real shape of an
     overdamped mode) as polylines (N, 2) in m.
 
     ``method``: 'vtk' (VTK's vtkStreamTracer, Runge-Kutta 4-5, seeds on a regular lattice so that
     the closed Stokes eddies are found; no rendering, so no OpenGL), 'matplotlib' (streamplot),
     or 'auto' (VTK when installed)."""
-    gx = shape.grid("velocity_x", size, phase)
-    gy = shape.grid("velocity_y", size, phase)
+    gx = shape.grid("velocity_x", size, phase, member=member)
+    gy = shape.grid("velocity_y", size, phase, member=member)
     mask = gx.region < 0
     if fluid_only:
         mask |= ~np.isin(gx.region, shape.indices("fluid"))

@@ -371,3 +371,24 @@ def test_radial_profiles_with_interfaces_and_continuity(server, page):
     text = Path(info.value.path()).read_text()
     assert text.splitlines()[0].startswith("r_um,layer,velocity_r")
     assert len(text.splitlines()) == 1 + 3 * 64
+
+
+def test_the_degenerate_pair_toggle_shows_the_sin_member(server, page):
+    """Fig. 9: for n >= 1 the sin n theta member (the mode turned by pi/2n) on the cos member's
+    colour scale; hidden for n = 0."""
+    page.goto(server + "?quantity=vorticity")
+    wait_readout(page, 2)
+    wait_field(page)
+    page.wait_for_timeout(500)
+    cos_png = shot(page, "pair-cos", page.locator(".md-field canvas").first)
+    page.locator(".md-pair").get_by_text("sin nθ member").click()
+    caption = page.locator(".md-field-caption div").first
+    deadline = time.time() + 60
+    while time.time() < deadline and "sin nθ member" not in caption.inner_text():
+        page.wait_for_timeout(200)
+    assert "same colour scale" in caption.inner_text()
+    wait_field(page)
+    page.wait_for_timeout(800)
+    sin_png = shot(page, "pair-sin", page.locator(".md-field canvas").first)
+    assert difference(cos_png, sin_png) > 0.01
+    shot(page, "app-pair", page.locator(".md-field").first)

@@ -165,3 +165,25 @@ def test_field_cli(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "solver", "field", "--quantity", "nope"],
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "quantity must be one of" in bad.stderr
+
+
+def test_the_sin_member_of_the_degenerate_pair_is_the_mode_turned_by_pi_over_2n():
+    """Fig. 9: the sin n theta member at theta equals the cos member at theta - pi/2n (scalars);
+    n = 0 has none."""
+    from solver.fields import mode_shape
+    from solver.modes import find_modes
+    from solver.params import PAPER
+
+    for n in (1, 2, 3):
+        mode = find_modes(PAPER, "both", "rigid", n, 1).modes[0]
+        sh = mode_shape(PAPER, "both", "rigid", mode)
+        th = np.linspace(0, 2 * np.pi, 11)
+        for r, q in ((0.5, "pressure"), (1.05, "stress_rr"), (2.0, "vorticity"), (2.0, "stream_function")):
+            rr = np.full(th.size, r)
+            region = sh._region(rr)
+            a = sh._field(q, rr, th - np.pi / (2 * n), region, True, 0.0)
+            b = sh._field(q, rr, th, region, True, 0.0, "sin")
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(a).max()), (n, q)
+    zero = mode_shape(PAPER, "both", "rigid", find_modes(PAPER, "both", "rigid", 0, 1).modes[0])
+    with pytest.raises(ValueError, match="no sin member"):
+        zero.grid("vorticity", 8, member="sin")

@@ -71,6 +71,7 @@ class Extras:
         if ctx is None:
             return
         if active == TAB_FIELD and self.field is not None:
+            self.field.set_mode(ctx[3])
             om = ctx[3].Omega
             key = (*ctx[:3], ctx[3].n, ctx[3].index, f"{om.real:.9g},{om.imag:.9g}", *self.field.request())
             if key != self._last.get("field"):
@@ -87,15 +88,15 @@ class Extras:
 
     async def _field_work(self, req) -> None:
         """The visible field of the selected mode, computed on the engine (foreground)."""
-        (params, case, vessel, mode), (quantity, phase, arrows, stream) = req
+        (params, case, vessel, mode), (quantity, phase, arrows, stream, member) = req
         gen = self.ex.jobs.current("field")
         size = min(tasks.FIELD_SIZE, self.ex.limits.field_grid_max)
         key = work_key("field", params, case, vessel, mode.n, mode.index, mode.Omega, quantity, phase,
-                       arrows, stream, size)
+                       arrows, stream, size, member)
         t0 = time.perf_counter()
         data = await self.ex.engine.compute(
             key, tasks.field_data, params, case, vessel, mode, quantity, phase, arrows, stream, size,
-            self.ex.limits.time_limit_s, priority=FOREGROUND,
+            self.ex.limits.time_limit_s, member, priority=FOREGROUND,
         )
         trace(f"field: {1e3 * (time.perf_counter() - t0):.0f} ms")
         self.ex.jobs.apply("field", gen, self._field_apply, req, data)

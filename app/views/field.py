@@ -43,6 +43,11 @@ class FieldView:
         )
         self.arrows = pn.widgets.Checkbox(name="velocity arrows", value=True)
         self.stream = pn.widgets.Checkbox(name="streamlines", value=True)
+        # the degenerate pair (n >= 1, the paper's Fig. 9): the same mode turned by pi / 2n
+        self.member = pn.widgets.RadioButtonGroup(
+            name="member", options={"cos nθ member": "cos", "sin nθ member": "sin"}, value="cos",
+            css_classes=["md-pair"], visible=False,
+        )
         self.phase = pn.widgets.FloatSlider(
             name="phase ωt (rad)", start=0, end=2 * math.pi, step=math.pi / 12, value=0.0, width=260
         )
@@ -64,7 +69,7 @@ class FieldView:
         self.decay.param.watch(
             lambda e: pn.state.execute(self._redraw_decay, schedule=True), "value_throttled"
         )
-        for w in (self.quantity, self.arrows, self.stream):
+        for w in (self.quantity, self.arrows, self.stream, self.member):
             w.param.watch(lambda e: on_change(), "value")
         self.phase.param.watch(lambda e: on_change(), "value_throttled")
         self.phase.param.watch(lambda e: on_change() if self.player.visible else None, "value")
@@ -102,6 +107,7 @@ class FieldView:
         self._data: dict | None = None
         controls = pn.Column(
             self.quantity,
+            self.member,
             self.arrows,
             self.stream,
             self.phase,
@@ -114,8 +120,15 @@ class FieldView:
             controls, pn.Column(pn.pane.Bokeh(self.fig), self.caption), css_classes=["md-field"]
         )
 
-    def request(self) -> tuple[str, float, bool, bool]:
-        return self.quantity.value, float(self.phase.value), self.arrows.value, self.stream.value
+    def request(self) -> tuple[str, float, bool, bool, str]:
+        return (self.quantity.value, float(self.phase.value), self.arrows.value, self.stream.value,
+                self.member.value)
+
+    def set_mode(self, mode) -> None:
+        """The pair toggle exists for n >= 1 (n = 0 is not degenerate)."""
+        self.member.visible = mode.n >= 1
+        if mode.n == 0:
+            self.member.value = "cos"
 
     def update(self, data: dict, mode) -> None:
         self._data = data
@@ -137,7 +150,10 @@ class FieldView:
                 f"oscillate, it keeps its shape and decays as exp(−t/τ), τ = {tau:.4g} s. Use the time "
                 f"slider to see the decay (fixed colour scale). No phase to animate."
             )
-        self.caption.object = f"n = {mode.n}, root {mode.index}, |ω| a1²/ν = {mode.abs_nd:.6g}. " + text
+        member = " (sin nθ member: the cos member turned by π/2n, same colour scale)" \
+            if data.get("member") == "sin" else ""
+        self.caption.object = (f"n = {mode.n}, root {mode.index}{member}, |ω| a1²/ν = {mode.abs_nd:.6g}. "
+                               + text)
 
     def _redraw_decay(self) -> None:
         if self._data is not None and not self._data["oscillates"]:
@@ -148,7 +164,8 @@ class FieldView:
         finite = v[np.isfinite(v)]
         q = data["quantity"]
         if finite.size:
-            hi = float(np.max(np.abs(finite))) or 1.0
+            # the pair's members share the cos member's colour scale
+            hi = float(data.get("scale") or np.max(np.abs(finite))) or 1.0
             if q in SIGNED:
                 self.mapper.palette, self.mapper.low, self.mapper.high = RdBu11[::-1], -hi, hi
             else:
