@@ -283,7 +283,7 @@ def to_query(state: ExplorerState) -> str:
     for key in names():
         v, b = getattr(p, key), getattr(base, key)
         if not math.isclose(v, b, rel_tol=1e-9):
-            q[key] = f"{v:.6g}"
+            q[key] = f"{v:.12g}"   # 12 digits: a reload gives the same |omega| to every digit shown
     return "?" + urlencode(q)
 
 

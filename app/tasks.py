@@ -7,6 +7,7 @@ draws, or PNG bytes.  Mode shapes are kept in a small per-worker cache, so the p
 
 from __future__ import annotations
 
+import json
 import time
 from collections import OrderedDict
 
@@ -17,7 +18,7 @@ from solver.modes import Mode, ModeSet, find_modes, refine_mode
 from solver.params import CASES, Parameters
 from solver.sweep import SweepPoint, follow_step
 
-from .configs import configuration
+from .configs import configuration, description
 from .trace import trace
 
 FIELD_SIZE = 160  # px: the field view's grid (size x size)
@@ -128,6 +129,11 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
         finite = np.abs(reference.values[np.isfinite(reference.values)])
         out = {
             "scale": float(finite.max()) if finite.size else 1.0,
+            "n": mode.n,
+            "index": mode.index,
+            "omega": complex(mode.omega),
+            "omega_nd": complex(mode.Omega),
+            "configuration": json.dumps(description(params, case, vessel), default=str),
             "member": member,
             "x": g.x,
             "y": g.y,

@@ -192,6 +192,16 @@ def test_downloads_and_tap_selection(server, page):
         page.locator(".md-roots a", has_text="Download JSON").click()
     assert '"modes"' in Path(d.value.path()).read_text()
     shot(page, "app-roots-table")
+    page.get_by_text("Mode field", exact=True).click()
+    wait_field(page)
+    with page.expect_download() as d:
+        page.get_by_text("Download field (NPZ)").click()
+    import json
+
+    import numpy as np
+    f = np.load(d.value.path())
+    assert int(f["n"]) == 2 and abs(abs(complex(f["omega_nd"])) - PAPER_N2) < 5e-7
+    assert json.loads(str(f["configuration"]))["case"] == "both"
 
 
 # The page position of the lowest root of circumferential number n in the spectrum (Bokeh's views map

@@ -209,9 +209,9 @@ def test_page_models_pass_bokehs_integrity_checks_and_hidden_tabs_are_built_when
             ex = next(e for e in LIVE if e.jobs.doc is doc)
             assert ex.roots is None and ex.extras._sweep is None  # hidden tabs: not built yet
             before = len(doc.models)
-            for tab in (1, 2, 3):
+            for tab in range(1, len(ex.tabs)):
                 ex.tabs.active = tab
-            assert ex.roots is not None and ex.extras._sweep is not None
+            assert ex.roots is not None and ex.extras._sweep is not None and ex.extras._profiles is not None
             assert len(doc.models) > before
             report = check_integrity(list(doc.models))
             assert report.error == [] and report.warning == []

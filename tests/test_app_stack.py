@@ -58,11 +58,9 @@ def test_a_stack_as_compact_json_in_the_url():
 def test_the_field_quantity_and_phase_round_trip_through_the_url(monkeypatch):
     """?quantity=vorticity&phase=1.5 reaches the field view's widgets, and a change of the
     dropdown reaches the URL (the quantity bug of the explorer issue)."""
-    import asyncio
-
     pn = pytest.importorskip("panel")
     from bokeh.document import Document
-    from test_app_session import GatedEngine
+    from test_app_session import GatedEngine, run
 
     from app.__main__ import build_page
     from app.limits import Limits
@@ -82,10 +80,11 @@ def test_the_field_quantity_and_phase_round_trip_through_the_url(monkeypatch):
             field.quantity.value = "pressure"
             assert ex.state.quantity == "pressure" and "quantity=pressure" in to_query(ex.state)
             assert "phase=1.5" in to_query(ex.state)
+            ex.jobs.close()   # this page never connects: its session ends here
         finally:
             pn.state._curdoc.reset(token)
 
-    asyncio.run(main())
+    run(main)
 
 
 def test_a_bad_phase_in_the_url_is_reported():

@@ -213,6 +213,12 @@ class FieldView:
             region=d.get("region", []),
             quantity=d.get("quantity", ""),
             phase=d.get("phase", 0.0),
+            member=d.get("member", "cos"),
+            n=d.get("n", -1),
+            index=d.get("index", -1),
+            omega=np.complex128(d.get("omega", np.nan)),
+            omega_nd=np.complex128(d.get("omega_nd", np.nan)),
+            configuration=d.get("configuration", "{}"),
         )
         buf.seek(0)
         return buf

@@ -51,7 +51,7 @@ class ProfilesView:
                                            label="Download profiles (CSV)", width=200)
         self.caption = LiveHTML("", css_classes=["md-profiles-caption"])
         self.table = pn.pane.HTML("", css_classes=["md-profiles-continuity"])
-        self.figures = pn.Column(sizing_mode="stretch_width")
+        self.figures = pn.Column(pn.pane.HTML("<i>computing…</i>"), sizing_mode="stretch_width")
         for w in (self.quantities, self.show):
             w.param.watch(lambda e: self.ex.extras.refresh(), "value")
         self.theta.param.watch(lambda e: self.ex.extras.refresh(), "value_throttled")
