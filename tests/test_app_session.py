@@ -369,27 +369,32 @@ def test_engine_shares_one_computation_between_sessions(engine):
 def test_engine_runs_foreground_before_queued_background_and_drops_unwanted_work(engine):
     async def main():
         tag = time.time()
-        busy = asyncio.ensure_future(engine.compute(work_key("busy", tag), time.sleep, 0.6))
-        await asyncio.sleep(0.2)  # the only worker is busy
-        background = [asyncio.ensure_future(engine.compute(work_key("bg", tag, i), time.time,
-                                                           priority=BACKGROUND - i)) for i in range(3)]
-        await asyncio.sleep(0.05)
-        foreground = asyncio.ensure_future(engine.compute(work_key("fg", tag), time.time,
-                                                          priority=FOREGROUND))
-        unwanted = asyncio.ensure_future(engine.compute(work_key("gone", tag), time.sleep, 5.0))
-        await asyncio.sleep(0.05)
-        unwanted.cancel()  # its session went away while it was queued
-        t_fg = await foreground
-        t_bg = await asyncio.gather(*background)
-        await busy
-        assert t_fg < min(t_bg)
-        assert t_bg == sorted(t_bg)  # ranked background: first units first
-        await asyncio.sleep(0.3)
-        assert engine.pending() == 0  # nothing held once nobody waits
-        started = time.time()
-        await engine.compute(work_key("after", tag), time.time)
-        assert time.time() - started < 2.0  # the cancelled 5 s task never ran
-        await _close(engine)
+        try:
+            # connected, and the worker past its start-up, before the timing starts (the client of
+            # the previous test is closed: reconnecting took > 0.2 s and the 'busy' task came last)
+            await engine.compute(work_key("ready", tag), time.time)
+            busy = asyncio.ensure_future(engine.compute(work_key("busy", tag), time.sleep, 0.6))
+            await asyncio.sleep(0.2)  # the only worker is busy
+            background = [asyncio.ensure_future(engine.compute(work_key("bg", tag, i), time.time,
+                                                               priority=BACKGROUND - i)) for i in range(3)]
+            await asyncio.sleep(0.05)
+            foreground = asyncio.ensure_future(engine.compute(work_key("fg", tag), time.time,
+                                                              priority=FOREGROUND))
+            unwanted = asyncio.ensure_future(engine.compute(work_key("gone", tag), time.sleep, 5.0))
+            await asyncio.sleep(0.05)
+            unwanted.cancel()  # its session went away while it was queued
+            t_fg = await foreground
+            t_bg = await asyncio.gather(*background)
+            await busy
+            assert t_fg < min(t_bg)
+            assert t_bg == sorted(t_bg)  # ranked background: first units first
+            await asyncio.sleep(0.3)
+            assert engine.pending() == 0  # nothing held once nobody waits
+            started = time.time()
+            await engine.compute(work_key("after", tag), time.time)
+            assert time.time() - started < 2.0  # the cancelled 5 s task never ran
+        finally:
+            await _close(engine)   # a failure here must not leave a broken client to the next test
 
     run(main)
 
