@@ -66,6 +66,20 @@ def _bind(state: ExplorerState, attr: str, widget):
     return widget
 
 
+def _lazy_layer_editor(state: ExplorerState) -> pn.Column:
+    """The layer editor, built when a stack is first chosen (most pages never need its widgets:
+    22 Bokeh models and ~70 ms of page creation)."""
+    slot = pn.Column(pn.pane.HTML("", visible=False), sizing_mode="stretch_width")
+
+    def build(*_) -> None:
+        if state.stack and len(slot.objects) == 1:
+            slot.append(build_layer_editor(state))
+
+    state.param.watch(build, "stack")
+    build()
+    return slot
+
+
 def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     """The sidebar's objects (integer ranges bounded by the server's ``limits``)."""
     preset = _bind(
@@ -217,7 +231,7 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
         pn.Row(n, index),
         count,
         overlay,
-        build_layer_editor(state),
+        _lazy_layer_editor(state),
         geometry,
         solids,
         fluids,
