@@ -16,6 +16,7 @@ class Limits:
     count_max: int = 6             # roots per n
     index_max: int = 9             # selected root index (0 = lowest)
     sweep_points_max: int = 200    # points of one sweep
+    map_points_max: int = 900      # points of one map of two parameters (rows x columns)
     field_grid_max: int = 320      # field grid (px per side)
     time_limit_s: float = 30.0     # one computation (one n, one field, one sweep point, one 3-D frame)
 
@@ -36,7 +37,8 @@ class Limits:
     def flag(name: str) -> str:
         """The command-line flag that sets limit ``name`` (e.g. n_max -> --max-n)."""
         return {"n_max": "--max-n", "count_max": "--max-count", "index_max": "--max-index",
-                "sweep_points_max": "--max-sweep-points", "field_grid_max": "--max-grid",
+                "sweep_points_max": "--max-sweep-points", "map_points_max": "--max-map-points",
+                "field_grid_max": "--max-grid",
                 "time_limit_s": "--time-limit"}[name]
 
     def clamp(self, name: str, value: int | float, what: str) -> tuple[int | float, str | None]:

@@ -126,11 +126,11 @@ class Explorer:
         # and sends about a quarter fewer Bokeh models (page creation runs on the server's event loop)
         self._tab_contents = [lambda: self.extras.field_panel, lambda: self.extras.three_d_panel,
                               lambda: self.extras.sweep.panel, lambda: self._roots_view().panel,
-                              lambda: self.extras.profiles.panel]
+                              lambda: self.extras.profiles.panel, lambda: self.extras.map.panel]
         self._tab_slots = [pn.Column(self._tab_contents[0](), sizing_mode="stretch_width")] + [
             pn.Column(sizing_mode="stretch_width") for _ in self._tab_contents[1:]]
         self.tabs = pn.Tabs(
-            *zip(("Mode field", "3-D", "Sweep", "Roots table", "Profiles"), self._tab_slots),
+            *zip(("Mode field", "3-D", "Sweep", "Roots table", "Profiles", "Map"), self._tab_slots),
             dynamic=False,
             sizing_mode="stretch_width",
         )

@@ -198,11 +198,37 @@ def sweep_point(params: Parameters | str, value: float, case: str, vessel: str, 
                 guesses: list[complex] | None, seconds: float | None) -> tuple[SweepPoint, list[complex]]:
     """One step of a continuation sweep (:func:`solver.sweep.follow_step`): the point and the
     guesses for the next step."""
-    if case not in CASES:
-        raise ValueError("the sweep follows the paper's configurations (vacuum, outer, both): "
-                         "choose one of them instead of a stack")
+    _paper_case(case, "sweep")
     with time_limit(seconds):
         return follow_step(params, value, case, vessel, n, index, guesses)
+
+
+def _paper_case(case: str, what: str) -> None:
+    if case not in CASES:
+        raise ValueError(f"the {what} follows the paper's configurations (vacuum, outer, both): "
+                         "choose one of them instead of a stack")
+
+
+def map_column(params: Parameters, x_name: str, x0: float, y_name: str, ys: tuple[float, ...], case: str,
+               vessel: str, n: int, index: int, seconds: float | None) -> list:
+    """Column 0 of a map of two parameters (:func:`solver.maps.first_column`): each row's first
+    point and the guesses its row starts from; ``seconds`` bounds the whole column."""
+    from solver.maps import first_column
+
+    _paper_case(case, "map")
+    with time_limit(seconds):
+        return first_column(params, x_name, x0, y_name, ys, case, vessel, n, index)
+
+
+def map_row(params: Parameters, x_name: str, xs: tuple[float, ...], y_name: str, y: float, case: str,
+            vessel: str, n: int, index: int, guesses: list[complex] | None, seconds: float | None) -> list:
+    """One row of a map (:func:`solver.maps.map_row`, continuation from ``guesses``); ``seconds``
+    bounds the whole row."""
+    from solver.maps import map_row as follow_row
+
+    _paper_case(case, "map")
+    with time_limit(seconds):
+        return follow_row(params, x_name, xs, y_name, y, case, vessel, n, index, guesses)
 
 
 def refine(params: Parameters, case: str, vessel: str, mode: Mode, seconds: float | None) -> Mode:

@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
 
 from . import stack as stack_mod
+from .maps import QUANTITIES as MAP_QUANTITIES
 from .modes import find_modes
-from .params import CASES, VESSELS, ParameterError, Parameters, names, preset
+from .params import CASES, N_MAX, VESSELS, ParameterError, Parameters, names, preset
 from .reference import TABLE2, TABLE2_MISPRINTS, TABLE2_TOLERANCE
 
 
@@ -168,6 +170,21 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--linear", action="store_true", help="linear spacing (default: logarithmic)")
     _common(w)
     _engine(w)
+    g = subs.add_parser("map", help="one root over a grid of two parameters (continuation along rows)")
+    g.add_argument("--case", default="both", choices=CASES)
+    g.add_argument("--vessel", default="elastic", choices=VESSELS)
+    g.add_argument("--n", type=int, default=2)
+    g.add_argument("--index", type=int, default=0, help="root number (0 = lowest |omega|)")
+    g.add_argument("--x", required=True, metavar="NAME:FROM:TO:POINTS[:lin]",
+                   help="the columns, e.g. gap:1e-6:20e-6:12 (log spacing unless ':lin')")
+    g.add_argument("--y", required=True, metavar="NAME:FROM:TO:POINTS[:lin]",
+                   help="the rows, e.g. E2/E1:1:1e3:10")
+    g.add_argument("--quantity", default="natural_frequency", choices=list(MAP_QUANTITIES),
+                   help="what the printed table shows")
+    g.add_argument("--csv", default=None, help="write every point to this CSV file")
+    g.add_argument("--npz", default=None, help="write the arrays to this .npz file")
+    _common(g)
+    _engine(g)
     b = subs.add_parser("bench", help="run time against error of every method (table + Pareto plot)")
     b.add_argument("--out", default="bench-out")
     return parser
@@ -397,6 +414,87 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def parse_axis(text: str, flag: str) -> tuple[str, list[float]]:
+    """'gap:1e-6:20e-6:12[:lin]' -> (name, values): log spacing unless ':lin'."""
+    import numpy as np
+
+    parts = text.split(":")
+    linear = len(parts) == 5 and parts[4] == "lin"
+    if len(parts) not in (4, 5) or (len(parts) == 5 and not linear):
+        raise UsageError(f"{flag} must be NAME:FROM:TO:POINTS or NAME:FROM:TO:POINTS:lin (got {text!r})")
+    try:
+        lo, hi, num = float(parts[1]), float(parts[2]), int(parts[3])
+    except ValueError:
+        raise UsageError(f"{flag}: FROM and TO must be numbers, POINTS an integer (got {text!r})") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise UsageError(f"{flag}: FROM and TO must be finite (got {text!r})")
+    if not 2 <= num <= 200:
+        raise UsageError(f"{flag}: POINTS must be between 2 and 200 (got {num})")
+    if not linear and not (lo > 0 and hi > 0):
+        raise UsageError(f"{flag}: a logarithmic axis needs positive FROM and TO (or add ':lin')")
+    return parts[0], list(np.linspace(lo, hi, num) if linear else np.geomspace(lo, hi, num))
+
+
+def cmd_map(args) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from . import maps
+
+    p = parse_sets(args.preset, args.set)
+    (xn, xs), (yn, ys) = parse_axis(args.x, "--x"), parse_axis(args.y, "--y")
+    if len(xs) * len(ys) > maps.POINTS_MAX:
+        raise UsageError(f"a map has at most {maps.POINTS_MAX} points (asked {len(xs)} x {len(ys)})")
+    if not 0 <= args.n <= N_MAX:
+        raise UsageError(f"n must be between 0 and {N_MAX} (got --n {args.n})")
+    if not 0 <= args.index <= 20:
+        raise UsageError(f"index must be between 0 and 20 (got --index {args.index})")
+    maps.grid_parameters(p, xn, xs[:1], yn, float(ys[0]))  # unknown or equal names fail here
+    t0 = time.perf_counter()
+    client = _client(args)
+    try:
+        if client is None:
+            result = maps.parameter_map(p, xn, xs, yn, ys, args.case, args.vessel, args.n, args.index)
+        else:  # column 0 first, then the rows in parallel from its roots
+            column = client.submit(maps.first_column, p, xn, float(xs[0]), yn, ys, args.case, args.vessel,
+                                   args.n, args.index, pure=False).result()
+            futures = [client.submit(maps.map_row, p, xn, xs[1:], yn, float(yv), args.case, args.vessel,
+                                     args.n, args.index, g, pure=False) for yv, (_, g) in zip(ys, column)]
+            rows = [[start, *f.result()] for (start, _), f in zip(column, futures)]
+            result = maps.assemble(xn, xs, yn, ys, args.case, args.vessel, args.n, args.index, rows)
+    finally:
+        if client is not None:
+            from .cluster import close
+
+            close(client)
+    elapsed = time.perf_counter() - t0
+    if args.csv:
+        Path(args.csv).write_text(result.to_csv())
+    if args.npz:
+        np.savez(args.npz, **result.arrays())
+    values = result.values(args.quantity)
+    if args.json:
+        print(json.dumps({"x_name": xn, "y_name": yn, "x": list(xs), "y": list(ys), "case": args.case,
+                          "vessel": args.vessel, "n": args.n, "index": args.index, "parameters": p.as_dict(),
+                          "quantity": args.quantity,
+                          "values": [[None if not np.isfinite(v) else v for v in row] for row in values],
+                          "errors": {f"{i},{j}": e for (i, j), e in result.errors.items()},
+                          "timing_s": elapsed}, indent=1, default=str))
+        return 0
+    label, unit, _ = maps.QUANTITIES[args.quantity]
+    print(f"{label}{f' ({unit})' if unit else ''} of root {args.index}, n = {args.n} "
+          f"({args.case}, {args.vessel} vessel): rows {yn}, columns {xn}")
+    corner = f"{yn} \\ {xn}"
+    print(f"{corner:>14}  " + "  ".join(f"{x:>10.4g}" for x in xs))
+    for yv, row in zip(ys, values):
+        print(f"{yv:>14.5g}  " + "  ".join(f"{v:>10.4g}" if np.isfinite(v) else f"{'-':>10}" for v in row))
+    for message in sorted(set(result.errors.values())):
+        print(f"no root: {message}")
+    print(f"({elapsed:.2f} s)")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from pathlib import Path
 
@@ -420,6 +518,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_stress(args)
         if args.command == "sweep":
             return cmd_sweep(args)
+        if args.command == "map":
+            return cmd_map(args)
         if args.command == "bench":
             return cmd_bench(args)
         return cmd_table2(args)

@@ -402,3 +402,30 @@ def test_the_degenerate_pair_toggle_shows_the_sin_member(server, page):
     sin_png = shot(page, "pair-sin", page.locator(".md-field canvas").first)
     assert difference(cos_png, sin_png) > 0.01
     shot(page, "app-pair", page.locator(".md-field").first)
+
+
+def test_a_map_of_two_parameters(server, page):
+    """Map tab: gap x E2/E1 of the selected root (continuation along rows), image with colour bar,
+    CSV download."""
+    page.goto(server + "?vessel=elastic")
+    wait_readout(page, 2)
+    page.get_by_text("Map", exact=True).click()
+    for name, value in (("x-points", "4"), ("y-points", "3")):
+        box = page.locator(f".md-map-{name} input")
+        box.fill(value)
+        box.press("Enter")
+    page.locator(".md-map-run button").click()
+    info = page.locator(".md-map-info div").first
+    info.wait_for(timeout=60_000)
+    deadline = time.time() + 120
+    while time.time() < deadline and "3 × 4 points" not in info.inner_text():
+        page.wait_for_timeout(300)
+    assert "3 × 4 points, root 0 of n = 2" in info.inner_text() and "without a root" not in info.inner_text()
+    page.locator(".md-map canvas").first.wait_for()
+    page.wait_for_timeout(500)
+    shot(page, "app-map", page.locator(".md-map").first)
+    with page.expect_download() as dl:
+        page.get_by_text("Download map (CSV)").click()
+    lines = Path(dl.value.path()).read_text().splitlines()
+    assert lines[0].startswith("gap,E2/E1,omega_re") and len(lines) == 1 + 12
+    assert all(line.split(",")[-2] == "True" for line in lines[1:])     # every point certified

@@ -12,7 +12,7 @@ from ..engine import FOREGROUND, work_key
 from ..trace import trace
 
 #: the tabs under the spectrum, in their order
-TAB_FIELD, TAB_3D, TAB_SWEEP, TAB_ROOTS, TAB_PROFILES = range(5)
+TAB_FIELD, TAB_3D, TAB_SWEEP, TAB_ROOTS, TAB_PROFILES, TAB_MAP = range(6)
 
 
 class Extras:
@@ -32,6 +32,7 @@ class Extras:
             self.field_panel = self.field.panel
         self._sweep = None  # built when its tab is first shown
         self._profiles = None
+        self._map = None
         from .three_d import ThreeDView
 
         self.three_d = ThreeDView(explorer, fields_module, gl_message)
@@ -56,6 +57,15 @@ class Extras:
 
             self._profiles = ProfilesView(self.ex)
         return self._profiles
+
+    @property
+    def map(self):
+        """The map of two parameters (built on first use)."""
+        if self._map is None:
+            from .map import MapView
+
+            self._map = MapView(self.ex)
+        return self._map
 
     def context(self):
         ex = self.ex
@@ -85,6 +95,8 @@ class Extras:
             self.sweep.context_changed(ctx)
         elif active == TAB_PROFILES and self.field is not None:
             self.profiles.refresh(ctx)
+        elif active == TAB_MAP:
+            self.map.context_changed(ctx)
 
     async def _field_work(self, req) -> None:
         """The visible field of the selected mode, computed on the engine (foreground)."""
