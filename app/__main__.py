@@ -20,6 +20,8 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 # server's time with 30 sessions); the page is checked once in the tests instead
 # (tests/test_app_session.py::test_page_models_pass_bokehs_integrity_checks).
 os.environ.setdefault("BOKEH_VALIDATE_DOC", "false")
+# every script and stylesheet from this server, none from a CDN: the page works without a network
+os.environ.setdefault("BOKEH_RESOURCES", "server")
 
 from .limits import DEFAULT, Limits  # noqa: E402
 
@@ -102,14 +104,50 @@ def create_app(engine, limits: Limits, gl_message: str | None = None) -> None:
     PAGES_BUILT[0] += 1
 
 
+#: system fonts only (no web font request): Open Sans where installed, then the platform's own
+LOCAL_FONTS = "'Open Sans', system-ui, 'Segoe UI', Roboto, 'Helvetica Neue', Arial, 'DejaVu Sans', sans-serif"
+
+
+_DESIGN: list = []
+
+
+def offline_design():
+    """Panel's Fast design without its Google Fonts stylesheet (Panel has no option for it), so the
+    page never waits for a font server it cannot reach.  Named and placed like Fast, so its own
+    relative resources (fast_design.js) resolve as before."""
+    if not _DESIGN:
+        from panel.theme import Fast
+
+        _DESIGN.append(type("Fast", (Fast,), {"_resources": {**Fast._resources, "font": {}},
+                                              "__module__": Fast.__module__}))
+    return _DESIGN[0]
+
+
+def serve_styles_locally(doc) -> None:
+    """Components' stylesheets from this server, not from Panel's CDN.  Panel points a model's
+    stylesheets at its CDN until the page's HTML is rendered, and patches only the models of the
+    document's roots then: a model made in between (a session's first results) kept the CDN URL,
+    which fails offline.  Setting the page's local ``dist_url`` first makes every model local."""
+    from panel.io.resources import LOCAL_DIST
+    from panel.io.state import state
+
+    if doc is not None:
+        local = f"{state.rel_path}/{LOCAL_DIST}" if state.rel_path else LOCAL_DIST
+        doc._template_variables["dist_url"] = local
+
+
 def build_page(args: dict[str, str], engine, limits: Limits, gl_message: str | None) -> None:
     """The explorer's page (:class:`app.session.Explorer` in Panel's template) on the current document."""
     import panel as pn
 
     from .session import Explorer
 
+    serve_styles_locally(pn.state.curdoc)
     ex = Explorer(args, gl_message, engine=engine, limits=limits)
     template = pn.template.FastListTemplate(
+        design=offline_design(),
+        font=LOCAL_FONTS,
+        font_url="",          # no web font: the page works offline (a lecture hall without a network)
         title="microdisk explorer: micro-ring in viscous fluid",
         sidebar=ex.sidebar,
         main=ex.main,

@@ -429,3 +429,27 @@ def test_a_map_of_two_parameters(server, page):
     lines = Path(dl.value.path()).read_text().splitlines()
     assert lines[0].startswith("gap,E2/E1,omega_re") and len(lines) == 1 + 12
     assert all(line.split(",")[-2] == "True" for line in lines[1:])     # every point certified
+
+
+def test_the_page_needs_no_network(server, page):
+    """A lecture hall without a network: no request leaves the server (no web font, no CDN
+    stylesheet), on the first page and in every tab."""
+    outside: list[str] = []
+
+    def route(r):
+        if r.request.url.startswith(server):
+            r.continue_()
+        else:
+            outside.append(r.request.url)
+            r.abort()
+
+    page.route("**/*", route)
+    page.goto(server)
+    wait_readout(page, 2)
+    wait_field(page)
+    for tab in ("3-D", "Sweep", "Roots table", "Profiles", "Map"):
+        page.get_by_text(tab, exact=True).click()
+        page.wait_for_timeout(700)
+    assert outside == []
+    font = page.evaluate("getComputedStyle(document.body).fontFamily")
+    assert font.rstrip().endswith("sans-serif")     # local fonts, with a generic fallback last
