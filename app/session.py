@@ -17,10 +17,10 @@ from .engine import BACKGROUND, FOREGROUND, Engine, work_key
 from .jobs import SessionJobs
 from .limits import Limits
 from .sidebar import build_sidebar
-from .state import ExplorerState, apply_parameters, from_query, to_query
+from .state import TABS, ExplorerState, apply_parameters, from_query, to_query
 from .trace import trace
 from .views.complex_plane import ComplexPlaneView
-from .views.extras import TAB_ROOTS
+from .views.extras import TAB_TITLES
 from .views.readout import ReadoutView, StatusView
 from .views.roots import RootsView
 from .views.spectrum import SpectrumView
@@ -115,26 +115,25 @@ class Explorer:
         self._flush_scheduled = False
         self._url_dirty = False
         self._refining: str | None = None  # the key of the selected root's mpmath polish
+        self._url_settled = False  # the URL has been rewritten from the state once (after connecting)
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
         self.state.apply_limits(self.limits)
         messages = from_query(self.state, args or {}, self.limits)
-        for i, m in enumerate(messages):
-            self.status.set(f"url{i}", m, "error")
+        self._url_messages = [f"url{i}" for i in range(len(messages))]
+        for key, m in zip(self._url_messages, messages):
+            self.status.set(key, m, "error")
         # the hidden tabs' views are built, and join the page, when first shown: a new session builds
         # and sends about a quarter fewer Bokeh models (page creation runs on the server's event loop)
-        self._tab_contents = [lambda: self.extras.field_panel, lambda: self.extras.three_d_panel,
-                              lambda: self.extras.sweep.panel, lambda: self._roots_view().panel,
-                              lambda: self.extras.profiles.panel, lambda: self.extras.map.panel]
-        self._tab_slots = [pn.Column(self._tab_contents[0](), sizing_mode="stretch_width")] + [
-            pn.Column(sizing_mode="stretch_width") for _ in self._tab_contents[1:]]
-        self.tabs = pn.Tabs(
-            *zip(("Mode field", "3-D", "Sweep", "Roots table", "Profiles", "Map"), self._tab_slots),
-            dynamic=False,
-            sizing_mode="stretch_width",
-        )
-        self.tabs.param.watch(self._tab_changed, "active")
+        self._tab_slots = {name: pn.Column(sizing_mode="stretch_width") for name in TABS}
+        self._tab_slots["field"].objects = [self.extras.panel("field")]
+        self.tabs = pn.Tabs(*((TAB_TITLES[name], slot) for name, slot in self._tab_slots.items()),
+                            dynamic=False, sizing_mode="stretch_width")
+        self.tabs.param.watch(lambda e: setattr(self.state, "tab", TABS[e.new]), "active")
+        self.state.param.watch(self._tab_changed, "tab")
+        if self.state.tab != "field":  # from the URL
+            self._tab_changed()
         st = self.state
         st.param.watch(self._live, [p for p in SPECTRUM_INPUTS if p not in DISCRETE])
         st.param.watch(self._committed, DISCRETE)
@@ -144,6 +143,7 @@ class Explorer:
         st.param.watch(lambda e: self._redraw(), "units")
         st.param.watch(lambda e: self.extras.refresh(), "quantity")
         self._bind_field(st)
+        self._bind_url(st)
         self.sidebar = build_sidebar(st, self.limits)
         self.main = [
             pn.Column(self.readout.panel, self.status.panel, sizing_mode="stretch_width"),
@@ -157,16 +157,26 @@ class Explorer:
         self._url_dirty = bool(messages)
 
     def _bind_field(self, st: ExplorerState) -> None:
-        """The field view's quantity and phase are the state's (so the URL has them, both ways)."""
+        """The field view's controls are the state's (so the URL has them, both ways)."""
         field = self.extras.field
         if field is None:
             return
-        field.quantity.value, field.phase.value = st.quantity, st.phase
-        field.quantity.param.watch(lambda e: setattr(st, "quantity", e.new), "value")
-        st.param.watch(lambda e: setattr(field.quantity, "value", e.new), "quantity")
+        for attr, widget in (("quantity", field.quantity), ("arrows", field.arrows),
+                             ("streamlines", field.stream), ("member", field.member)):
+            widget.value = getattr(st, attr)
+            widget.param.watch(lambda e, a=attr: setattr(st, a, e.new), "value")
+            st.param.watch(lambda e, w=widget: setattr(w, "value", e.new), attr)
+        field.phase.value = st.phase
         field.phase.param.watch(lambda e: setattr(st, "phase", e.new), "value_throttled")
         st.param.watch(lambda e: setattr(field.phase, "value", e.new), "phase")
-        st.param.watch(lambda e: self.update_url(), ["quantity", "phase"])
+
+    def _bind_url(self, st: ExplorerState) -> None:
+        """Controls that change no spectrum go to the URL at once (the spectrum's inputs go once
+        their roots are shown); the first change by the user clears the URL's messages."""
+        st.param.watch(lambda *e: self.update_url(), ["quantity", "phase", "arrows", "streamlines", "member",
+                                                     "tab"])
+        st.sweep.param.watch(lambda *e: self.update_url(), list(st.sweep.param)[1:])
+        st.map.param.watch(lambda *e: self.update_url(), list(st.map.param)[1:])
 
     # ---- session life cycle ----------------------------------------------------------------------
     def _connected(self) -> None:
@@ -175,6 +185,7 @@ class Explorer:
         self.jobs.connected()
         if self._url_dirty:
             self.update_url()
+        self._url_settled = True
 
     def _destroyed(self, session_context) -> None:
         """Tab closed, reload, or a page that never connected: cancel everything of this session."""
@@ -323,7 +334,7 @@ class Explorer:
         )
         self.plane.update(main, st.units, sel)
         self._roots_args = (req.params, req.case, req.vessel, main)
-        if self.tabs.active == TAB_ROOTS:
+        if self.state.tab == "roots":
             self._roots_view().update(*self._roots_args)
         elif self.roots is not None:
             self.roots.stale = True
@@ -388,11 +399,13 @@ class Explorer:
         return bool(ms and ms.certified)
 
     # ---- events --------------------------------------------------------------------------------
-    def _tab_changed(self, event) -> None:
-        slot = self._tab_slots[event.new]
+    def _tab_changed(self, *_) -> None:
+        tab = self.state.tab
+        self.tabs.active = TABS.index(tab)
+        slot = self._tab_slots[tab]
         if not slot.objects:
-            slot.objects = [self._tab_contents[event.new]()]
-        if event.new == TAB_ROOTS and self.roots.stale and self._roots_args is not None:
+            slot.objects = [self._roots_view().panel if tab == "roots" else self.extras.panel(tab)]
+        if tab == "roots" and self.roots.stale and self._roots_args is not None:
             self.roots.update(*self._roots_args)
         self.extras.refresh()
 
@@ -445,6 +458,10 @@ class Explorer:
 
     def update_url(self) -> None:
         self._url_dirty = False
+        if self._url_settled:   # a change by the user: the URL's own messages are history
+            for key in self._url_messages:
+                self.status.set(key)
+            self._url_messages = []
         try:
             if pn.state.location is not None:
                 pn.state.location.search = to_query(self.state)

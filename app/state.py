@@ -8,7 +8,9 @@ from urllib.parse import urlencode
 import param
 
 from solver.fields import QUANTITIES
+from solver.maps import QUANTITIES as MAP_QUANTITIES
 from solver.params import CASES, N_MAX, PRESETS, VESSELS, ParameterError, Parameters, names
+from solver.sweep import DERIVED
 
 from .configs import STACKS, compact, is_json, parse
 from .limits import DEFAULT, Limits
@@ -16,6 +18,42 @@ from .units import SLIDERS, SPEC
 
 #: the field view's quantities (the solver's registry); the URL's ``quantity`` takes these names
 QUANTITY_NAMES = tuple(QUANTITIES)
+
+
+#: what a sweep or a map may vary: the derived quantities of solver.sweep, then every parameter
+SWEEPABLE = (*DERIVED, *names())
+#: the tabs under the spectrum, in their order (app.views.extras.VIEWS builds them)
+TABS = ("field", "3d", "sweep", "roots", "profiles", "map")
+
+
+class SweepSettings(param.Parameterized):
+    """The sweep of one quantity (the paper's Figs 3, 4)."""
+
+    quantity = param.Selector(default="gap", objects=list(SWEEPABLE), doc="the quantity swept")
+    lo = param.Number(0.1e-6, doc="first value (SI)")
+    hi = param.Number(15e-6, doc="last value (SI)")
+    points = param.Integer(25, bounds=(3, 10000), doc="values swept")
+    log = param.Boolean(True, doc="logarithmic spacing")
+
+
+class MapSettings(param.Parameterized):
+    """A map of two parameters: the two axes (a sweepable quantity, its range, points, spacing) and
+    the quantity drawn (a key of :data:`solver.maps.QUANTITIES`)."""
+
+    URL = ("x", "x_from", "x_to", "x_points", "x_log", "y", "y_from", "y_to", "y_points", "y_log",
+           "quantity")
+
+    x = param.Selector(default="gap", objects=list(SWEEPABLE), doc="the quantity along the columns")
+    x_from = param.Number(1e-6, doc="first column value (SI)")
+    x_to = param.Number(20e-6, doc="last column value (SI)")
+    x_points = param.Integer(12, bounds=(2, 60), doc="columns")
+    x_log = param.Boolean(True, doc="logarithmic spacing of the columns")
+    y = param.Selector(default="E2/E1", objects=list(SWEEPABLE), doc="the quantity along the rows")
+    y_from = param.Number(1.0, doc="first row value (SI)")
+    y_to = param.Number(1e3, doc="last row value (SI)")
+    y_points = param.Integer(10, bounds=(2, 60), doc="rows")
+    y_log = param.Boolean(True, doc="logarithmic spacing of the rows")
+    quantity = param.Selector(default="natural_frequency", objects=list(MAP_QUANTITIES), doc="what is drawn")
 
 
 def _num(attr: str, default: float) -> param.Number:
@@ -42,6 +80,12 @@ class ExplorerState(param.Parameterized):
     incompressible = param.Boolean(False, doc="c1 = c2 = inf")
     quantity = param.Selector(default="speed", objects=list(QUANTITY_NAMES), doc="the field view's quantity")
     phase = param.Number(0.0, bounds=(0.0, 2 * math.pi))
+    arrows = param.Boolean(True, doc="velocity arrows on the field")
+    streamlines = param.Boolean(True, doc="streamlines on the field")
+    member = param.Selector(default="cos", objects=["cos", "sin"], doc="member of the degenerate pair")
+    tab = param.Selector(default="field", objects=list(TABS), doc="the view under the spectrum")
+    sweep = param.ClassSelector(class_=SweepSettings, default=SweepSettings(), instantiate=True)
+    map = param.ClassSelector(class_=MapSettings, default=MapSettings(), instantiate=True)
     commit = param.Event(doc="a slider was released: expensive views update")
 
     a1_um = _num("a1_um", 5.0)
@@ -95,6 +139,9 @@ class ExplorerState(param.Parameterized):
             self.param[name].bounds = (0, limits.n_max)
         self.param["index"].bounds = (0, limits.index_max)
         self.param["count"].bounds = (1, limits.count_max)
+        points = max(2, min(60, limits.map_points_max // 2))
+        for which in ("x", "y"):
+            self.map.param[f"{which}_points"].bounds = (2, points)
 
     @property
     def configuration(self) -> str:
@@ -148,77 +195,121 @@ def _parse_float(text: str) -> float:
     return v
 
 
+#: the URL's keys (their names are public: shared links) -> (sub-object of the state or "", attribute)
+URL_FIELDS: dict[str, tuple[str, str]] = {
+    "case": ("", "case"), "vessel": ("", "vessel"), "units": ("", "units"), "quantity": ("", "quantity"),
+    "n": ("", "n"), "index": ("", "index"), "nmin": ("", "n_min"), "nmax": ("", "n_max"),
+    "count": ("", "count"), "overlay": ("", "overlay"), "phase": ("", "phase"),
+    "arrows": ("", "arrows"), "stream": ("", "streamlines"), "member": ("", "member"), "tab": ("", "tab"),
+    "sweep": ("sweep", "quantity"), "sweep_from": ("sweep", "lo"), "sweep_to": ("sweep", "hi"),
+    "sweep_points": ("sweep", "points"), "sweep_log": ("sweep", "log"),
+    **{f"map_{k}": ("map", k) for k in MapSettings.URL},
+}
+#: integer keys beyond a server limit are clamped (with a message) rather than refused
+URL_LIMITS = {"n": "n_max", "index": "index_max", "nmin": "n_max", "nmax": "n_max", "count": "count_max",
+              "sweep_points": "sweep_points_max"}
+TRUE, FALSE = ("1", "true", "True", "yes", "on"), ("0", "false", "False", "no", "off")
+
+
+def _owner(state: ExplorerState, path: str) -> param.Parameterized:
+    return getattr(state, path) if path else state
+
+
+def _rule(p: param.Parameter) -> str:
+    """What a URL value of parameter ``p`` must be, in words (from its type and bounds)."""
+    if isinstance(p, param.Boolean):
+        return "0 or 1"
+    if isinstance(p, param.Selector):
+        return "one of " + ", ".join(map(str, p.objects))
+    lo, hi = p.bounds or (None, None)
+    kind = "an integer" if isinstance(p, param.Integer) else "a number"
+    if lo is not None and hi is not None:
+        return f"{kind} from {lo:g} to {hi:g}"
+    return f"{kind} of at least {lo:g}" if lo is not None else kind
+
+
+def _coerce(p: param.Parameter, text: str):
+    """The value of URL text for parameter ``p`` (ValueError if it is not of the parameter's type;
+    the bounds are checked by the parameter itself)."""
+    if isinstance(p, param.Boolean):
+        if text in TRUE or text in FALSE:
+            return text in TRUE
+        raise ValueError(text)
+    if isinstance(p, param.Selector):
+        if text not in p.objects:
+            raise ValueError(text)
+        return text
+    if isinstance(p, param.Integer):
+        x = _parse_float(text)
+        if not (math.isfinite(x) and x.is_integer()):
+            raise ValueError(text)
+        return int(x)
+    if isinstance(p, param.Number):
+        x = _parse_float(text)
+        if not math.isfinite(x):
+            raise ValueError(text)
+        return x
+    return text
+
+
+def _set_field(state: ExplorerState, key: str, text: str, limits: Limits) -> list[str]:
+    """Set URL field ``key`` from ``text``: [] or the messages (refused: the default stays)."""
+    path, attr = URL_FIELDS[key]
+    owner = _owner(state, path)
+    p = owner.param[attr]
+    try:
+        value = _coerce(p, text)
+        messages = []
+        if key in URL_LIMITS and isinstance(value, int) and value >= (p.bounds or (0, 0))[0]:
+            value, clamped = limits.clamp(URL_LIMITS[key], value, f"URL: {key}")
+            messages = [clamped] if clamped else []
+        owner.param.update(**{attr: value})    # the parameter's bounds and objects validate it
+        return messages
+    except ValueError:
+        rule = f"an integer of at least {p.bounds[0]:g}" if key in URL_LIMITS else _rule(p)
+        if key == "phase":
+            rule = "a number from 0 to 2 pi rad"
+        return [f"URL: {key} must be {rule} (got {text[:40]!r}); using the default {getattr(owner, attr)}"]
+
+
 def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFAULT) -> list[str]:
-    """Set ``state`` from URL query values (command-line names); returns one message per value that
-    was invalid (that value keeps its default) or beyond the server's ``limits`` (clamped)."""
+    """Set ``state`` from URL query values; returns one message per value that was invalid (that
+    value keeps its default) or beyond the server's ``limits`` (clamped).  The fields of
+    :data:`URL_FIELDS` are read and validated from their parameters' types, bounds and objects;
+    the physical parameters are SI values (names as on the command line) relative to the preset."""
     messages: list[str] = []
-    updates: dict = {}
     preset = args.get("preset", "paper")
     if preset not in PRESETS:
         messages.append(f"URL: preset must be one of {', '.join(PRESETS)} (got {preset!r}); using paper")
         preset = "paper"
-    updates["preset"] = preset
-    for key, allowed in (
-        ("case", CASES),
-        ("vessel", VESSELS),
-        ("units", ("nondim", "Hz", "rad/s")),
-        ("quantity", QUANTITY_NAMES),
-    ):
+    state.preset = preset
+    for key in URL_FIELDS:
         if key in args:
-            if args[key] in allowed:
-                updates[key] = args[key]
-            else:
-                messages.append(
-                    f"URL: {key} must be one of {', '.join(allowed)} (got {args[key]!r}); "
-                    f"using {getattr(state, key)}"
-                )
-    for key, attr, limit in (
-        ("n", "n", "n_max"),
-        ("index", "index", "index_max"),
-        ("nmin", "n_min", "n_max"),
-        ("nmax", "n_max", "n_max"),
-        ("count", "count", "count_max"),
-    ):
-        if key in args:
-            lo = 1 if key == "count" else 0
-            try:
-                x = _parse_float(args[key])
-                if not (math.isfinite(x) and x.is_integer() and x >= lo):
-                    raise ValueError
-                v = int(x)   # beyond the server's limit: clamped below
-            except (ValueError, ParameterError):
-                messages.append(
-                    f"URL: {key} must be an integer of at least {lo} (got {args[key]!r}); "
-                    f"using the default {getattr(state, attr)}"
-                )
-                continue
-            v, clamped = limits.clamp(limit, v, f"URL: {key}")
-            if clamped:
-                messages.append(clamped)
-            updates[attr] = v
+            messages += _set_field(state, key, args[key], limits)
     if "stack" in args:
         text = args["stack"]
         try:
             if is_json(text):
-                updates["stack"] = compact(parse(text))
+                state.stack = compact(parse(text))
             elif text in STACKS:
-                updates["stack"] = text
+                state.stack = text
             else:
                 raise ParameterError(f"stack must be one of {', '.join(STACKS)} or a stack as JSON "
                                      f"(got {text[:40]!r})")
         except ParameterError as exc:
             messages.append(f"URL: {exc}; using the paper's case")
-    if "phase" in args:
-        try:
-            ph = _parse_float(args["phase"])
-            if not 0.0 <= ph <= 2 * math.pi:
-                raise ValueError
-            updates["phase"] = ph
-        except ValueError:
-            messages.append(f"URL: phase must be a number from 0 to 2 pi rad (got {args['phase']!r}); "
-                            "using 0")
-    if "overlay" in args:
-        updates["overlay"] = args["overlay"] in ("1", "true", "True", "yes")
+    messages += _physical_from_query(state, preset, args)
+    if state.index >= state.count:
+        state.count = min(state.index + 1, limits.count_max)
+    unknown = sorted(set(args) - set(names()) - set(URL_FIELDS) - {"preset", "stack", "theme"})
+    if unknown:
+        messages.append(f"URL: unknown key(s) ignored: {', '.join(unknown)}")
+    return messages
+
+
+def _physical_from_query(state: ExplorerState, preset: str, args: dict[str, str]) -> list[str]:
+    """The physical parameters of the URL (SI), each checked; a bad one keeps the preset's value."""
+    messages: list[str] = []
     base = PRESETS[preset]
     changes: dict[str, float] = {}
     for key in names():
@@ -240,41 +331,31 @@ def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFA
                 p = candidate
             except ParameterError as exc:
                 messages.append(f"URL: {exc}; using the default {key}={getattr(p, key):.6g}")
-    updates.update(slider_values(p))
-    state.param.update(**updates)
-    if state.index >= state.count:
-        state.count = min(state.index + 1, limits.count_max)
-    unknown = sorted(
-        set(args)
-        - set(names())
-        - {"preset", "case", "vessel", "stack", "units", "quantity", "phase", "n", "index", "nmin", "nmax",
-           "count", "overlay"}
-    )
-    if unknown:
-        messages.append(f"URL: unknown key(s) ignored: {', '.join(unknown)}")
+    state.param.update(**slider_values(p))
     return messages
 
 
+def _serialize(value) -> str:
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, float):
+        return f"{value:.12g}"   # 12 digits: a reload gives the same |omega| to every digit shown
+    return str(value)
+
+
 def to_query(state: ExplorerState) -> str:
-    """The query string that restores ``state`` (parameters that differ from the preset only)."""
+    """The query string that restores ``state``: every URL field that differs from its default,
+    and the physical parameters that differ from the preset (SI)."""
     q: dict[str, str] = {}
     if state.preset != "paper":
         q["preset"] = state.preset
-    q.update(case=state.case, vessel=state.vessel, n=str(state.n), index=str(state.index))
+    for key, (path, attr) in URL_FIELDS.items():
+        owner = _owner(state, path)
+        value = getattr(owner, attr)
+        if key in ("case", "vessel", "n", "index") or value != owner.param[attr].default:
+            q[key] = _serialize(value)
     if state.stack:
         q["stack"] = state.stack
-    if state.units != "nondim":
-        q["units"] = state.units
-    if (state.n_min, state.n_max) != (0, 10):
-        q.update(nmin=str(state.n_min), nmax=str(state.n_max))
-    if state.count != 3:
-        q["count"] = str(state.count)
-    if state.overlay:
-        q["overlay"] = "1"
-    if state.quantity != "speed":
-        q["quantity"] = state.quantity
-    if state.phase != 0.0:
-        q["phase"] = f"{state.phase:.6g}"
     try:
         p = state.parameters()
     except ParameterError:
@@ -283,7 +364,7 @@ def to_query(state: ExplorerState) -> str:
     for key in names():
         v, b = getattr(p, key), getattr(base, key)
         if not math.isclose(v, b, rel_tol=1e-9):
-            q[key] = f"{v:.12g}"   # 12 digits: a reload gives the same |omega| to every digit shown
+            q[key] = _serialize(float(v))
     return "?" + urlencode(q)
 
 

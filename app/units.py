@@ -7,7 +7,11 @@ from dataclasses import dataclass
 
 from solver.modes import Mode
 
-_PREFIXES = [(1e9, "G"), (1e6, "M"), (1e3, "k"), (1.0, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n")]
+#: the SI prefixes shown, largest first (the one table: :func:`si` and the Bokeh tick formatters)
+PREFIXES: tuple[tuple[float, str], ...] = (
+    (1e12, "T"), (1e9, "G"), (1e6, "M"), (1e3, "k"), (1.0, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n"),
+    (1e-12, "p"),
+)
 
 FREQUENCY_UNITS = {"Hz": "|ω|/2π (Hz)", "rad/s": "|ω| (rad/s)", "nondim": "|ω| a1²/ν"}
 
@@ -16,25 +20,30 @@ def si(value: float, unit: str, digits: int = 4) -> str:
     """``value`` with an SI prefix, e.g. si(2e6, 'Pa') -> '2 MPa'."""
     if value == 0 or not math.isfinite(value):
         return f"{value:.{digits}g} {unit}".strip()
-    for factor, prefix in _PREFIXES:
+    for factor, prefix in PREFIXES:
         if abs(value) >= factor * 0.9995:
             return f"{value / factor:.{digits}g} {prefix}{unit}".strip()
     return f"{value:.{digits}g} {unit}".strip()
 
 
-def magnitude(mode: Mode, units: str) -> float:
-    """|omega| of ``mode`` in the chosen frequency unit."""
+def per_radian(units: str, time_scale: float) -> float:
+    """The factor from a nondimensional omega a1²/nu to ``units`` ('nondim', 'rad/s' or 'Hz'):
+    1, 1/T or 1/(2 pi T) with T = a1²/nu the time scale (s).  The one unit conversion."""
     if units == "nondim":
-        return mode.abs_nd
-    w = abs(mode.omega)
-    return w / (2 * math.pi) if units == "Hz" else w
+        return 1.0
+    return 1.0 / time_scale / (2 * math.pi if units == "Hz" else 1.0)
 
 
 def complex_in(mode: Mode, units: str) -> complex:
     """omega of ``mode`` in the chosen unit (Hz: omega/2 pi)."""
     if units == "nondim":
         return mode.Omega
-    return mode.omega / (2 * math.pi) if units == "Hz" else mode.omega
+    return mode.omega * per_radian(units, 1.0)
+
+
+def magnitude(mode: Mode, units: str) -> float:
+    """|omega| of ``mode`` in the chosen frequency unit."""
+    return abs(complex_in(mode, units))
 
 
 def fmt_complex(z: complex, digits: int = 5) -> str:
@@ -80,16 +89,31 @@ SLIDERS: tuple[SliderSpec, ...] = (
 SPEC = {s.attr: s for s in SLIDERS}
 
 
-LOG_TICK_JS = """
-const v = Math.pow(10, tick);
-const p = [[1e9, 'G'], [1e6, 'M'], [1e3, 'k'], [1, ''], [1e-3, 'm'], [1e-6, 'µ'], [1e-9, 'n']];
-for (const [f, s] of p) { if (v >= f * 0.9995) return (v / f).toPrecision(3) + ' ' + s + UNIT; }
-return v.toExponential(2) + ' ' + UNIT;
+def _prefix_js(value: str, unit: str, trim: bool = True) -> str:
+    """JavaScript that formats ``value`` (an expression) to 3 digits with an SI prefix from
+    :data:`PREFIXES`; ``trim``: without trailing zeros ('2 mPa·s', axis ticks), else '2.00 mPa·s'."""
+    table = ", ".join(f"[{f:g}, '{p}']" for f, p in PREFIXES)
+    plus = "+" if trim else ""
+    return f"""
+const v = {value};
+if (v === 0) return '0';
+const a = Math.abs(v);
+for (const [f, s] of [{table}]) {{
+  if (a >= f * 0.9995) return {plus}(v / f).toPrecision(3) + ' ' + s + {unit!r};
+}}
+return v.toExponential(2) + ' ' + {unit!r};
 """
 
 
-def log_formatter(unit: str):
-    """A Bokeh formatter that shows a log10 slider value as the SI value with a prefix."""
+def si_formatter(unit: str):
+    """Bokeh ticks with an SI prefix and ``unit`` (e.g. '12.5 kHz', '20 µm'), as :func:`si`."""
     from bokeh.models import CustomJSTickFormatter
 
-    return CustomJSTickFormatter(code=LOG_TICK_JS.replace("UNIT", repr(unit)))
+    return CustomJSTickFormatter(code=_prefix_js("tick", unit))
+
+
+def log_formatter(unit: str):
+    """Bokeh ticks for a slider that moves log10 of the SI value: the SI value with a prefix."""
+    from bokeh.models import CustomJSTickFormatter
+
+    return CustomJSTickFormatter(code=_prefix_js("Math.pow(10, tick)", unit, trim=False))

@@ -89,6 +89,7 @@ def test_cli_map(tmp_path, capsys):
 def test_map_tab_in_process(monkeypatch):
     """The Map tab: settings from param, the rows on the engine, the image, hover, downloads."""
     pytest.importorskip("panel")
+    from app.state import to_query
     from tests.test_app_session import GatedEngine, explorer, run
 
     async def main():
@@ -100,9 +101,8 @@ def test_map_tab_in_process(monkeypatch):
             await asyncio.sleep(0.01)
             if ex.shown is not None and not ex.shown.partial:
                 break
-        from app.views.extras import TAB_MAP
-
-        ex.tabs.active = TAB_MAP
+        ex.state.tab = "map"
+        assert ex.tabs.active == 5 and "tab=map" in to_query(ex.state)
         view = ex.extras.map
         s = view.settings
         assert (s.x, s.y) == ("gap", "E2/E1") and s.x_log

@@ -6,11 +6,11 @@ import math
 
 import panel as pn
 from bokeh.core.properties import value
-from bokeh.models import BasicTickFormatter, CustomJSTickFormatter, Legend, LegendItem, LogTickFormatter
+from bokeh.models import BasicTickFormatter, Legend, LegendItem, LogTickFormatter
 
 from solver.modes import Mode
 
-from ..units import FREQUENCY_UNITS, complex_in, magnitude, si
+from ..units import FREQUENCY_UNITS, complex_in, magnitude, si, si_formatter
 
 
 class LiveHTML(pn.pane.HTML):
@@ -43,15 +43,6 @@ def add_glyph(fig, glyph, source, legend: str | None = None, selectable: bool = 
     return renderer
 
 
-#: ticks with an SI prefix and the unit, e.g. '12.5 kHz', '300 µHz' (the hover and readout use si())
-_SI_JS = """
-const p = [[1e12, 'T'], [1e9, 'G'], [1e6, 'M'], [1e3, 'k'], [1, ''], [1e-3, 'm'], [1e-6, 'µ'],
-           [1e-9, 'n'], [1e-12, 'p']];
-if (tick === 0) return '0';
-const a = Math.abs(tick);
-for (const [f, s] of p) { if (a >= f * 0.9995) return +(tick / f).toPrecision(3) + ' ' + s + UNIT; }
-return tick.toExponential(2) + ' ' + UNIT;
-"""
 #: axis titles: the unit is in the tick labels for the dimensional choices
 AXIS_LABELS = {"nondim": "|ω| a1²/ν", "Hz": "frequency |ω|/2π", "rad/s": "angular frequency |ω|"}
 TICK_UNITS = {"Hz": "Hz", "rad/s": "rad/s"}
@@ -117,11 +108,6 @@ def rows(modes: list[Mode], units: str) -> dict:
 
 def axis_label(units: str) -> str:
     return AXIS_LABELS.get(units, FREQUENCY_UNITS[units])
-
-
-def si_formatter(unit: str) -> CustomJSTickFormatter:
-    """Ticks with an SI prefix and ``unit`` (e.g. '12.5 kHz', '20 µm')."""
-    return CustomJSTickFormatter(code=_SI_JS.replace("UNIT", repr(unit)))
 
 
 def tick_formatter(units: str, log: bool):

@@ -9,15 +9,21 @@ import panel as pn
 
 from .. import tasks
 from ..engine import FOREGROUND, work_key
+from ..state import TABS
 from ..trace import trace
+from .context import ModeContext, Services
 
-#: the tabs under the spectrum, in their order
-TAB_FIELD, TAB_3D, TAB_SWEEP, TAB_ROOTS, TAB_PROFILES, TAB_MAP = range(6)
+#: the tabs under the spectrum (their names are app.state.TABS, the URL's ``tab``): title of each
+TAB_TITLES = {"field": "Mode field", "3d": "3-D", "sweep": "Sweep", "roots": "Roots table",
+              "profiles": "Profiles", "map": "Map"}
+assert tuple(TAB_TITLES) == TABS
 
 
 class Extras:
     def __init__(self, explorer: Any, fields_module: Any, gl_message: str | None) -> None:
         self.ex = explorer
+        self.services = Services(explorer.jobs, explorer.engine, explorer.limits, explorer.status,
+                                 explorer.state, self.refresh)
         self.fields = fields_module
         self._last: dict[str, Any] = {}
         if fields_module is None:
@@ -35,7 +41,7 @@ class Extras:
         self._map = None
         from .three_d import ThreeDView
 
-        self.three_d = ThreeDView(explorer, fields_module, gl_message)
+        self.three_d = ThreeDView(self.services, fields_module, gl_message)
         self.three_d_panel = self.three_d.panel
         if self.field is not None:
             self.three_d.attach_phase(self.field)
@@ -55,7 +61,7 @@ class Extras:
         if self._profiles is None:
             from .profiles import ProfilesView
 
-            self._profiles = ProfilesView(self.ex)
+            self._profiles = ProfilesView(self.services)
         return self._profiles
 
     @property
@@ -64,43 +70,53 @@ class Extras:
         if self._map is None:
             from .map import MapView
 
-            self._map = MapView(self.ex)
+            self._map = MapView(self.services)
         return self._map
 
-    def context(self):
+    def context(self) -> ModeContext | None:
+        """The selected mode, frozen with what it was solved for (None before the first roots)."""
         ex = self.ex
         mode = ex.selected_mode()
         if mode is None or ex.shown is None:
             return None
-        return ex.shown.params, ex.shown.case, ex.shown.vessel, mode
+        return ModeContext(ex.shown.params, ex.shown.case, ex.shown.vessel, mode, ex.state.units)
+
+    def panel(self, tab: str):
+        """The content of ``tab`` (built on first use; the roots table is the explorer's)."""
+        return {"field": lambda: self.field_panel, "3d": lambda: self.three_d_panel,
+                "sweep": lambda: self.sweep.panel, "profiles": lambda: self.profiles.panel,
+                "map": lambda: self.map.panel}[tab]()
 
     def refresh(self) -> None:
         """Recompute what the visible tab shows, if its inputs changed."""
-        active = self.ex.tabs.active if hasattr(self.ex, "tabs") else 0
         ctx = self.context()
         if ctx is None:
             return
-        if active == TAB_FIELD and self.field is not None:
-            self.field.set_mode(ctx[3])
-            om = ctx[3].Omega
-            key = (*ctx[:3], ctx[3].n, ctx[3].index, f"{om.real:.9g},{om.imag:.9g}", *self.field.request())
-            if key != self._last.get("field"):
-                self._last["field"] = key
-                self.ex.status.set("field", "computing field…")
-                trace("field job submitted")
-                self.ex.jobs.run("field", self._field_work, (ctx, self.field.request()))
-        elif active == TAB_3D:
-            self.three_d.refresh(ctx)
-        elif active == TAB_SWEEP:
-            self.sweep.context_changed(ctx)
-        elif active == TAB_PROFILES and self.field is not None:
-            self.profiles.refresh(ctx)
-        elif active == TAB_MAP:
-            self.map.context_changed(ctx)
+        view = {"field": self._refresh_field, "3d": self.three_d.refresh,
+                "sweep": lambda c: self.sweep.context_changed(c),
+                "profiles": lambda c: self.profiles.refresh(c) if self.field is not None else None,
+                "map": lambda c: self.map.context_changed(c)}.get(self.ex.state.tab)
+        if view is not None:
+            view(ctx)
+
+    def _refresh_field(self, ctx: ModeContext) -> None:
+        if self.field is None:
+            return
+        mode = ctx.mode
+        self.field.set_mode(mode)
+        om = mode.Omega
+        key = (ctx.params, ctx.case, ctx.vessel, mode.n, mode.index, f"{om.real:.9g},{om.imag:.9g}",
+               *self.field.request())
+        if key != self._last.get("field"):
+            self._last["field"] = key
+            self.ex.status.set("field", "computing field…")
+            trace("field job submitted")
+            self.ex.jobs.run("field", self._field_work, (ctx, self.field.request()))
 
     async def _field_work(self, req) -> None:
         """The visible field of the selected mode, computed on the engine (foreground)."""
-        (params, case, vessel, mode), (quantity, phase, arrows, stream, member) = req
+        ctx, (quantity, phase, arrows, stream, member) = req
+        params, case, vessel, mode = ctx.params, ctx.case, ctx.vessel, ctx.mode
         gen = self.ex.jobs.current("field")
         size = min(tasks.FIELD_SIZE, self.ex.limits.field_grid_max)
         key = work_key("field", params, case, vessel, mode.n, mode.index, mode.Omega, quantity, phase,
@@ -114,5 +130,5 @@ class Extras:
         self.ex.jobs.apply("field", gen, self._field_apply, req, data)
 
     def _field_apply(self, req, data: dict) -> None:
-        self.field.update(data, req[0][3])
+        self.field.update(data, req[0].mode)
         self.ex.status.set("field")

@@ -8,11 +8,9 @@ from __future__ import annotations
 import asyncio
 import io
 import math
-from typing import Any
 
 import numpy as np
 import panel as pn
-import param
 from bokeh.models import ColorBar, ColumnDataSource, HoverTool, LinearColorMapper, LogColorMapper, Quad
 from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
@@ -23,42 +21,27 @@ from solver.sweep import DERIVED, SweepPoint
 
 from .. import tasks
 from ..engine import BACKGROUND, work_key
-from ..units import si
-from .common import LiveHTML, si_formatter
+from ..state import MapSettings
+from ..units import si, si_formatter
+from .common import LiveHTML
+from .context import ModeContext, Services
 from .sweep import CHOICES, default_range, unit_of
 
 #: quantities that span decades: a log colour scale
 LOG_QUANTITIES = {"natural_frequency", "damped_frequency", "abs_nd", "quality_factor"}
-AXES = list(CHOICES.values())
 
 
-class MapSettings(param.Parameterized):
-    """What the map computes: the two axes (a sweepable quantity, its range, points, spacing) and
-    the quantity drawn."""
-
-    x = param.Selector(default="gap", objects=AXES, doc="the quantity along the columns")
-    x_from = param.Number(1e-6, doc="first column value (SI)")
-    x_to = param.Number(20e-6, doc="last column value (SI)")
-    x_points = param.Integer(12, bounds=(2, 60), doc="columns")
-    x_log = param.Boolean(True, doc="logarithmic spacing of the columns")
-    y = param.Selector(default="E2/E1", objects=AXES, doc="the quantity along the rows")
-    y_from = param.Number(1.0, doc="first row value (SI)")
-    y_to = param.Number(1e3, doc="last row value (SI)")
-    y_points = param.Integer(10, bounds=(2, 60), doc="rows")
-    y_log = param.Boolean(True, doc="logarithmic spacing of the rows")
-    quantity = param.Selector(default="natural_frequency", objects=list(QUANTITIES), doc="what is drawn")
-
-    def axis(self, which: str) -> tuple[str, np.ndarray, bool]:
-        """(name, values, log) of axis 'x' or 'y'; raises ValueError for an impossible range."""
-        name, lo, hi = getattr(self, which), getattr(self, f"{which}_from"), getattr(self, f"{which}_to")
-        num, log = getattr(self, f"{which}_points"), getattr(self, f"{which}_log")
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo == hi:
-            raise ValueError(f"the {which} range of {name} must be two different finite numbers "
-                             f"(got {lo:g} to {hi:g})")
-        if log and not (lo > 0 and hi > 0):
-            raise ValueError(f"a logarithmic {which} axis needs positive values (got {lo:g} to {hi:g}); "
-                             "untick 'log' for a linear one")
-        return name, (np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)), log
+def axis_values(settings: MapSettings, which: str) -> tuple[str, np.ndarray, bool]:
+    """(name, values, log) of axis 'x' or 'y' of ``settings``; ValueError for an impossible range."""
+    name, num, log = (getattr(settings, f"{which}{k}") for k in ("", "_points", "_log"))
+    lo, hi = getattr(settings, f"{which}_from"), getattr(settings, f"{which}_to")
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo == hi:
+        raise ValueError(f"the {which} range of {name} must be two different finite numbers "
+                         f"(got {lo:g} to {hi:g})")
+    if log and not (lo > 0 and hi > 0):
+        raise ValueError(f"a logarithmic {which} axis needs positive values (got {lo:g} to {hi:g}); "
+                         "untick 'log' for a linear one")
+    return name, (np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)), log
 
 
 def _edges(values: np.ndarray, log: bool) -> np.ndarray:
@@ -77,12 +60,10 @@ def axis_label(name: str) -> str:
 
 
 class MapView:
-    def __init__(self, explorer: Any) -> None:
-        self.ex = explorer
-        self.settings = s = MapSettings()
-        points = explorer.limits.map_points_max
-        for which in ("x", "y"):
-            s.param[f"{which}_points"].bounds = (2, max(2, min(60, points // 2)))
+    def __init__(self, services: Services) -> None:
+        self.services = services
+        self.ctx: ModeContext | None = None       # the selected mode the map is made for
+        self.settings = s = services.state.map    # bounded by the server's limits (state.apply_limits)
         labels = {v: k for k, v in CHOICES.items()}
         w = {
             "x": pn.widgets.Select.from_param(s.param.x, name="columns (x)", options=CHOICES, width=240),
@@ -133,26 +114,29 @@ class MapView:
     # ---- settings ------------------------------------------------------------------------------
     def _axis_defaults(self, which: str) -> None:
         """A new quantity on an axis: its default range (from the current parameters) and spacing."""
-        ctx = self.ex.extras.context()
-        if ctx is None:
+        if self.ctx is None:
             return
-        lo, hi, log = default_range(ctx[0], getattr(self.settings, which))
+        lo, hi, log = default_range(self.ctx.params, getattr(self.settings, which))
         self.settings.param.update(**{f"{which}_from": float(f"{lo:.4g}"), f"{which}_to": float(f"{hi:.4g}"),
                                       f"{which}_log": log})
         unit = unit_of(getattr(self.settings, which))
         self.widgets[f"{which}_from"].name = f"from ({unit})" if unit else "from"
         self.widgets[f"{which}_to"].name = f"to ({unit})" if unit else "to"
 
-    def context_changed(self, ctx) -> None:
-        if not self._defaults_done:
+    def context_changed(self, ctx: ModeContext) -> None:
+        self.ctx = ctx
+        if not self._defaults_done:   # first visit: ranges from the parameters (unless the URL set them)
             self._defaults_done = True
+            s = self.settings
             for which in ("x", "y"):
-                self._axis_defaults(which)
-        if self.ex.jobs.running("map"):
+                keys = [f"{which}{k}" for k in ("", "_from", "_to", "_log")]
+                if all(getattr(s, k) == s.param[k].default for k in keys):
+                    self._axis_defaults(which)
+        if self.services.jobs.running("map"):
             return
         s = self.settings
         self.info.object = (
-            f"Root {ctx[3].index} of n = {ctx[3].n} ({ctx[1]}, {ctx[2]} vessel) over "
+            f"Root {ctx.mode.index} of n = {ctx.mode.n} ({ctx.case}, {ctx.vessel} vessel) over "
             f"{self._labels.get(s.x, s.x)} × {self._labels.get(s.y, s.y)}, every other parameter as in the "
             "sidebar; press Run. Column 0 is followed along the rows, then each row from its first point "
             "(continuation), rows in parallel on the server's workers."
@@ -160,42 +144,43 @@ class MapView:
 
     # ---- computing -----------------------------------------------------------------------------
     def start(self) -> None:
-        ctx = self.ex.extras.context()
+        ctx = self.ctx
         if ctx is None:
             return
         try:
-            xn, xs, xlog = self.settings.axis("x")
-            yn, ys, ylog = self.settings.axis("y")
+            xn, xs, xlog = axis_values(self.settings, "x")
+            yn, ys, ylog = axis_values(self.settings, "y")
             if xn == yn:
                 raise ValueError(f"the two axes must be different quantities (both are {xn})")
-            if ctx[1] not in ("vacuum", "outer", "both"):
+            if ctx.case not in ("vacuum", "outer", "both"):
                 raise ValueError("the map follows the paper's configurations (vacuum, outer, both): "
                                  "choose one of them instead of a stack")
         except ValueError as exc:
-            self.ex.status.set("map", str(exc), "error")
+            self.services.status.set("map", str(exc), "error")
             return
         points = len(xs) * len(ys)
-        limit = self.ex.limits.map_points_max
+        limit = self.services.limits.map_points_max
         if points > limit:
-            self.ex.status.set("map", f"a map of {len(xs)} × {len(ys)} = {points} points is above this "
+            self.services.status.set("map", f"a map of {len(xs)} × {len(ys)} = {points} points is above this "
                                f"server's limit of {limit} (the server's --max-map-points option raises it)",
                                "error")
             return
-        self.ex.status.set("map")
+        self.services.status.set("map")
         self.progress.visible, self.progress.value = True, 0
         self.stop.disabled, self.run.disabled = False, True
-        self.ex.jobs.run("map", self._work, (ctx, xn, tuple(xs), xlog, yn, tuple(ys), ylog))
+        self.services.jobs.run("map", self._work, (ctx, xn, tuple(xs), xlog, yn, tuple(ys), ylog))
 
     def cancel(self) -> None:
-        self.ex.jobs.cancel("map")
-        self.ex.status.set("map", "map cancelled", "warning")
+        self.services.jobs.cancel("map")
+        self.services.status.set("map", "map cancelled", "warning")
         self._done()
 
     async def _work(self, req) -> None:
         """Column 0, then every row as its own task (BACKGROUND - row: a big map never stalls
         another session's first roots); the progress bar counts rows."""
-        (params, case, vessel, mode), xn, xs, xlog, yn, ys, ylog = req
-        jobs, engine, limit = self.ex.jobs, self.ex.engine, self.ex.limits.time_limit_s
+        ctx, xn, xs, xlog, yn, ys, ylog = req
+        params, case, vessel, mode = ctx.params, ctx.case, ctx.vessel, ctx.mode
+        jobs, engine, limit = self.services.jobs, self.services.engine, self.services.limits.time_limit_s
         gen = jobs.current("map")
         n, index = mode.n, mode.index
         key = work_key("map-column", params, case, vessel, n, index, xn, xs[0], yn, ys)
@@ -226,7 +211,7 @@ class MapView:
         jobs.apply("map", gen, self._apply, result, (xlog, ylog), params)
 
     def _failed(self, message: str) -> None:
-        self.ex.status.set("map", f"map: {message}", "error")
+        self.services.status.set("map", f"map: {message}", "error")
         self._done()
 
     def _apply(self, result, logs: tuple[bool, bool], params) -> None:

@@ -18,6 +18,7 @@ from solver.fields import QUANTITIES
 from .. import tasks
 from ..engine import FOREGROUND, work_key
 from .common import LiveHTML
+from .context import ModeContext, Services
 
 DEFAULT = ["velocity_r", "velocity_theta", "stress_rr"]
 COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
@@ -34,8 +35,8 @@ def _segments(r: np.ndarray, layer: np.ndarray, y: np.ndarray) -> tuple[np.ndarr
 
 
 class ProfilesView:
-    def __init__(self, explorer: Any) -> None:
-        self.ex = explorer
+    def __init__(self, services: Services) -> None:
+        self.services = services
         self.quantities = pn.widgets.MultiChoice(
             name="quantities", options={q.label: name for name, q in QUANTITIES.items() if q.linear},
             value=list(DEFAULT), max_items=6, sizing_mode="stretch_width",
@@ -53,8 +54,8 @@ class ProfilesView:
         self.table = pn.pane.HTML("", css_classes=["md-profiles-continuity"])
         self.figures = pn.Column(pn.pane.HTML("<i>computing…</i>"), sizing_mode="stretch_width")
         for w in (self.quantities, self.show):
-            w.param.watch(lambda e: self.ex.extras.refresh(), "value")
-        self.theta.param.watch(lambda e: self.ex.extras.refresh(), "value_throttled")
+            w.param.watch(lambda e: self.services.refresh(), "value")
+        self.theta.param.watch(lambda e: self.services.refresh(), "value_throttled")
         self.panel = pn.Column(
             pn.Row(self.quantities, sizing_mode="stretch_width"),
             pn.Row(self.theta, self.show, self.csv),
@@ -65,35 +66,35 @@ class ProfilesView:
         self._data: dict | None = None
 
     def request(self) -> tuple[tuple[str, ...], float, float | None]:
-        phase = float(self.ex.state.phase) if self.show.value == "real" else None
+        phase = float(self.services.state.phase) if self.show.value == "real" else None
         return tuple(self.quantities.value), math.radians(self.theta.value), phase
 
-    def refresh(self, ctx) -> None:
+    def refresh(self, ctx: ModeContext) -> None:
         quantities, theta, phase = self.request()
         if not quantities:
             self.caption.object = "Choose at least one quantity."
             return
-        params, case, vessel, mode = ctx
+        params, case, vessel, mode = ctx.params, ctx.case, ctx.vessel, ctx.mode
         key = work_key("profiles", params, case, vessel, mode.n, mode.index, mode.Omega, quantities,
                        round(theta, 9), None if phase is None else round(phase, 9))
         if key == self._key:
             return
         self._key = key
-        self.ex.status.set("profiles", "computing profiles…")
-        self.ex.jobs.run("profiles", self._work, ctx, (quantities, theta, phase), key)
+        self.services.status.set("profiles", "computing profiles…")
+        self.services.jobs.run("profiles", self._work, ctx, (quantities, theta, phase), key)
 
-    async def _work(self, ctx, req, key: str) -> None:
-        gen = self.ex.jobs.current("profiles")
-        params, case, vessel, mode = ctx
-        data = await self.ex.engine.compute(key, tasks.profile_data, params, case, vessel, mode, *req,
-                                            self.ex.limits.time_limit_s, priority=FOREGROUND)
-        self.ex.jobs.apply("profiles", gen, self._apply, ctx, req, key, data)
+    async def _work(self, ctx: ModeContext, req, key: str) -> None:
+        gen = self.services.jobs.current("profiles")
+        params, case, vessel, mode = ctx.params, ctx.case, ctx.vessel, ctx.mode
+        data = await self.services.engine.compute(key, tasks.profile_data, params, case, vessel, mode, *req,
+                                            self.services.limits.time_limit_s, priority=FOREGROUND)
+        self.services.jobs.apply("profiles", gen, self._apply, ctx, req, key, data)
 
-    def _apply(self, ctx, req, key: str, data: dict) -> None:
+    def _apply(self, ctx: ModeContext, req, key: str, data: dict) -> None:
         if key != self._key:
             return
         self._data = data
-        mode = ctx[3]
+        mode = ctx.mode
         quantities, theta, phase = req
         figs = []
         x_range = None
@@ -134,7 +135,7 @@ class ProfilesView:
             "<b>Continuity at the interfaces</b> (jump relative to the largest |u| or |σ| of the mode)"
             "<table><tr><th>r</th><th>layers</th><th>u_r</th><th>u_θ</th><th>σ_rr</th><th>σ_rθ</th></tr>"
             f"{rows}</table>" if rows else "")
-        self.ex.status.set("profiles")
+        self.services.status.set("profiles")
 
     def _csv(self) -> io.StringIO:
         buf = io.StringIO()

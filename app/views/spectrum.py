@@ -14,6 +14,7 @@ from solver.params import PRESETS
 from solver.reference import TABLE2
 
 from ..configs import label as config_label
+from ..units import per_radian
 from .common import TOOLTIPS, FrequencyAxis, LiveHTML, add_glyph, axis_label, empty_rows, rows
 
 CASE_COLORS = {"vacuum": "#7f7f7f", "outer": "#2ca02c", "both": "#1f77b4"}
@@ -119,11 +120,7 @@ class SpectrumView:
             )
         show_table = paper_case and vessel == "rigid" and same_parameters(params, PRESETS["paper"])
         ref = TABLE2.get(case, {}) if show_table else {}
-        scale = {
-            "nondim": 1.0,
-            "rad/s": 1 / params.time_scale,
-            "Hz": 1 / params.time_scale / (2 * 3.141592653589793),
-        }[units]
+        scale = per_radian(units, params.time_scale)
         tn = [n for n in sorted(ref) if n in main]
         self.table2.data = {"n": tn, "y": [ref[n] * scale for n in tn]}
         if tn:

@@ -162,7 +162,7 @@ class SweepView:
     async def _work(self, req) -> None:
         """Continuation, one point at a time on the engine (background work: the i-th point of a
         sweep gets priority BACKGROUND - i, so a long sweep never stalls another session's start)."""
-        (params, case, vessel, mode), name, values, units, log = req
+        (params, case, vessel, mode, _), name, values, units, log = req
         jobs, engine, limit = self.ex.jobs, self.ex.engine, self.ex.limits.time_limit_s
         gen = jobs.current("sweep")
         points, guesses = [], None

@@ -15,13 +15,14 @@ from ..engine import BACKGROUND, work_key
 from ..render3d import SIZE
 from ..trace import trace
 from .common import LiveHTML
+from .context import ModeContext, Services
 
 FRAMES = 24  # phase steps per period, as the field view's player
 
 
 class ThreeDView:
-    def __init__(self, explorer: Any, fields_module: Any, gl_message: str | None) -> None:
-        self.ex = explorer
+    def __init__(self, services: Services, fields_module: Any, gl_message: str | None) -> None:
+        self.services = services
         self.message = gl_message or (None if fields_module is not None else "solver.fields is not available")
         self.image = pn.pane.PNG(None, width=SIZE[0], height=SIZE[1])
         self.caption = LiveHTML(
@@ -60,48 +61,48 @@ class ThreeDView:
     def _follow(self, step: int) -> None:
         if self.field is not None:
             self.field.phase.value = step * 2 * math.pi / FRAMES
-        self.ex.extras.refresh()
+        self.services.refresh()
 
-    def refresh(self, ctx) -> None:
+    def refresh(self, ctx: ModeContext) -> None:
         if self.message:
             return
-        mode = ctx[3]
+        mode = ctx.mode
         self.player.visible = mode.kind != "overdamped"
         phase = float(self.field.phase.value) if self.field is not None and self.player.visible else 0.0
-        params, case, vessel, _ = ctx
+        params, case, vessel = ctx.params, ctx.case, ctx.vessel
         key = work_key("frame", params, case, vessel, mode.n, mode.index, mode.Omega, round(phase, 9))
         if key == self._key:
             return
         self._key = key
-        cached = self.ex.engine.cached(key)
+        cached = self.services.engine.cached(key)
         if cached is not None:  # rendered before (a looping player replays from the engine's cache)
             self._apply(ctx, phase, key, cached)
             return
-        self.ex.status.set("3d", "rendering 3-D view…")
-        self.ex.jobs.run("3d", self._work, ctx, phase, key)
+        self.services.status.set("3d", "rendering 3-D view…")
+        self.services.jobs.run("3d", self._work, ctx, phase, key)
 
-    async def _work(self, ctx, phase: float, key: str) -> None:
+    async def _work(self, ctx: ModeContext, phase: float, key: str) -> None:
         """One frame, rendered on the engine (background work)."""
-        gen = self.ex.jobs.current("3d")
-        params, case, vessel, mode = ctx
+        gen = self.services.jobs.current("3d")
+        params, case, vessel, mode = ctx.params, ctx.case, ctx.vessel, ctx.mode
         t0 = time.perf_counter()
-        png = await self.ex.engine.compute(key, tasks.render_frame, params, case, vessel, mode, phase,
-                                           self.ex.limits.time_limit_s, priority=BACKGROUND)
+        png = await self.services.engine.compute(key, tasks.render_frame, params, case, vessel, mode, phase,
+                                           self.services.limits.time_limit_s, priority=BACKGROUND)
         trace(f"3-D frame: {1e3 * (time.perf_counter() - t0):.0f} ms")
-        self.ex.jobs.apply("3d", gen, self._apply, ctx, phase, key, png)
+        self.services.jobs.apply("3d", gen, self._apply, ctx, phase, key, png)
 
-    def _apply(self, ctx, phase: float, key: str, png: bytes) -> None:
+    def _apply(self, ctx: ModeContext, phase: float, key: str, png: bytes) -> None:
         if key != self._key:  # a newer frame was asked for meanwhile
             return
         self._png_bytes = png
         self.image.object = png
-        mode = ctx[3]
+        mode = ctx.mode
         when = f" at phase ωt = {phase:.2f} rad" if mode.kind != "overdamped" else " (overdamped: no phase)"
         self.caption.object = (
             f"n = {mode.n}, root {mode.index}{when}: ring coloured by |u| (deformation drawn "
             f"0.1 a1 at its largest), fluid slice by vorticity (blue/red), vessel grey."
         )
-        self.ex.status.set("3d")
+        self.services.status.set("3d")
 
     def _png(self) -> io.BytesIO:
         return io.BytesIO(self._png_bytes)
