@@ -116,6 +116,8 @@ class Explorer:
         self._url_dirty = False
         self._refining: str | None = None  # the key of the selected root's mpmath polish
         self._url_settled = False  # the URL has been rewritten from the state once (after connecting)
+        self._live_in_flight = False  # the spectrum job running is a live one (a slider is dragged)
+        self._next_live: SpectrumRequest | None = None  # the drag's newest position, after that one
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
@@ -215,8 +217,23 @@ class Explorer:
         case = st.configuration
         cases = ("vacuum", "outer", "both") if (st.overlay and not live and not st.stack) else (case,)
         req = SpectrumRequest(p, case, st.vessel, ns, count, cases, live, index=st.index)
+        if live and self._live_in_flight and self.jobs.running("spectrum"):
+            # during a drag the solve in flight finishes and is shown; the newest position goes next
+            # (cancelling it for each new position showed 0-3 spectra in a 2-s drag)
+            self._next_live = req
+            return
+        self._next_live = None
+        self._live_in_flight = live
         self.jobs.run("spectrum", self._spectrum_work, req)
         self.status.set("busy", "computing roots…")
+
+    def _start_next_live(self) -> None:
+        """After a live spectrum was shown: the drag's newest position, if it moved meanwhile."""
+        req, self._next_live = self._next_live, None
+        self._live_in_flight = False
+        if req is not None:
+            self._live_in_flight = True
+            self.jobs.run("spectrum", self._spectrum_work, req)
 
     async def _roots(self, params: Parameters, case: str, vessel: str, ns, count: int,
                      priority: int, ranked: bool) -> tuple[dict, dict[int, str]]:
@@ -261,6 +278,8 @@ class Explorer:
               f"{1e3 * (time.perf_counter() - t0):.0f} ms")
         first = req if final else replace(req, count=lowest, cases=(req.case,), partial=True)
         self.jobs.apply("spectrum", gen, self._spectrum_apply, first, {req.case: quick}, errors)
+        if req.live:  # the next tick, after this one is shown
+            self.jobs.apply("spectrum", gen, self._start_next_live)
         if not req.live:  # the field of the selected mode, in the foreground, before background work
             self.jobs.apply("spectrum", gen, self._after_apply)
         if final:

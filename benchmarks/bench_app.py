@@ -12,6 +12,10 @@ protocol competes with the server), from the key press to:
   a frame has been drawn since;
 - *field*: the field view's caption names the new root (its data arrive in the same message).
 
+Then *drag*: the mouse drags the gap slider's handle 240 px in 2 s (24 moves, 83 ms apart, as a
+slow hand), and the page logs every time the spectrum changes; printed: the updates shown during
+the drag and the longest wait between two (target: an update at least every 150 ms).
+
 Then *fresh page*: a new browser context opens the page and the time from ``goto`` until the readout
 shows a root is taken, three times with the default URL (its roots are in the server's cache, as
 for every student after the first) and three times with a ``?eta2=`` of its own (computed).
@@ -88,6 +92,48 @@ WATCH_JS = """
 """
 
 
+# Installs window.__drag: the times (ms) at which the spectrum's lowest-root source changes.
+DRAG_JS = """
+() => {
+  const lowest = () => {
+    for (const doc of Bokeh.documents) {
+      const src = doc.get_model_by_name('md-lowest');
+      if (src) { const d = src.data; return JSON.stringify(Array.from(d instanceof Map ? d.get('y') : d.y)); }
+    }
+    return '';
+  };
+  const w = {t0: performance.now(), times: [], last: lowest(), stop: false};
+  window.__drag = w;
+  const tick = () => {
+    const v = lowest();
+    if (v !== w.last) { w.last = v; w.times.push(performance.now() - w.t0); }
+    if (!w.stop) requestAnimationFrame(tick);
+  };
+  requestAnimationFrame(tick);
+}
+"""
+
+
+def drag(page, moves: int = 24, step_px: float = 10.0, interval_ms: float = 83.0) -> tuple[int, float, float]:
+    """Drag the gap slider's handle slowly; (spectra shown during the drag, longest wait between
+    two updates (ms, from the first move to the release), drag duration (ms))."""
+    handle = page.locator(".md-slider-gap_um .noUi-handle").first
+    box = handle.bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.evaluate(DRAG_JS)
+    for i in range(moves):
+        page.mouse.move(x + step_px * (i + 1), y)
+        page.wait_for_timeout(interval_ms)
+    duration = page.evaluate("() => performance.now() - window.__drag.t0")
+    page.mouse.up()
+    logged = page.evaluate("() => (window.__drag.stop = true, window.__drag.times)")
+    times = [t for t in logged if t <= duration]
+    gaps = [b - a for a, b in zip([0.0, *times], [*times, duration])]
+    return len(times), max(gaps), duration
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=6)
@@ -130,6 +176,13 @@ def main() -> None:
                         for k in times:
                             f.write(f"[trace {t0 + w[k] / 1e3:.3f}] BENCH {k} shown\n")
                 page.wait_for_timeout(1500)  # let the higher roots finish (not measured)
+            drags = []
+            for _ in range(3):  # each from the default page
+                page.goto(f"http://127.0.0.1:{port}/")
+                page.locator(".md-field-caption div", has_text="|ω| a1²/ν").wait_for(timeout=60_000)
+                page.wait_for_timeout(3000)
+                drags.append(drag(page))
+                page.wait_for_timeout(2000)
             for i in range(6):
                 context = browser.new_context(viewport={"width": 1500, "height": 1100})
                 fresh = context.new_page()
@@ -149,6 +202,9 @@ def main() -> None:
             f"slider -> {name}: median {1e3 * statistics.median(xs):.0f} ms, p95 {1e3 * p95:.0f} ms, "
             f"max {1e3 * max(xs):.0f} ms (target p95 {1e3 * target:.0f} ms, n={len(xs)})"
         )
+    for shown, gap, duration in drags:
+        print(f"drag of the gap slider for {duration / 1e3:.1f} s: {shown} spectra shown, longest wait "
+              f"{gap:.0f} ms (target: an update at least every 150 ms)")
     for name, xs in pages.items():
         print(f"fresh page ({name}) -> readout: {', '.join(f'{x:.2f}' for x in xs)} s (target 2 s)")
 

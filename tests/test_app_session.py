@@ -462,3 +462,58 @@ def test_selected_root_is_refined_in_the_background_when_its_estimate_needs_it(m
         assert "refine" not in ex.status.messages   # the progress message is gone
 
     run(main)
+
+
+def test_a_drag_shows_intermediate_spectra(monkeypatch):
+    """A slider drag: the live solve in flight is not cancelled by the next position; it is shown,
+    then the newest position is solved (the ones in between are skipped)."""
+
+    class StepEngine(GatedEngine):
+        def __init__(self):
+            super().__init__()
+            self.steps: list[tuple[float, asyncio.Event]] = []
+
+        async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None):
+            step = asyncio.Event()
+            self.steps.append((params.a1, step))
+            try:
+                await step.wait()
+            except asyncio.CancelledError:
+                self.cancelled += 1
+                raise
+            return {n: find_modes(params, case, vessel, n, count, high_precision=False) for n in ns}
+
+    async def main():
+        engine = StepEngine()
+        ex, onload = explorer(engine, monkeypatch=monkeypatch)
+        onload[0]()
+        await settle()
+        engine.steps[-1][1].set()                       # the page's first spectrum
+        for _ in range(200):
+            await asyncio.sleep(0.01)
+            if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
+                break
+        first = len(engine.steps)
+        ex.state.a1_um = 5.1                            # a drag: the first position cancels the page's
+        await settle()                                  # background roots ...
+        cancelled = engine.cancelled
+        for a1 in (5.2, 5.3):                           # ... the next two, one tick apart, cancel nothing
+            ex.state.a1_um = a1
+            await settle()
+        assert len(engine.steps) == first + 1 and engine.cancelled == cancelled  # 5.1 still in flight
+        engine.steps[-1][1].set()
+        for _ in range(200):
+            await asyncio.sleep(0.01)
+            if len(engine.steps) == first + 2:
+                break
+        assert ex.shown.live and ex.shown.params.a1 == pytest.approx(5.1e-6)  # shown ...
+        assert engine.steps[-1][0] == pytest.approx(5.3e-6)                  # ... then the newest
+        engine.steps[-1][1].set()
+        for _ in range(200):
+            await asyncio.sleep(0.01)
+            if ex.shown.params.a1 == pytest.approx(5.3e-6):
+                break
+        assert ex.shown.params.a1 == pytest.approx(5.3e-6) and engine.cancelled == cancelled
+        ex._destroyed(None)
+
+    run(main)
