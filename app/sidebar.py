@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import panel as pn
-from bokeh.models import CustomJSTickFormatter
+from bokeh.models import CustomJSTickFormatter, Tooltip
+from bokeh.models.dom import HTML
 
 from solver.params import PRESET_NOTES, PRESETS
 from solver.stack import StackError
@@ -13,6 +14,7 @@ from .layer_editor import build_layer_editor
 from .limits import DEFAULT, Limits
 from .state import ExplorerState
 from .units import SPEC, log_formatter
+from .widgets import checkbox
 
 #: what each stack is made of, and which sliders act on it
 STACK_NOTES = {
@@ -60,6 +62,15 @@ def slider(state: ExplorerState, attr: str) -> pn.widgets.FloatSlider:
     return w
 
 
+def symbols(*attrs: str) -> pn.widgets.TooltipIcon:
+    """One '?' per card: what each of its sliders' symbols means, in plain words (one icon, not one
+    per slider: every Bokeh model costs page-creation time for every student)."""
+    parts = [SPEC[a].help.split(":", 1) for a in attrs]
+    text = "<br>".join(f"<b>{symbol}</b>:{words}" for symbol, words in parts)
+    return pn.widgets.TooltipIcon(value=Tooltip(content=HTML(text), position="right"), margin=(0, 10),
+                                  css_classes=["md-symbols"])
+
+
 def _bind(state: ExplorerState, attr: str, widget):
     widget.param.watch(lambda e: setattr(state, attr, e.new), "value")
     state.param.watch(lambda e: setattr(widget, "value", e.new), attr)
@@ -99,6 +110,8 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
             options={"vacuum": "vacuum", "outer fluid": "outer", "both fluids": "both"},
             value=state.case,
             css_classes=["md-case"],
+            description="Where the fluid is: none (vacuum), only outside the ring (nothing inside), or "
+                        "inside and outside.",
         ),
     )
     vessel = _bind(
@@ -109,6 +122,8 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
             options={"rigid vessel": "rigid", "elastic vessel": "elastic"},
             value=state.vessel,
             css_classes=["md-vessel"],
+            description="The wall around the outer fluid: rigid (it cannot move) or elastic (a ring of "
+                        "thickness a4 − a3, modulus E2).",
         ),
     )
     choices = {"the paper's case (above)": "", **{CASE_LABELS[s]: s for s in STACKS}}
@@ -154,6 +169,9 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
             options={"ω a1²/ν": "nondim", "Hz": "Hz", "rad/s": "rad/s"},
             value=state.units,
             css_classes=["md-units"],
+            description="Ω = ω a1²/ν: the frequency made dimensionless with the time a viscous wave needs "
+                        "to cross the hole (ν = η/ρ, the kinematic viscosity; the paper's Table 2 unit); "
+                        "or |ω|/2π in Hz, or |ω| in rad/s.",
         ),
     )
     nrange = pn.widgets.IntRangeSlider(
@@ -162,10 +180,13 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     )
     nrange.param.watch(lambda e: state.param.update(n_min=e.new[0], n_max=e.new[1]), "value_throttled")
     state.param.watch(lambda e: setattr(nrange, "value", (state.n_min, state.n_max)), ["n_min", "n_max"])
-    n = _bind(state, "n", pn.widgets.IntInput(name="selected n", start=0, end=limits.n_max, value=state.n,
-                                              width=100))
-    index = _bind(state, "index", pn.widgets.IntInput(name="root index", start=0, end=limits.index_max,
-                                                      value=state.index, width=100))
+    n = _bind(state, "n", pn.widgets.IntInput(
+        name="selected n", start=0, end=limits.n_max, value=state.n, width=100,
+        description="n: the number of waves around the ring (n = 0 breathes, n = 1 moves sideways, "
+                    "n = 2 turns the circle into an ellipse, ...)."))
+    index = _bind(state, "index", pn.widgets.IntInput(
+        name="root index", start=0, end=limits.index_max, value=state.index, width=100,
+        description="Which root of this n: 0 is the lowest |ω|, 1 the next, ..."))
     count = _bind(
         state,
         "count",
@@ -173,17 +194,10 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
             name="roots per n", start=1, end=limits.count_max, value=state.count, sizing_mode="stretch_width"
         ),
     )
-    overlay = _bind(
-        state, "overlay", pn.widgets.Checkbox(name="overlay the other cases", value=state.overlay)
-    )
-    linked = _bind(
-        state, "eta_linked", pn.widgets.Checkbox(name="same viscosity in both fluids", value=state.eta_linked)
-    )
-    incompressible = _bind(
-        state,
-        "incompressible",
-        pn.widgets.Checkbox(name="incompressible (c = ∞)", value=state.incompressible),
-    )
+    overlay = checkbox(state, "overlay", "overlay the other cases", css_classes=["md-overlay"])
+    linked = checkbox(state, "eta_linked", "same viscosity in both fluids", css_classes=["md-eta-linked"])
+    incompressible = checkbox(state, "incompressible", "incompressible (c = ∞)",
+                              css_classes=["md-incompressible"])
     s = {a: slider(state, a) for a in SPEC}
 
     def _enable(*_):
@@ -193,9 +207,11 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     state.param.watch(_enable, ["eta_linked", "incompressible"])
     _enable()
     geometry = pn.Card(
+        symbols("a1_um", "ring_um", "gap_um", "vessel_um"),
         s["a1_um"], s["ring_um"], s["gap_um"], s["vessel_um"], title="Geometry", sizing_mode="stretch_width"
     )
     solids = pn.Card(
+        symbols("log_E1", "log_E2", "rho_s1", "rho_s2", "poisson1", "poisson2"),
         s["log_E1"],
         s["log_E2"],
         s["rho_s1"],
@@ -206,6 +222,7 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
         sizing_mode="stretch_width",
     )
     fluids = pn.Card(
+        symbols("log_eta1", "log_eta2", "rho_f1", "rho_f2", "c1", "c2"),
         linked,
         s["log_eta2"],
         s["log_eta1"],

@@ -65,25 +65,42 @@ class SliderSpec:
     step: float
     scale: float = 1.0
     log: bool = False
+    help: str = ""     # the symbol in plain words (the slider's tooltip)
 
 
 SLIDERS: tuple[SliderSpec, ...] = (
-    SliderSpec("a1_um", "a1, ring inner radius", "µm", 0.5, 50.0, 0.1, 1e-6),
-    SliderSpec("ring_um", "ring thickness a2 − a1", "µm", 0.05, 10.0, 0.05, 1e-6),
-    SliderSpec("gap_um", "gap a3 − a2", "µm", 0.1, 100.0, 0.1, 1e-6),
-    SliderSpec("vessel_um", "vessel thickness a4 − a3", "µm", 0.05, 20.0, 0.05, 1e-6),
-    SliderSpec("log_E1", "E1, ring Young's modulus", "Pa", 4.0, 12.0, 0.02, log=True),
-    SliderSpec("log_E2", "E2, vessel Young's modulus", "Pa", 4.0, 12.0, 0.02, log=True),
-    SliderSpec("rho_s1", "ρs1, ring density", "kg/m³", 100.0, 20000.0, 10.0),
-    SliderSpec("rho_s2", "ρs2, vessel density", "kg/m³", 100.0, 20000.0, 10.0),
-    SliderSpec("poisson1", "ν1, ring Poisson ratio", "", -0.95, 0.49, 0.01),
-    SliderSpec("poisson2", "ν2, vessel Poisson ratio", "", -0.95, 0.49, 0.01),
-    SliderSpec("rho_f1", "ρf1, inner fluid density", "kg/m³", 0.5, 3000.0, 0.5),
-    SliderSpec("rho_f2", "ρf2, outer fluid density", "kg/m³", 0.5, 3000.0, 0.5),
-    SliderSpec("log_eta1", "η1, inner fluid viscosity", "Pa·s", -6.0, 1.0, 0.02, log=True),
-    SliderSpec("log_eta2", "η2, outer fluid viscosity", "Pa·s", -6.0, 1.0, 0.02, log=True),
-    SliderSpec("c1", "c1, inner sound speed", "m/s", 100.0, 5000.0, 10.0),
-    SliderSpec("c2", "c2, outer sound speed", "m/s", 100.0, 5000.0, 10.0),
+    SliderSpec("a1_um", "a1, ring inner radius", "µm", 0.5, 50.0, 0.1, 1e-6,
+               help="a1: the radius of the hole inside the ring, filled with the inner fluid."),
+    SliderSpec("ring_um", "ring thickness a2 − a1", "µm", 0.05, 10.0, 0.05, 1e-6,
+               help="a2 − a1: how thick the elastic ring is; a2 is its outer radius."),
+    SliderSpec("gap_um", "gap a3 − a2", "µm", 0.1, 100.0, 0.1, 1e-6,
+               help="a3 − a2: the width of the outer fluid layer between the ring and the vessel wall."),
+    SliderSpec("vessel_um", "vessel thickness a4 − a3", "µm", 0.05, 20.0, 0.05, 1e-6,
+               help="a4 − a3: how thick the vessel wall is (it matters for the elastic vessel only)."),
+    SliderSpec("log_E1", "E1, ring Young's modulus", "Pa", 4.0, 12.0, 0.02, log=True,
+               help="E1: the ring's stiffness (Young's modulus, plane strain). Stiffer rings ring faster."),
+    SliderSpec("log_E2", "E2, vessel Young's modulus", "Pa", 4.0, 12.0, 0.02, log=True,
+               help="E2: the vessel wall's stiffness; a very stiff vessel behaves as a rigid one."),
+    SliderSpec("rho_s1", "ρs1, ring density", "kg/m³", 100.0, 20000.0, 10.0,
+               help="ρs1: the mass per volume of the ring's material."),
+    SliderSpec("rho_s2", "ρs2, vessel density", "kg/m³", 100.0, 20000.0, 10.0,
+               help="ρs2: the mass per volume of the vessel wall."),
+    SliderSpec("poisson1", "ν1, ring Poisson ratio", "", -0.95, 0.49, 0.01,
+               help="ν1: how much the ring's material thins when stretched (Poisson's ratio, below 0.5)."),
+    SliderSpec("poisson2", "ν2, vessel Poisson ratio", "", -0.95, 0.49, 0.01,
+               help="ν2: Poisson's ratio of the vessel wall."),
+    SliderSpec("rho_f1", "ρf1, inner fluid density", "kg/m³", 0.5, 3000.0, 0.5,
+               help="ρf1: the density of the fluid inside the ring."),
+    SliderSpec("rho_f2", "ρf2, outer fluid density", "kg/m³", 0.5, 3000.0, 0.5,
+               help="ρf2: the density of the fluid between the ring and the vessel."),
+    SliderSpec("log_eta1", "η1, inner fluid viscosity", "Pa·s", -6.0, 1.0, 0.02, log=True,
+               help="η1: the viscosity of the inner fluid; water is 1 mPa·s, glycerol about 1 Pa·s."),
+    SliderSpec("log_eta2", "η2, outer fluid viscosity", "Pa·s", -6.0, 1.0, 0.02, log=True,
+               help="η2: the viscosity of the outer fluid; it sets the viscous time a1²/ν that scales ω."),
+    SliderSpec("c1", "c1, inner sound speed", "m/s", 100.0, 5000.0, 10.0,
+               help="c1: the speed of sound in the inner fluid (1500 m/s in water); ∞: incompressible."),
+    SliderSpec("c2", "c2, outer sound speed", "m/s", 100.0, 5000.0, 10.0,
+               help="c2: the speed of sound in the outer fluid."),
 )
 
 SPEC = {s.attr: s for s in SLIDERS}

@@ -453,3 +453,25 @@ def test_the_page_needs_no_network(server, page):
     assert outside == []
     font = page.evaluate("getComputedStyle(document.body).fontFamily")
     assert font.rstrip().endswith("sans-serif")     # local fonts, with a generic fallback last
+
+
+def test_labels_click_keys_step_and_symbols_are_explained(server, page):
+    """A checkbox's words toggle it; every slider steps with the arrow keys; a '?' per card says
+    what each symbol means."""
+    page.goto(server)
+    wait_readout(page, 2)
+    page.get_by_text("overlay the other cases", exact=True).click()
+    deadline = time.time() + 30
+    while time.time() < deadline and "overlay=1" not in page.url:
+        page.wait_for_timeout(200)
+    assert "overlay=1" in page.url
+    for attr, before, after in (("a1_um", "5.00 µm", "5.10 µm"), ("poisson1", "0.40", "0.41"),
+                                ("log_E1", "2.00 MPa", "2.09 MPa")):
+        title = page.locator(f".md-slider-{attr} .bk-slider-title").first
+        assert before in title.inner_text()
+        page.locator(f".md-slider-{attr} .noUi-handle").first.press("ArrowRight")
+        page.wait_for_timeout(300)
+        assert after in title.inner_text(), (attr, title.inner_text())
+    page.locator(".md-symbols").first.hover()
+    page.get_by_text("the radius of the hole inside the ring", exact=False).first.wait_for(timeout=5000)
+    shot(page, "app-symbols")

@@ -23,6 +23,7 @@ from .. import tasks
 from ..engine import BACKGROUND, work_key
 from ..state import MapSettings
 from ..units import si, si_formatter
+from ..widgets import checkbox
 from .common import LiveHTML
 from .context import ModeContext, Services
 from .sweep import CHOICES, default_range, unit_of
@@ -77,7 +78,7 @@ class MapView:
                                                                        width=110)
             w[f"{which}_points"] = pn.widgets.IntInput.from_param(s.param[f"{which}_points"], name="points",
                                                                   width=80)
-            w[f"{which}_log"] = pn.widgets.Checkbox.from_param(s.param[f"{which}_log"], name="log")
+            w[f"{which}_log"] = checkbox(s, f"{which}_log", "log", margin=(28, 5, 5, 5))
         for key, widget in w.items():
             widget.css_classes = [f"md-map-{key.replace('_', '-')}"]
         self.widgets = w
