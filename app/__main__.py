@@ -136,6 +136,53 @@ def serve_styles_locally(doc) -> None:
         doc._template_variables["dist_url"] = local
 
 
+#: a URL switch (query key, value when on), set in the browser and reloaded: the page is built for it
+_SWITCH_JS = """
+const u = new URL(window.location.href);
+if (u.searchParams.get(KEY) === ON) { u.searchParams.delete(KEY); } else { u.searchParams.set(KEY, ON); }
+window.location.assign(u.toString());
+"""
+
+
+def page_switches(state) -> list:
+    """The header's 'presentation' and 'dark' switches: each reloads the page with its URL key
+    toggled (the layout and the theme are chosen when a page is built)."""
+    import panel as pn
+
+    out = []
+    for key, on, label, active in (("present", "1", "presentation", state.present),
+                                   ("theme", "dark", "dark", state.theme == "dark")):
+        b = pn.widgets.Toggle(name=label, value=active, width=120, button_type="light",
+                              css_classes=[f"md-switch-{key}"], margin=(12, 4))
+        b.jscallback(value=_SWITCH_JS.replace("KEY", repr(key)).replace("ON", repr(on)))
+        out.append(b)
+    return [pn.Row(*out, align="end")]
+
+
+def page_key(request) -> tuple[str, str, bool]:
+    """Which cached page answers a plain GET: one per layout and theme (the template is rendered
+    from it), whatever else the URL holds; unknown values share the default's."""
+    from .state import TRUE
+
+    def arg(name: str) -> str:
+        return request.arguments.get(name, [b""])[0].decode("utf-8", "replace")
+
+    return request.path, "dark" if arg("theme") == "dark" else "default", arg("present") in TRUE
+
+
+def presentation_theme(base):
+    """``base`` (the design's Bokeh theme, or None) with fonts for the back of a lecture hall."""
+    from bokeh.themes import Theme
+
+    attrs = dict(base._json.get("attrs", {})) if base is not None and hasattr(base, "_json") else {}
+    bigger = {"Axis": {"axis_label_text_font_size": "17px", "major_label_text_font_size": "15px"},
+              "Title": {"text_font_size": "17px"}, "Legend": {"label_text_font_size": "14px"},
+              "ColorBar": {"major_label_text_font_size": "14px", "title_text_font_size": "15px"}}
+    for model, props in bigger.items():
+        attrs[model] = {**attrs.get(model, {}), **props}
+    return Theme(json={"attrs": attrs})
+
+
 def build_page(args: dict[str, str], engine, limits: Limits, gl_message: str | None) -> None:
     """The explorer's page (:class:`app.session.Explorer` in Panel's template) on the current document."""
     import panel as pn
@@ -153,7 +200,10 @@ def build_page(args: dict[str, str], engine, limits: Limits, gl_message: str | N
         main=ex.main,
         sidebar_width=330,
         accent="#1f77b4",
-        theme_toggle=False,
+        header=page_switches(ex.state),
+        collapsed_sidebar=ex.state.present,
+        theme="dark" if ex.state.theme == "dark" else "default",
+        theme_toggle=False,   # ours keeps the rest of the URL (page_switches)
         # Panel's busy indicator follows the process-wide ``state.busy``: every widget event of any
         # session re-rendered the spinner of every open session (O(sessions^2) patches; 25 % of the
         # server's time with 30 sessions).  The status area shows this session's own work instead.
@@ -162,6 +212,8 @@ def build_page(args: dict[str, str], engine, limits: Limits, gl_message: str | N
     doc = pn.state.curdoc
     with doc.models.freeze():
         template.server_doc(doc=doc, title="microdisk explorer", location=True)
+    if ex.state.present:
+        doc.theme = presentation_theme(doc.theme)
 
 
 def health_handler(engine):
@@ -285,6 +337,7 @@ def main(argv: list[str] | None = None) -> None:
     # A plain GET (crawler, link preview, reload) gets the page rendered from one cached session;
     # a session of its own is created only when its browser opens the websocket.
     pn.config.reuse_sessions = True
+    pn.config.session_key_func = page_key
     skip_mathjax()
     pn.extension("tabulator")  # the roots table joins the page later (lazy tabs): load its JS up front
     parent = os.getpid()

@@ -147,11 +147,13 @@ class Explorer:
         self._bind_field(st)
         self._bind_url(st)
         self.sidebar = build_sidebar(st, self.limits)
-        self.main = [
-            pn.Column(self.readout.panel, self.status.panel, sizing_mode="stretch_width"),
-            pn.Row(self.spectrum.panel, self.plane.panel, sizing_mode="stretch_width"),
-            self.tabs,
-        ]
+        top = pn.Column(self.readout.panel, self.status.panel, sizing_mode="stretch_width")
+        if st.present:  # a projector: the spectrum beside the view, the complex plane in none
+            self.main = [top, pn.Row(pn.Column(self.spectrum.panel, width=420), self.tabs,
+                                     sizing_mode="stretch_width")]
+        else:
+            self.main = [top, pn.Row(self.spectrum.panel, self.plane.panel, sizing_mode="stretch_width"),
+                         self.tabs]
         self.request_spectrum(live=False)  # waits in self.jobs until the browser connects
         pn.state.onload(self._connected)
         if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:

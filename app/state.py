@@ -84,6 +84,8 @@ class ExplorerState(param.Parameterized):
     streamlines = param.Boolean(True, doc="streamlines on the field")
     member = param.Selector(default="cos", objects=["cos", "sin"], doc="member of the degenerate pair")
     tab = param.Selector(default="field", objects=list(TABS), doc="the view under the spectrum")
+    present = param.Boolean(False, doc="presentation: larger fonts, sidebar folded, spectrum beside the view")
+    theme = param.Selector(default="default", objects=["default", "dark"], doc="the page's colours")
     sweep = param.ClassSelector(class_=SweepSettings, default=SweepSettings(), instantiate=True)
     map = param.ClassSelector(class_=MapSettings, default=MapSettings(), instantiate=True)
     commit = param.Event(doc="a slider was released: expensive views update")
@@ -201,6 +203,7 @@ URL_FIELDS: dict[str, tuple[str, str]] = {
     "n": ("", "n"), "index": ("", "index"), "nmin": ("", "n_min"), "nmax": ("", "n_max"),
     "count": ("", "count"), "overlay": ("", "overlay"), "phase": ("", "phase"),
     "arrows": ("", "arrows"), "stream": ("", "streamlines"), "member": ("", "member"), "tab": ("", "tab"),
+    "present": ("", "present"), "theme": ("", "theme"),
     "sweep": ("sweep", "quantity"), "sweep_from": ("sweep", "lo"), "sweep_to": ("sweep", "hi"),
     "sweep_points": ("sweep", "points"), "sweep_log": ("sweep", "log"),
     **{f"map_{k}": ("map", k) for k in MapSettings.URL},
@@ -301,7 +304,7 @@ def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFA
     messages += _physical_from_query(state, preset, args)
     if state.index >= state.count:
         state.count = min(state.index + 1, limits.count_max)
-    unknown = sorted(set(args) - set(names()) - set(URL_FIELDS) - {"preset", "stack", "theme"})
+    unknown = sorted(set(args) - set(names()) - set(URL_FIELDS) - {"preset", "stack"})
     if unknown:
         messages.append(f"URL: unknown key(s) ignored: {', '.join(unknown)}")
     return messages

@@ -475,3 +475,23 @@ def test_labels_click_keys_step_and_symbols_are_explained(server, page):
     page.locator(".md-symbols").first.hover()
     page.get_by_text("the radius of the hole inside the ring", exact=False).first.wait_for(timeout=5000)
     shot(page, "app-symbols")
+
+
+def test_presentation_and_dark_switches(server, page):
+    """A projector at 1024x768: ?present=1 folds the sidebar and puts the spectrum beside the
+    view with larger fonts; ?theme=dark darkens the page; the header's switches toggle each (the
+    rest of the URL kept) and the page is the one built for that URL, not a cached default."""
+    page.set_viewport_size({"width": 1024, "height": 768})
+    page.goto(server + "?present=1&theme=dark&n=3")
+    wait_readout(page, 3)
+    wait_field(page)
+    assert page.locator("#sidebar.hidden").count() == 1
+    assert page.locator(".md-readout").bounding_box()["y"] < 200
+    bg = page.evaluate("getComputedStyle(document.body).backgroundColor")
+    assert sum(int(v) for v in re.findall(r"\d+", bg)[:3]) < 3 * 80, bg     # dark
+    shot(page, "app-presentation-dark")
+    page.locator(".md-switch-present button").click()
+    page.wait_for_url(re.compile(r"^(?!.*present=1).*theme=dark.*$"), timeout=20_000)
+    wait_readout(page, 3)
+    assert page.locator("#sidebar.hidden").count() == 0 and "n=3" in page.url
+    page.set_viewport_size({"width": 1500, "height": 1100})

@@ -45,7 +45,7 @@ class ReadoutView:
             styles={
                 "font-size": "1.05em",
                 "padding": "4px 8px",
-                "background": "#f4f7fb",
+                "background": "rgba(31, 119, 180, 0.08)",  # a tint of the accent: light and dark themes
                 "border-radius": "4px",
             },
         )
@@ -74,7 +74,7 @@ class StatusView:
         self._render()
 
     def _render(self) -> None:
-        colors = {"info": "#333", "warning": "#a60", "error": "#b00"}
+        colors = {"info": "inherit", "warning": "#c77c00", "error": "#d62728"}  # legible on light and dark
         items = [
             f"<div class='md-msg md-{lvl}' style='color:{colors[lvl]}'>{html.escape(t)}</div>"
             for t, lvl in self.messages.values()
