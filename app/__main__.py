@@ -136,27 +136,31 @@ def serve_styles_locally(doc) -> None:
         doc._template_variables["dist_url"] = local
 
 
-#: a URL switch (query key, value when on), set in the browser and reloaded: the page is built for it
-_SWITCH_JS = """
-const u = new URL(window.location.href);
-if (u.searchParams.get(KEY) === ON) { u.searchParams.delete(KEY); } else { u.searchParams.set(KEY, ON); }
-window.location.assign(u.toString());
-"""
+#: a URL switch: toggles query key %KEY% (value %ON% when on) in the address and reloads the page
+#: (window.URL: in an inline handler, plain URL is document.URL, a string)
+_SWITCH_JS = ("const u = new window.URL(window.location.href); const p = u.searchParams;"
+              "if (p.get('%KEY%') === '%ON%') p.delete('%KEY%'); else p.set('%KEY%', '%ON%');"
+              "window.location.assign(u.toString());")
+_SWITCH_STYLE = ("margin: 0 4px; padding: 6px 14px; border-radius: 4px; border: 1px solid #ffffff99; "
+                 "cursor: pointer; font: inherit; color: #fff; background: ")
 
 
 def page_switches(state) -> list:
     """The header's 'presentation' and 'dark' switches: each reloads the page with its URL key
-    toggled (the layout and the theme are chosen when a page is built)."""
+    toggled, the rest of the URL kept (the layout and the theme are chosen when a page is built).
+    Plain buttons in one HTML pane: no Bokeh model or server round trip per switch."""
+    import html
+
     import panel as pn
 
-    out = []
+    buttons = []
     for key, on, label, active in (("present", "1", "presentation", state.present),
                                    ("theme", "dark", "dark", state.theme == "dark")):
-        b = pn.widgets.Toggle(name=label, value=active, width=120, button_type="light",
-                              css_classes=[f"md-switch-{key}"], margin=(12, 4))
-        b.jscallback(value=_SWITCH_JS.replace("KEY", repr(key)).replace("ON", repr(on)))
-        out.append(b)
-    return [pn.Row(*out, align="end")]
+        js = html.escape(_SWITCH_JS.replace("%KEY%", key).replace("%ON%", on))
+        fill = "#ffffff44" if active else "transparent"
+        buttons.append(f'<button class="md-switch-{key}" aria-pressed="{str(active).lower()}" '
+                       f'style="{_SWITCH_STYLE}{fill}" onclick="{js}">{label}</button>')
+    return [pn.pane.HTML("".join(buttons), margin=(12, 4), css_classes=["md-switches"])]
 
 
 def page_key(request) -> tuple[str, str, bool]:

@@ -6,7 +6,7 @@ import panel as pn
 from bokeh.models import CustomJSTickFormatter, Tooltip
 from bokeh.models.dom import HTML
 
-from solver.params import PRESET_NOTES, PRESETS
+from solver.params import PRESET_NOTES
 from solver.stack import StackError
 
 from .configs import CASE_LABELS, STACKS, compact, is_json, label, parse
@@ -44,21 +44,12 @@ class FastSlider(pn.widgets.FloatSlider):
 
 
 def slider(state: ExplorerState, attr: str) -> pn.widgets.FloatSlider:
-    """A slider for ``state.attr``: value changes live, release triggers ``state.commit``."""
+    """The slider of ``state.attr`` (made from the parameter: its value follows live, both ways);
+    the release triggers ``state.commit``."""
     s = SPEC[attr]
-    w = FastSlider(
-        name=s.label,
-        start=s.start,
-        end=s.end,
-        step=s.step,
-        value=getattr(state, attr),
-        format=_formatter(attr),
-        sizing_mode="stretch_width",
-        css_classes=[f"md-slider-{attr}"],
-    )
-    w.param.watch(lambda e: setattr(state, attr, e.new), "value")
+    w = FastSlider.from_param(state.param[attr], name=s.label, step=s.step, format=_formatter(attr),
+                              sizing_mode="stretch_width", css_classes=[f"md-slider-{attr}"])
     w.param.watch(lambda e: state.param.trigger("commit"), "value_throttled")
-    state.param.watch(lambda e: setattr(w, "value", e.new), attr)
     return w
 
 
@@ -69,12 +60,6 @@ def symbols(*attrs: str) -> pn.widgets.TooltipIcon:
     text = "<br>".join(f"<b>{symbol}</b>:{words}" for symbol, words in parts)
     return pn.widgets.TooltipIcon(value=Tooltip(content=HTML(text), position="right"), margin=(0, 10),
                                   css_classes=["md-symbols"])
-
-
-def _bind(state: ExplorerState, attr: str, widget):
-    widget.param.watch(lambda e: setattr(state, attr, e.new), "value")
-    state.param.watch(lambda e: setattr(widget, "value", e.new), attr)
-    return widget
 
 
 def _lazy_layer_editor(state: ExplorerState) -> pn.Column:
@@ -93,38 +78,24 @@ def _lazy_layer_editor(state: ExplorerState) -> pn.Column:
 
 def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     """The sidebar's objects (integer ranges bounded by the server's ``limits``)."""
-    preset = _bind(
-        state,
-        "preset",
-        pn.widgets.Select(
-            name="preset", options=list(PRESETS), value=state.preset, css_classes=["md-preset"]
-        ),
-    )
+    preset = pn.widgets.Select.from_param(state.param.preset, name="preset", css_classes=["md-preset"])
     note = pn.pane.HTML(PRESET_NOTES.get(state.preset, ""), styles={"font-size": "0.8em"})
     state.param.watch(lambda e: setattr(note, "object", PRESET_NOTES.get(e.new, "")), "preset")
-    case = _bind(
-        state,
-        "case",
-        pn.widgets.RadioButtonGroup(
-            name="case",
-            options={"vacuum": "vacuum", "outer fluid": "outer", "both fluids": "both"},
-            value=state.case,
-            css_classes=["md-case"],
-            description="Where the fluid is: none (vacuum), only outside the ring (nothing inside), or "
-                        "inside and outside.",
-        ),
+    case = pn.widgets.RadioButtonGroup.from_param(
+        state.param.case,
+        name="case",
+        options={"vacuum": "vacuum", "outer fluid": "outer", "both fluids": "both"},
+        css_classes=["md-case"],
+        description="Where the fluid is: none (vacuum), only outside the ring (nothing inside), or "
+                    "inside and outside.",
     )
-    vessel = _bind(
-        state,
-        "vessel",
-        pn.widgets.RadioButtonGroup(
-            name="vessel",
-            options={"rigid vessel": "rigid", "elastic vessel": "elastic"},
-            value=state.vessel,
-            css_classes=["md-vessel"],
-            description="The wall around the outer fluid: rigid (it cannot move) or elastic (a ring of "
-                        "thickness a4 − a3, modulus E2).",
-        ),
+    vessel = pn.widgets.RadioButtonGroup.from_param(
+        state.param.vessel,
+        name="vessel",
+        options={"rigid vessel": "rigid", "elastic vessel": "elastic"},
+        css_classes=["md-vessel"],
+        description="The wall around the outer fluid: rigid (it cannot move) or elastic (a ring of "
+                    "thickness a4 − a3, modulus E2).",
     )
     choices = {"the paper's case (above)": "", **{CASE_LABELS[s]: s for s in STACKS}}
 
@@ -161,18 +132,14 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
 
     state.param.watch(_stack_note, "stack")
     _stack_note()
-    units = _bind(
-        state,
-        "units",
-        pn.widgets.RadioButtonGroup(
-            name="units",
-            options={"ω a1²/ν": "nondim", "Hz": "Hz", "rad/s": "rad/s"},
-            value=state.units,
-            css_classes=["md-units"],
-            description="Ω = ω a1²/ν: the frequency made dimensionless with the time a viscous wave needs "
-                        "to cross the hole (ν = η/ρ, the kinematic viscosity; the paper's Table 2 unit); "
-                        "or |ω|/2π in Hz, or |ω| in rad/s.",
-        ),
+    units = pn.widgets.RadioButtonGroup.from_param(
+        state.param.units,
+        name="units",
+        options={"ω a1²/ν": "nondim", "Hz": "Hz", "rad/s": "rad/s"},
+        css_classes=["md-units"],
+        description="Ω = ω a1²/ν: the frequency made dimensionless with the time a viscous wave needs "
+                    "to cross the hole (ν = η/ρ, the kinematic viscosity; the paper's Table 2 unit); "
+                    "or |ω|/2π in Hz, or |ω| in rad/s.",
     )
     nrange = pn.widgets.IntRangeSlider(
         name="range of n", start=0, end=limits.n_max, value=(state.n_min, state.n_max),
@@ -180,20 +147,15 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     )
     nrange.param.watch(lambda e: state.param.update(n_min=e.new[0], n_max=e.new[1]), "value_throttled")
     state.param.watch(lambda e: setattr(nrange, "value", (state.n_min, state.n_max)), ["n_min", "n_max"])
-    n = _bind(state, "n", pn.widgets.IntInput(
-        name="selected n", start=0, end=limits.n_max, value=state.n, width=100,
+    n = pn.widgets.IntInput.from_param(
+        state.param.n, name="selected n", width=100,
         description="n: the number of waves around the ring (n = 0 breathes, n = 1 moves sideways, "
-                    "n = 2 turns the circle into an ellipse, ...)."))
-    index = _bind(state, "index", pn.widgets.IntInput(
-        name="root index", start=0, end=limits.index_max, value=state.index, width=100,
-        description="Which root of this n: 0 is the lowest |ω|, 1 the next, ..."))
-    count = _bind(
-        state,
-        "count",
-        pn.widgets.IntSlider(
-            name="roots per n", start=1, end=limits.count_max, value=state.count, sizing_mode="stretch_width"
-        ),
-    )
+                    "n = 2 turns the circle into an ellipse, ...).")
+    index = pn.widgets.IntInput.from_param(
+        state.param.index, name="root index", width=100,
+        description="Which root of this n: 0 is the lowest |ω|, 1 the next, ...")
+    count = pn.widgets.IntSlider.from_param(state.param.count, name="roots per n",
+                                            sizing_mode="stretch_width")
     overlay = checkbox(state, "overlay", "overlay the other cases", css_classes=["md-overlay"])
     linked = checkbox(state, "eta_linked", "same viscosity in both fluids", css_classes=["md-eta-linked"])
     incompressible = checkbox(state, "incompressible", "incompressible (c = ∞)",

@@ -490,7 +490,7 @@ def test_presentation_and_dark_switches(server, page):
     bg = page.evaluate("getComputedStyle(document.body).backgroundColor")
     assert sum(int(v) for v in re.findall(r"\d+", bg)[:3]) < 3 * 80, bg     # dark
     shot(page, "app-presentation-dark")
-    page.locator(".md-switch-present button").click()
+    page.locator("button.md-switch-present").click()
     page.wait_for_url(re.compile(r"^(?!.*present=1).*theme=dark.*$"), timeout=20_000)
     wait_readout(page, 3)
     assert page.locator("#sidebar.hidden").count() == 0 and "n=3" in page.url
