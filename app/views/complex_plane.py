@@ -1,11 +1,24 @@
-"""Roots in the complex omega plane (Re: oscillation, Im: decay rate); tap selects a root."""
+"""Roots in the complex omega plane (Re: oscillation, Im: decay rate); tap selects a root.
+
+Markers of several n can lie on top of each other (e.g. the overdamped roots on the imaginary axis):
+they are drawn in order of (n, index), so the last one drawn (the highest n) is on top, and a tap that
+hits several selects the one on top."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
 import panel as pn
-from bokeh.models import ColumnDataSource, HoverTool, LinearColorMapper, Scatter, TapTool, Title
+from bokeh.models import (
+    BasicTicker,
+    ColorBar,
+    ColumnDataSource,
+    HoverTool,
+    LinearColorMapper,
+    Scatter,
+    TapTool,
+    Title,
+)
 from bokeh.palettes import Turbo256
 from bokeh.plotting import figure
 
@@ -35,6 +48,8 @@ class ComplexPlaneView:
         r = add_glyph(self.fig, Scatter(x="re", y="im", size=10, line_color="black",
                                         fill_color={"field": "n", "transform": self.mapper}),
                       self.source, selectable=True)
+        self.fig.add_layout(ColorBar(color_mapper=self.mapper, title="n", width=10, padding=4,
+                                     ticker=BasicTicker(min_interval=1)), "right")
         self.selected = ColumnDataSource({"re": [], "im": []})
         add_glyph(self.fig, Scatter(x="re", y="im", size=20, fill_alpha=0, line_color="red", line_width=3),
                   self.selected)
@@ -50,13 +65,14 @@ class ComplexPlaneView:
         self.panel = pn.pane.Bokeh(self.fig, sizing_mode="stretch_width", css_classes=["md-complex-plane"])
 
     def _tapped(self, attr, old, new) -> None:
+        """A tap on overlapping markers gives all their indices: the largest is the marker on top."""
         if new:
-            i = new[0]
+            i = max(new)
             self.source.selected.indices = []
             self.on_select(int(self.source.data["n"][i]), int(self.source.data["index"][i]))
 
     def update(self, main: dict[int, ModeSet], units: str, selected: tuple[int, int] | None) -> None:
-        modes = [m for ms in main.values() for m in ms.modes]
+        modes = sorted((m for ms in main.values() for m in ms.modes), key=lambda m: (m.n, m.index))
         data = rows(modes, units)
         self.source.data = data
         if main:
