@@ -43,3 +43,13 @@ def test_the_complex_plane_has_a_colour_key_for_n(spectrum):
     assert bar is not None and bar.title == "n" and bar.color_mapper is view.mapper
     assert bar.ticker.min_interval == 1
     assert (view.mapper.low, view.mapper.high) == (0, 7)
+
+
+def test_the_spectrum_legend_is_below_the_plot(spectrum):
+    from app.views.spectrum import SpectrumView
+
+    view = SpectrumView(lambda n, i: None)
+    view.update("both", "rigid", PAPER, {"both": spectrum}, "nondim", (2, 0))
+    legend = view.fig.legend[0]
+    assert legend in view.fig.below and legend not in view.fig.right + view.fig.center
+    assert legend.orientation == "horizontal" and legend.ncols == 2 and legend.click_policy == "hide"

@@ -28,12 +28,12 @@ def add_glyph(fig, glyph, source, legend: str | None = None, selectable: bool = 
     ``figure.line`` and ``figure.scatter`` build three glyph models per renderer (the glyph, its
     non-selection and its muted copy); here BokehJS derives those from "auto", so a new page builds
     fewer models.  ``selectable``: a tap selection does not dim the other points.  ``legend``: the
-    label of an entry of the figure's legend (created on first use, right of the plot; renderers
+    label of an entry of the figure's legend (created on first use by :func:`new_legend`; renderers
     with the same label share one entry)."""
     renderer = fig.add_glyph(source, glyph, nonselection_glyph=glyph if selectable else "auto")
     if legend is not None:
         if not fig.legend:
-            fig.add_layout(Legend(), "right")
+            fig.add_layout(new_legend(), "below")
         box = fig.legend[0]
         item = next((i for i in box.items if i.label == value(legend)), None)
         if item is None:
@@ -41,6 +41,14 @@ def add_glyph(fig, glyph, source, legend: str | None = None, selectable: bool = 
         else:
             item.renderers.append(renderer)
     return renderer
+
+
+def new_legend(columns: int = 2) -> Legend:
+    """A legend for below the plot, where it covers no data: entries in ``columns`` columns (a
+    row of 2 entries fits a 400 px wide figure; BokehJS does not wrap a horizontal legend to the
+    width), small text, a click on an entry hides its glyphs."""
+    return Legend(orientation="horizontal", ncols=columns, click_policy="hide", label_text_font_size="9pt",
+                  label_height=14, glyph_height=14, padding=4, spacing=8, margin=4, border_line_alpha=0)
 
 
 #: ticks with an SI prefix and the unit, e.g. '12.5 kHz', '300 µHz' (the hover and readout use si())

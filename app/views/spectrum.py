@@ -31,7 +31,7 @@ class SpectrumView:
     def __init__(self, on_select: Callable[[int, int], None]) -> None:
         self.on_select = on_select
         self.fig = figure(
-            height=330,
+            height=370,  # 330 for the plot, 40 for the legend below it
             sizing_mode="stretch_width",
             y_axis_type="log",
             tools="pan,wheel_zoom,box_zoom,reset,save,tap",
@@ -63,8 +63,6 @@ class SpectrumView:
                   self.selected, legend="selected")
         self.fig.add_tools(HoverTool(renderers=[r1, r2], tooltips=TOOLTIPS))
         self.fig.select_one(TapTool).renderers = [r1, r2]
-        self.fig.legend.click_policy = "hide"
-        self.fig.legend.label_text_font_size = "9pt"
         self.items = {item.label["value"]: item for item in self.fig.legend[0].items}
         self.y_axis = FrequencyAxis(self.fig.yaxis[0], log=True)
         self.y_axis.set("nondim")
