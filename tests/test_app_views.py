@@ -53,3 +53,55 @@ def test_the_spectrum_legend_is_below_the_plot(spectrum):
     legend = view.fig.legend[0]
     assert legend in view.fig.below and legend not in view.fig.right + view.fig.center
     assert legend.orientation == "horizontal" and legend.ncols == 2 and legend.click_policy == "hide"
+
+
+def sweep_view():
+    """A sweep view without an explorer: only its limits are read before a run."""
+    from types import SimpleNamespace
+
+    from app.views.sweep import SweepView
+
+    return SweepView(SimpleNamespace(limits=SimpleNamespace(sweep_points_max=200)))
+
+
+def fake_run(view, spectrum, name: str, n: int, log: bool = True, units: str = "nondim") -> None:
+    """A finished sweep of ``name`` following root 0 of ``n`` (its points: the roots of n = 0..7)."""
+    from solver.sweep import SweepPoint
+
+    ctx = (PAPER, "both", "rigid", spectrum[n].modes[0])
+    points = [SweepPoint(1e-6 * (k + 1), ms.modes[0], True) for k, ms in spectrum.items()]
+    view._apply((ctx, name, [p.value for p in points], units, log), points)
+
+
+def test_the_sweep_info_names_the_chosen_quantity(spectrum):
+    view = sweep_view()
+    ctx = (PAPER, "both", "rigid", spectrum[2].modes[0])
+    view.context_changed(ctx)
+    assert "fluid gap" in view.info.object and "vessel thickness kept" in view.info.object
+    view.name.value = "eta"
+    view.context_changed(ctx)
+    text = view.info.object
+    assert "viscosity of both fluids" in text and "eta = " in text
+    assert "gap" not in text and "E2/E1" not in text
+
+
+def test_sweep_runs_are_overlaid_until_cleared_or_another_quantity(spectrum):
+    from bokeh.models import Line
+
+    view = sweep_view()
+    fake_run(view, spectrum, "gap", 2)
+    fig = view.fig
+    fake_run(view, spectrum, "gap", 3)
+    assert view.fig is fig and view.plot.object is fig
+    labels = [item.label["value"] for item in fig.legend[0].items]
+    assert labels == ["n = 2, root 0, gap", "n = 3, root 0, gap"]
+    colors = [r.glyph.line_color for r in fig.renderers if isinstance(r.glyph, Line)]
+    assert len(colors) == 2 and colors[0] != colors[1]
+    fake_run(view, spectrum, "gap", 2)                # the same root again: its own entry
+    assert fig.legend[0].items[-1].label["value"] == "n = 2, root 0, gap (run 3)"
+    fake_run(view, spectrum, "gap", 2, log=False)     # another axis type: a new figure
+    assert view.fig is not fig and len(view.fig.legend[0].items) == 1
+    fake_run(view, spectrum, "E2/E1", 2, log=False)   # another quantity: a new figure
+    assert [i.label["value"] for i in view.fig.legend[0].items] == ["n = 2, root 0, E2/E1"]
+    view.clear_runs()
+    assert not view.fig.renderers and view.plot.object is view.fig

@@ -3,7 +3,11 @@
 Besides every parameter, the solver's derived quantities (:data:`solver.sweep.DERIVED`) can be swept:
 the fluid gap with the vessel thickness kept (Fig. 3), the modulus ratio E2/E1 (Fig. 4), the ring
 thickness and the viscosity of both fluids.  Each choice has a default range and axis type (log for
-positive quantities spanning decades, linear for Poisson ratios and radii)."""
+positive quantities spanning decades, linear for Poisson ratios and radii).
+
+Runs are overlaid, as in the paper's figures: each run adds a coloured line with a legend entry to the
+figure, until "Clear runs" or a run of another quantity, axis type or frequency unit (a new figure:
+Bokeh cannot switch an axis between log and linear in place)."""
 
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ from typing import Any
 import numpy as np
 import panel as pn
 from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter, Title
+from bokeh.palettes import Category10_10
 from bokeh.plotting import figure
 
 from solver.params import DESCRIPTIONS, UNITS, names
@@ -32,6 +37,12 @@ CHOICES = {
     "viscosity η of both fluids": "eta",
     **{f"{n}: {DESCRIPTIONS.get(n, n)}": n for n in names()},
 }
+
+
+def quantity_label(name: str) -> str:
+    """The axis title of a sweep of ``name``: the derived quantity's label (which says what it keeps)
+    or the parameter's description."""
+    return DERIVED[name][1] if name in DERIVED else DESCRIPTIONS.get(name, name)
 
 
 def unit_of(name: str) -> str:
@@ -58,6 +69,21 @@ def default_range(params, name: str) -> tuple[float, float, bool]:
     return 100.0, 5000.0, True  # e.g. an incompressible fluid's sound speed (c = inf)
 
 
+def run_rows(points: list[SweepPoint], name: str, units: str) -> dict:
+    """Source columns of the solved ``points`` of a sweep of ``name``: value, |ω| in ``units``, and
+    their display strings (with SI prefixes) for the hover tool."""
+    unit, yunit = unit_of(name), {"Hz": "Hz", "rad/s": "rad/s"}.get(units)
+    ys = [magnitude(p.mode, units) for p in points]
+    return {
+        "x": [p.value for p in points],
+        "y": ys,
+        "xs": [si(p.value, unit) if unit else f"{p.value:.5g}" for p in points],
+        "ys": [si(y, yunit) if yunit else f"{y:.5g}" for y in ys],
+        "zeta": [p.mode.damping_ratio for p in points],
+        "kind": [p.mode.kind for p in points],
+    }
+
+
 class SweepView:
     def __init__(self, explorer: Any) -> None:
         self.ex = explorer
@@ -69,48 +95,66 @@ class SweepView:
         self.log = pn.widgets.Checkbox(name="log scale", value=True)
         self.run = pn.widgets.Button(name="Run sweep", button_type="primary", width=120)
         self.stop = pn.widgets.Button(name="Cancel", button_type="warning", width=100, disabled=True)
+        self.clear = pn.widgets.Button(name="Clear runs", width=110)
         self.progress = pn.indicators.Progress(value=0, max=100, width=300, visible=False)
         self.info = LiveHTML("", styles={"font-size": "0.85em"}, css_classes=["md-sweep-info"])
         self.name.param.watch(lambda e: self.set_defaults(), "value")
         self.run.on_click(lambda e: pn.state.execute(self.start, schedule=True))  # under the doc lock
         self.stop.on_click(lambda e: pn.state.execute(self.cancel, schedule=True))
+        self.clear.on_click(lambda e: pn.state.execute(self.clear_runs, schedule=True))
         self._defaults_for: Any = None
-        self.fig, self.source = self._figure(True, "gap", "nondim")
+        self.key = (True, "gap", "nondim")   # (log x axis, quantity, frequency unit) of the figure
+        self.fig, self.labels = self._figure(*self.key), []
         self.plot = pn.pane.Bokeh(self.fig, sizing_mode="stretch_width")
         self.panel = pn.Column(
             pn.Row(self.name, self.lo, self.hi, self.num, self.log),
-            pn.Row(self.run, self.stop, self.progress),
+            pn.Row(self.run, self.stop, self.clear, self.progress),
             self.info,
             self.plot,
             sizing_mode="stretch_width",
             css_classes=["md-sweep"],
         )
 
-    def _figure(self, log_x: bool, name: str, units: str):
-        """A new figure (Bokeh cannot switch an axis between log and linear in place)."""
+    @staticmethod
+    def _figure(log_x: bool, name: str, units: str):
+        """An empty figure for sweeps of ``name`` with |ω| in ``units``."""
         fig = figure(
-            height=360,
+            height=400,
             sizing_mode="stretch_width",
             x_axis_type="log" if log_x else "linear",
             y_axis_type="log",
             tools="pan,wheel_zoom,box_zoom,reset,save,hover",
-            title=Title(text="Sweep"),
-            x_axis_label=DERIVED[name][1] if name in DERIVED else DESCRIPTIONS.get(name, name),
+            title=Title(text=f"Sweep of {name}"),
+            x_axis_label=quantity_label(name),
         )
         fig.toolbar.logo = None
         if unit_of(name):
             fig.xaxis.formatter = si_formatter(unit_of(name))
         FrequencyAxis(fig.yaxis[0], log=True).set(units)
-        source = ColumnDataSource({"x": [], "y": [], "xs": [], "ys": [], "zeta": [], "kind": []})
-        add_glyph(fig, Line(x="x", y="y", line_width=2, line_color="#1f77b4"), source)
-        add_glyph(fig, Scatter(x="x", y="y", size=6, fill_color="#1f77b4", line_color="#1f77b4"), source)
         fig.select_one(HoverTool).tooltips = [
+            ("run", "@run"),
             ("value", "@xs"),
             ("|ω|", "@ys"),
             ("damping", "@zeta"),
             ("kind", "@kind"),
         ]
-        return fig, source
+        return fig
+
+    def clear_runs(self) -> None:
+        """An empty figure for the same quantity (the runs drawn so far are dropped)."""
+        self.fig, self.labels = self._figure(*self.key), []
+        self.plot.object = self.fig
+
+    def _add_run(self, label: str, data: dict) -> None:
+        """One run as a line with markers in the next colour, with a legend entry ``label``."""
+        color = Category10_10[len(self.labels) % len(Category10_10)]
+        if label in self.labels:   # the same root again (another range or other parameters)
+            label = f"{label} (run {len(self.labels) + 1})"
+        self.labels.append(label)
+        source = ColumnDataSource({**data, "run": [label] * len(data["x"])})
+        add_glyph(self.fig, Line(x="x", y="y", line_width=2, line_color=color), source, legend=label)
+        add_glyph(self.fig, Scatter(x="x", y="y", size=6, fill_color=color, line_color=color), source,
+                  legend=label)
 
     def set_defaults(self, force: bool = True) -> None:
         """Range and axis type for the chosen quantity, from the current parameters."""
@@ -132,10 +176,9 @@ class SweepView:
         name = self.name.value
         now = current_value(ctx[0], name)
         self.info.object = (
-            f"Follows root index {ctx[3].index} of n = {ctx[3].n} ({ctx[1]}, {ctx[2]} vessel) "
-            f"from the current parameters ({name} = {si(now, unit_of(name))}); press Run. "
-            "Only the chosen quantity changes: 'gap' moves the vessel with its thickness kept, "
-            "'E2/E1' changes E2 with E1 kept."
+            f"Follows root index {ctx[3].index} of n = {ctx[3].n} ({ctx[1]}, {ctx[2]} vessel) through "
+            f"{quantity_label(name)} from its current value {name} = {si(now, unit_of(name))}; the "
+            "other parameters stay as in the sidebar. Press Run; each run adds a line."
         )
 
     def start(self) -> None:
@@ -151,7 +194,6 @@ class SweepView:
         values = np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)
         self.progress.visible, self.progress.value = True, 0
         self.stop.disabled, self.run.disabled = False, True
-        self.source.data = {k: [] for k in self.source.data}
         self.ex.jobs.run("sweep", self._work, (ctx, self.name.value, values, self.ex.state.units, log))
 
     def cancel(self) -> None:
@@ -181,20 +223,11 @@ class SweepView:
     def _apply(self, req, points: list) -> None:
         ctx, name, values, units, log = req
         good = [p for p in points if p.mode is not None]
-        unit = unit_of(name)
-        self.fig, self.source = self._figure(log, name, units)
-        ys = [magnitude(p.mode, units) for p in good]
-        yunit = {"Hz": "Hz", "rad/s": "rad/s"}.get(units)
-        self.source.data = {
-            "x": [p.value for p in good],
-            "y": ys,
-            "xs": [si(p.value, unit) if unit else f"{p.value:.5g}" for p in good],
-            "ys": [si(y, yunit) if yunit else f"{y:.5g}" for y in ys],
-            "zeta": [p.mode.damping_ratio for p in good],
-            "kind": [p.mode.kind for p in good],
-        }
-        self.fig.title.text = f"Sweep of {name}: root {ctx[3].index} of n = {ctx[3].n}"
-        self.plot.object = self.fig
+        if (log, name, units) != self.key:
+            self.key = (log, name, units)
+            self.clear_runs()
+        if good:
+            self._add_run(f"n = {ctx[3].n}, root {ctx[3].index}, {name}", run_rows(good, name, units))
         bad = [p for p in points if p.mode is None]
         msg = f"{len(good)} of {len(values)} points"
         if bad:
