@@ -37,7 +37,7 @@ class ComplexPlaneView:
     def __init__(self, on_select: Callable[[int, int], None]) -> None:
         self.on_select = on_select
         self.fig = figure(
-            height=330,
+            height=370,  # 330 for the plot, 40 for the colour key below it
             sizing_mode="stretch_width",
             tools="pan,wheel_zoom,box_zoom,reset,save,tap",
             title=Title(text="Roots in the complex ω plane (Im ω > 0 decays)"),
@@ -48,8 +48,10 @@ class ComplexPlaneView:
         r = add_glyph(self.fig, Scatter(x="re", y="im", size=10, line_color="black",
                                         fill_color={"field": "n", "transform": self.mapper}),
                       self.source, selectable=True)
-        self.fig.add_layout(ColorBar(color_mapper=self.mapper, title="n", width=10, padding=4,
-                                     ticker=BasicTicker(min_interval=1)), "right")
+        # the colour key of n, below the plot: beside it, it took a third of a narrow figure's width
+        key = ColorBar(color_mapper=self.mapper, title="n", orientation="horizontal", height=10, padding=4,
+                       title_standoff=2, ticker=BasicTicker(min_interval=1))
+        self.fig.add_layout(key, "below")
         self.selected = ColumnDataSource({"re": [], "im": []})
         add_glyph(self.fig, Scatter(x="re", y="im", size=20, fill_alpha=0, line_color="red", line_width=3),
                   self.selected)
