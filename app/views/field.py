@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 import panel as pn
 from bokeh.models import (
+    BasicTickFormatter,
     ColorBar,
     ColumnDataSource,
     Image,
@@ -26,10 +27,12 @@ from bokeh.plotting import figure
 
 from solver.fields import QUANTITIES, Quantity
 
-from .common import LiveHTML, add_glyph
+from .common import LiveHTML, add_glyph, si_formatter
 
 #: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
 SIGNED = {name for name, q in QUANTITIES.items() if q.signed}
+#: streamline colour on each colour map: white vanishes in RdBu's pale middle, dark in Viridis' blues
+STREAM_COLORS = {"signed": "#222222", "magnitude": "white"}
 
 
 class FieldView:
@@ -75,7 +78,10 @@ class FieldView:
         self.phase.param.watch(lambda e: on_change() if self.player.visible else None, "value")
         self.fig = figure(
             height=520,
-            width=560,
+            width=560,   # scaled down to the width there is (a narrow window), never up
+            sizing_mode="scale_width",
+            max_width=560,
+            min_border_right=24,
             match_aspect=True,
             tools="pan,wheel_zoom,box_zoom,reset,save",
             x_axis_label="x (µm)",
@@ -87,12 +93,17 @@ class FieldView:
         self.mapper = LinearColorMapper(palette=Viridis256, nan_color=(0, 0, 0, 0))
         add_glyph(self.fig, Image(image="image", x="x", y="y", dw="dw", dh="dh", color_mapper=self.mapper),
                   self.image)
-        self.fig.add_layout(ColorBar(color_mapper=self.mapper, width=12), "right")
+        # below the plot: room for the title (quantity and unit) and the tick labels at any width
+        self.colorbar = ColorBar(color_mapper=self.mapper, orientation="horizontal", height=12, padding=8,
+                                 label_standoff=4, title_standoff=4, title_text_font_size="10pt",
+                                 title_text_font_style="normal")
+        self.fig.add_layout(self.colorbar, "below")
         self.lines = ColumnDataSource({"xs": [], "ys": [], "color": []})
         add_glyph(self.fig, MultiLine(xs="xs", ys="ys", line_color="color", line_width=2.5), self.lines)
         self.stream_src = ColumnDataSource({"x": np.zeros(0, np.float32), "y": np.zeros(0, np.float32)})
-        add_glyph(self.fig, Line(x="x", y="y", line_color="white", line_width=1, line_alpha=0.8),
-                  self.stream_src)
+        self.stream_line = Line(x="x", y="y", line_color=STREAM_COLORS["magnitude"], line_width=1,
+                                line_alpha=0.8)
+        add_glyph(self.fig, self.stream_line, self.stream_src)
         self.arrow_src = ColumnDataSource({"x0": [], "y0": [], "x1": [], "y1": []})
         add_glyph(self.fig, Segment(x0="x0", y0="y0", x1="x1", y1="y1", line_color="black", line_width=1.2),
                   self.arrow_src)
@@ -116,9 +127,11 @@ class FieldView:
             self.download,
             width=280,
         )
-        self.panel = pn.Row(
-            controls, pn.Column(pn.pane.Bokeh(self.fig), self.caption), css_classes=["md-field"]
-        )
+        plot = pn.Column(pn.pane.Bokeh(self.fig, sizing_mode="stretch_width", max_width=560), self.caption,
+                         sizing_mode="stretch_width", min_width=300, max_width=560)
+        # the plot goes under the controls where the window is too narrow for both side by side
+        self.panel = pn.FlexBox(controls, plot, flex_wrap="wrap", align_items="flex-start",
+                                sizing_mode="stretch_width", css_classes=["md-field"])
 
     def request(self) -> tuple[str, float, bool, bool, str]:
         return (self.quantity.value, float(self.phase.value), self.arrows.value, self.stream.value,
@@ -138,6 +151,10 @@ class FieldView:
         self._draw(data, 1.0)
         q = self.quantities.get(data["quantity"])
         label, unit = (q.label, q.unit) if q else (data["quantity"], "")
+        title = f"{label} ({unit})" if unit else label
+        if self.colorbar.title != title:   # a new formatter model only when the quantity changes
+            self.colorbar.title = title
+            self.colorbar.formatter = si_formatter(unit) if unit else BasicTickFormatter()
         if data["oscillates"]:
             text = (
                 f"{label} ({unit}) at phase ωt = {data['phase']:.2f} rad; ring displacement drawn "
@@ -170,6 +187,7 @@ class FieldView:
                 self.mapper.palette, self.mapper.low, self.mapper.high = RdBu11[::-1], -hi, hi
             else:
                 self.mapper.palette, self.mapper.low, self.mapper.high = Viridis256, 0.0, hi
+        self.stream_line.line_color = STREAM_COLORS["signed" if q in SIGNED else "magnitude"]
         self.image.data = {
             "image": [(v * factor).astype(np.float32)],  # half the bytes of float64
             "x": [x[0]],
