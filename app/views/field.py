@@ -11,9 +11,9 @@ from collections.abc import Callable
 import numpy as np
 import panel as pn
 from bokeh.models import (
-    BasicTickFormatter,
     ColorBar,
     ColumnDataSource,
+    CustomJSTickFormatter,
     Image,
     Line,
     LinearColorMapper,
@@ -27,10 +27,16 @@ from bokeh.plotting import figure
 
 from solver.fields import QUANTITIES, Quantity
 
-from .common import LiveHTML, add_glyph, si_formatter
+from .common import LiveHTML, add_glyph
 
 #: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
 SIGNED = {name for name, q in QUANTITIES.items() if q.signed}
+#: colour-bar labels of any magnitude in a few characters ('0', '0.25', '120', '4.0e-6')
+COMPACT_JS = """
+const a = Math.abs(tick);
+if (a === 0) return '0';
+return a >= 1e-2 && a < 1e4 ? String(+tick.toPrecision(3)) : tick.toExponential(1);
+"""
 #: streamline colour on each colour map: white vanishes in RdBu's pale middle, dark in Viridis' blues
 STREAM_COLORS = {"signed": "#222222", "magnitude": "white"}
 
@@ -96,7 +102,9 @@ class FieldView:
         # below the plot: room for the title (quantity and unit) and the tick labels at any width
         self.colorbar = ColorBar(color_mapper=self.mapper, orientation="horizontal", height=12, padding=8,
                                  label_standoff=4, title_standoff=4, title_text_font_size="10pt",
-                                 title_text_font_style="normal")
+                                 title_text_font_style="normal",
+                                 # fixed: BokehJS does not redraw the labels of a new formatter
+                                 formatter=CustomJSTickFormatter(code=COMPACT_JS))
         self.fig.add_layout(self.colorbar, "below")
         self.lines = ColumnDataSource({"xs": [], "ys": [], "color": []})
         add_glyph(self.fig, MultiLine(xs="xs", ys="ys", line_color="color", line_width=2.5), self.lines)
@@ -152,9 +160,8 @@ class FieldView:
         q = self.quantities.get(data["quantity"])
         label, unit = (q.label, q.unit) if q else (data["quantity"], "")
         title = f"{label} ({unit})" if unit else label
-        if self.colorbar.title != title:   # a new formatter model only when the quantity changes
+        if self.colorbar.title != title:
             self.colorbar.title = title
-            self.colorbar.formatter = si_formatter(unit) if unit else BasicTickFormatter()
         if data["oscillates"]:
             text = (
                 f"{label} ({unit}) at phase ωt = {data['phase']:.2f} rad; ring displacement drawn "
