@@ -10,6 +10,7 @@ from bokeh.models import BasicTickFormatter, CustomJSTickFormatter, Legend, Lege
 
 from solver.modes import Mode
 
+from ..style import BUTTON_GROUP_CSS
 from ..units import FREQUENCY_UNITS, complex_in, magnitude, si
 
 
@@ -20,6 +21,13 @@ class LiveHTML(pn.pane.HTML):
 
     def _update(self, ref, model) -> None:
         model.update(text=self._get_properties(model.document)["text"])
+
+
+def button_group_stylesheet() -> str:
+    """The stylesheet for a RadioButtonGroup's ``stylesheets`` (e.g. the sidebar's case, vessel and
+    units groups): the chosen button filled with the accent colour, white text.  Panel applies a
+    widget's stylesheets inside its shadow DOM, where the template's CSS does not reach."""
+    return BUTTON_GROUP_CSS
 
 
 def add_glyph(fig, glyph, source, legend: str | None = None, selectable: bool = False):
