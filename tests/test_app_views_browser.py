@@ -119,3 +119,41 @@ def test_the_field_view_fits_an_800_px_window(explorer_url, page):
     assert canvas["x"] + canvas["width"] <= main["x"] + main["width"], (canvas, main)
     page.locator(".md-field").scroll_into_view_if_needed()
     shot(page, "field-800x600", page.locator(".md-field"))
+
+
+#: the labels of every legend entry drawn on the page (a replaced figure's models can stay in the
+#: document, without a view)
+LEGEND_LABELS_JS = """
+() => {
+  const out = [];
+  for (const doc of Bokeh.documents)
+    for (const m of doc._all_models.values())
+      if (m.type === 'Legend' && Bokeh.index.find_one(m) != null)
+        for (const item of m.items) out.push(item.label.value);
+  return out;
+}
+"""
+
+
+def test_two_sweep_runs_are_overlaid_with_a_legend_entry_each(explorer_url, page):
+    page.goto(explorer_url)
+    wait_readout(page, 2)
+    page.get_by_text("Sweep", exact=True).click()
+    info = page.locator(".md-sweep-info div").first
+    info.wait_for()
+    assert "fluid gap" in info.inner_text()
+    points = page.locator(".md-sweep input").nth(2)       # from, to, points
+    for run in (1, 2):
+        points.fill(str(3 + run))
+        points.press("Enter")
+        page.locator(".md-sweep button", has_text="Run sweep").click()
+        page.locator(".md-sweep-info div", has_text=f"of {3 + run} points").wait_for(timeout=90_000)
+    page.wait_for_timeout(500)
+    labels = [lab for lab in page.evaluate(LEGEND_LABELS_JS) if "gap" in lab]
+    assert labels == ["n = 2, root 0, gap", "n = 2, root 0, gap (run 2)"], labels
+    shot(page, "sweep-two-runs", page.locator(".md-sweep"))
+    page.locator(".md-sweep button", has_text="Clear runs").click()
+    deadline = page.evaluate("() => Date.now()") + 10_000
+    while [lab for lab in page.evaluate(LEGEND_LABELS_JS) if "gap" in lab]:
+        assert page.evaluate("() => Date.now()") < deadline, "the runs were not cleared"
+        page.wait_for_timeout(200)

@@ -6,8 +6,8 @@ thickness and the viscosity of both fluids.  Each choice has a default range and
 positive quantities spanning decades, linear for Poisson ratios and radii).
 
 Runs are overlaid, as in the paper's figures: each run adds a coloured line with a legend entry to the
-figure, until "Clear runs" or a run of another quantity, axis type or frequency unit (a new figure:
-Bokeh cannot switch an axis between log and linear in place)."""
+figure, until "Clear runs" or a run of another quantity, axis type or frequency unit (Bokeh cannot
+switch an axis between log and linear in place)."""
 
 from __future__ import annotations
 
@@ -104,7 +104,8 @@ class SweepView:
         self.clear.on_click(lambda e: pn.state.execute(self.clear_runs, schedule=True))
         self._defaults_for: Any = None
         self.key = (True, "gap", "nondim")   # (log x axis, quantity, frequency unit) of the figure
-        self.fig, self.labels = self._figure(*self.key), []
+        self.runs: list[tuple[str, dict]] = []   # (legend label, source columns) of the runs drawn
+        self.fig = self._figure(*self.key)
         self.plot = pn.pane.Bokeh(self.fig, sizing_mode="stretch_width")
         self.panel = pn.Column(
             pn.Row(self.name, self.lo, self.hi, self.num, self.log),
@@ -142,19 +143,28 @@ class SweepView:
 
     def clear_runs(self) -> None:
         """An empty figure for the same quantity (the runs drawn so far are dropped)."""
-        self.fig, self.labels = self._figure(*self.key), []
-        self.plot.object = self.fig
+        self.runs = []
+        self._draw_runs()
 
     def _add_run(self, label: str, data: dict) -> None:
-        """One run as a line with markers in the next colour, with a legend entry ``label``."""
-        color = Category10_10[len(self.labels) % len(Category10_10)]
-        if label in self.labels:   # the same root again (another range or other parameters)
-            label = f"{label} (run {len(self.labels) + 1})"
-        self.labels.append(label)
-        source = ColumnDataSource({**data, "run": [label] * len(data["x"])})
-        add_glyph(self.fig, Line(x="x", y="y", line_width=2, line_color=color), source, legend=label)
-        add_glyph(self.fig, Scatter(x="x", y="y", size=6, fill_color=color, line_color=color), source,
-                  legend=label)
+        """One more run with a legend entry ``label``, drawn with the earlier ones."""
+        if any(lab == label for lab, _ in self.runs):   # the same root again (another range or parameters)
+            label = f"{label} (run {len(self.runs) + 1})"
+        self.runs.append((label, {**data, "run": [label] * len(data["x"])}))
+        self._draw_runs()
+
+    def _draw_runs(self) -> None:
+        """A new figure with every run as a line with markers, each in its colour.  (A new figure: a
+        legend added to a figure on the page fails in BokehJS, 'cannot find a view for Legend', and
+        the rest of that update is lost.)"""
+        self.fig = self._figure(*self.key)
+        for k, (label, data) in enumerate(self.runs):
+            color = Category10_10[k % len(Category10_10)]
+            source = ColumnDataSource(data)
+            add_glyph(self.fig, Line(x="x", y="y", line_width=2, line_color=color), source, legend=label)
+            add_glyph(self.fig, Scatter(x="x", y="y", size=6, fill_color=color, line_color=color), source,
+                      legend=label)
+        self.plot.object = self.fig
 
     def set_defaults(self, force: bool = True) -> None:
         """Range and axis type for the chosen quantity, from the current parameters."""
@@ -224,8 +234,7 @@ class SweepView:
         ctx, name, values, units, log = req
         good = [p for p in points if p.mode is not None]
         if (log, name, units) != self.key:
-            self.key = (log, name, units)
-            self.clear_runs()
+            self.key, self.runs = (log, name, units), []
         if good:
             self._add_run(f"n = {ctx[3].n}, root {ctx[3].index}, {name}", run_rows(good, name, units))
         bad = [p for p in points if p.mode is None]
