@@ -109,3 +109,21 @@ def test_sweep_runs_are_overlaid_until_cleared_or_another_quantity(spectrum):
 
 def legend_labels(fig) -> list[str]:
     return [item.label["value"] for legend in fig.legend for item in legend.items]
+
+
+@pytest.mark.parametrize("quantity, color", [("pressure", "#222222"), ("speed", "white")])
+def test_field_streamlines_contrast_with_the_colour_map_and_the_colour_bar_has_a_title(spectrum, quantity,
+                                                                                       color):
+    from app import tasks
+    from app.views.field import FieldView
+    from solver.fields import QUANTITIES
+
+    mode = spectrum[2].modes[0]
+    view = FieldView(QUANTITIES, lambda: None)
+    data = tasks.field_data(PAPER, "both", "rigid", mode, quantity, 0.0, True, True, 40, None)
+    view.update(data, mode)
+    assert view.stream_line.line_color == color
+    q = QUANTITIES[quantity]
+    assert view.colorbar.title == f"{q.label} ({q.unit})"
+    assert view.colorbar in view.fig.below            # room for its title and labels at any width
+    assert view.fig.sizing_mode == "scale_width"      # narrows with the window, keeps its aspect

@@ -37,7 +37,7 @@ const a = Math.abs(tick);
 if (a === 0) return '0';
 return a >= 1e-2 && a < 1e4 ? String(+tick.toPrecision(3)) : tick.toExponential(1);
 """
-#: streamline colour on each colour map: white vanishes in RdBu's pale middle, dark in Viridis' blues
+#: streamline colour on each colour map: white vanishes in RdBu's pale middle, dark in Viridis' dark end
 STREAM_COLORS = {"signed": "#222222", "magnitude": "white"}
 
 
@@ -159,9 +159,7 @@ class FieldView:
         self._draw(data, 1.0)
         q = self.quantities.get(data["quantity"])
         label, unit = (q.label, q.unit) if q else (data["quantity"], "")
-        title = f"{label} ({unit})" if unit else label
-        if self.colorbar.title != title:
-            self.colorbar.title = title
+        self.colorbar.title = f"{label} ({unit})" if unit else label
         if data["oscillates"]:
             text = (
                 f"{label} ({unit}) at phase ωt = {data['phase']:.2f} rad; ring displacement drawn "
