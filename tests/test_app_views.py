@@ -115,6 +115,7 @@ def legend_labels(fig) -> list[str]:
 def test_field_streamlines_contrast_with_the_colour_map_and_the_colour_bar_has_a_title(spectrum, quantity,
                                                                                        color):
     from app import tasks
+    from app.views.common import button_group_stylesheet
     from app.views.field import FieldView
     from solver.fields import QUANTITIES
 
@@ -127,3 +128,4 @@ def test_field_streamlines_contrast_with_the_colour_map_and_the_colour_bar_has_a
     assert view.colorbar.title == f"{q.label} ({q.unit})"
     assert view.colorbar in view.fig.below            # room for its title and labels at any width
     assert view.fig.sizing_mode == "scale_width"      # narrows with the window, keeps its aspect
+    assert button_group_stylesheet() in view.member.stylesheets   # the chosen member is filled

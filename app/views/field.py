@@ -27,7 +27,7 @@ from bokeh.plotting import figure
 
 from solver.fields import QUANTITIES, Quantity
 
-from .common import LiveHTML, add_glyph
+from .common import LiveHTML, add_glyph, button_group_stylesheet
 
 #: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
 SIGNED = {name for name, q in QUANTITIES.items() if q.signed}
@@ -55,7 +55,7 @@ class FieldView:
         # the degenerate pair (n >= 1, the paper's Fig. 9): the same mode turned by pi / 2n
         self.member = pn.widgets.RadioButtonGroup(
             name="member", options={"cos nθ member": "cos", "sin nθ member": "sin"}, value="cos",
-            css_classes=["md-pair"], visible=False,
+            css_classes=["md-pair"], visible=False, stylesheets=[button_group_stylesheet()],
         )
         self.phase = pn.widgets.FloatSlider(
             name="phase ωt (rad)", start=0, end=2 * math.pi, step=math.pi / 12, value=0.0, width=260
