@@ -24,6 +24,7 @@ os.environ.setdefault("BOKEH_VALIDATE_DOC", "false")
 os.environ.setdefault("BOKEH_RESOURCES", "server")
 
 from .limits import DEFAULT, Limits  # noqa: E402
+from .style import PAGE_CSS  # noqa: E402
 
 HOUSEKEEPING_MS = 10_000  # drop idle cached fields and frames, give memory back
 ENV_PROCS = "MICRODISK_PROCS"
@@ -208,6 +209,7 @@ def build_page(args: dict[str, str], engine, limits: Limits, gl_message: str | N
         collapsed_sidebar=ex.state.present,
         theme="dark" if ex.state.theme == "dark" else "default",
         theme_toggle=False,   # ours keeps the rest of the URL (page_switches)
+        meta_viewport="width=device-width, initial-scale=1",   # a phone gets its own width
         # Panel's busy indicator follows the process-wide ``state.busy``: every widget event of any
         # session re-rendered the spinner of every open session (O(sessions^2) patches; 25 % of the
         # server's time with 30 sessions).  The status area shows this session's own work instead.
@@ -344,6 +346,7 @@ def main(argv: list[str] | None = None) -> None:
     pn.config.session_key_func = page_key
     skip_mathjax()
     pn.extension("tabulator")  # the roots table joins the page later (lazy tabs): load its JS up front
+    pn.config.raw_css = [*pn.config.raw_css, PAGE_CSS]   # the page around the widgets (app.style)
     parent = os.getpid()
     print(
         f"microdisk explorer at http://{a.address}:{a.port}/  (compute: {engine.describe()}; "

@@ -103,6 +103,11 @@ class Explorer:
         self.jobs.on_error = self._job_failed
         self.state = ExplorerState()
         self.status = StatusView()
+        self.state.apply_limits(self.limits)
+        messages = from_query(self.state, args or {}, self.limits)   # before the views: they read it
+        self._url_messages = [f"url{i}" for i in range(len(messages))]
+        for key, m in zip(self._url_messages, messages):
+            self.status.set(key, m, "error")
         self.readout = ReadoutView()
         self.spectrum = SpectrumView(self.select)
         self.plane = ComplexPlaneView(self.select)
@@ -121,11 +126,6 @@ class Explorer:
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
-        self.state.apply_limits(self.limits)
-        messages = from_query(self.state, args or {}, self.limits)
-        self._url_messages = [f"url{i}" for i in range(len(messages))]
-        for key, m in zip(self._url_messages, messages):
-            self.status.set(key, m, "error")
         # the hidden tabs' views are built, and join the page, when first shown: a new session builds
         # and sends about a quarter fewer Bokeh models (page creation runs on the server's event loop)
         self._tab_slots = {name: pn.Column(sizing_mode="stretch_width") for name in TABS}
@@ -143,17 +143,17 @@ class Explorer:
         st.param.watch(self._preset, "preset")
         st.param.watch(self._selection, ["n", "index"])
         st.param.watch(lambda e: self._redraw(), "units")
-        st.param.watch(lambda e: self.extras.refresh(), "quantity")
         self._bind_field(st)
         self._bind_url(st)
         self.sidebar = build_sidebar(st, self.limits)
         top = pn.Column(self.readout.panel, self.status.panel, sizing_mode="stretch_width")
         if st.present:  # a projector: the spectrum beside the view, the complex plane in none
-            self.main = [top, pn.Row(pn.Column(self.spectrum.panel, width=420), self.tabs,
+            self.main = [top, pn.Row(pn.Column(self.spectrum.panel, width=400), self.tabs,
                                      sizing_mode="stretch_width")]
-        else:
-            self.main = [top, pn.Row(self.spectrum.panel, self.plane.panel, sizing_mode="stretch_width"),
-                         self.tabs]
+        else:  # side by side where there is room, one under the other in a narrow window
+            plots = [pn.Column(p.panel, min_width=380, sizing_mode="stretch_width")
+                     for p in (self.spectrum, self.plane)]
+            self.main = [top, pn.FlexBox(*plots, flex_wrap="wrap", sizing_mode="stretch_width"), self.tabs]
         self.request_spectrum(live=False)  # waits in self.jobs until the browser connects
         pn.state.onload(self._connected)
         if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
@@ -161,15 +161,10 @@ class Explorer:
         self._url_dirty = bool(messages)
 
     def _bind_field(self, st: ExplorerState) -> None:
-        """The field view's controls are the state's (so the URL has them, both ways)."""
+        """The field's phase slider is the state's phase (on release; so the URL has it)."""
         field = self.extras.field
         if field is None:
             return
-        for attr, widget in (("quantity", field.quantity), ("arrows", field.arrows),
-                             ("streamlines", field.stream), ("member", field.member)):
-            widget.value = getattr(st, attr)
-            widget.param.watch(lambda e, a=attr: setattr(st, a, e.new), "value")
-            st.param.watch(lambda e, w=widget: setattr(w, "value", e.new), attr)
         field.phase.value = st.phase
         field.phase.param.watch(lambda e: setattr(st, "phase", e.new), "value_throttled")
         st.param.watch(lambda e: setattr(field.phase, "value", e.new), "phase")

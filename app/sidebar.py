@@ -14,6 +14,7 @@ from .layer_editor import build_layer_editor
 from .limits import DEFAULT, Limits
 from .state import ExplorerState
 from .units import SPEC, log_formatter
+from .views.common import button_group_stylesheet
 from .widgets import checkbox
 
 #: what each stack is made of, and which sliders act on it
@@ -86,6 +87,7 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
         name="case",
         options={"vacuum": "vacuum", "outer fluid": "outer", "both fluids": "both"},
         css_classes=["md-case"],
+        stylesheets=[button_group_stylesheet()],
         description="Where the fluid is: none (vacuum), only outside the ring (nothing inside), or "
                     "inside and outside.",
     )
@@ -94,6 +96,7 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
         name="vessel",
         options={"rigid vessel": "rigid", "elastic vessel": "elastic"},
         css_classes=["md-vessel"],
+        stylesheets=[button_group_stylesheet()],
         description="The wall around the outer fluid: rigid (it cannot move) or elastic (a ring of "
                     "thickness a4 − a3, modulus E2).",
     )
@@ -137,6 +140,7 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
         name="units",
         options={"ω a1²/ν": "nondim", "Hz": "Hz", "rad/s": "rad/s"},
         css_classes=["md-units"],
+        stylesheets=[button_group_stylesheet()],
         description="Ω = ω a1²/ν: the frequency made dimensionless with the time a viscous wave needs "
                     "to cross the hole (ν = η/ρ, the kinematic viscosity; the paper's Table 2 unit); "
                     "or |ω|/2π in Hz, or |ω| in rad/s.",

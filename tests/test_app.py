@@ -486,7 +486,8 @@ def test_presentation_and_dark_switches(server, page):
     wait_readout(page, 3)
     wait_field(page)
     assert page.locator("#sidebar.hidden").count() == 1
-    assert page.locator(".md-readout").bounding_box()["y"] < 200
+    field = page.locator(".md-field canvas").first.bounding_box()
+    assert field["y"] + field["height"] <= 768 and field["x"] + field["width"] <= 1024   # no scrolling
     bg = page.evaluate("getComputedStyle(document.body).backgroundColor")
     assert sum(int(v) for v in re.findall(r"\d+", bg)[:3]) < 3 * 80, bg     # dark
     shot(page, "app-presentation-dark")

@@ -111,7 +111,7 @@ def test_url_messages_clear_at_the_users_first_change_and_the_tab_comes_from_the
         engine.release()
         ex, onload = explorer(engine, {"n": "abc", "tab": "profiles", "arrows": "0"}, monkeypatch)
         assert ex.tabs.active == 4 and ex.extras._profiles is not None      # built: its tab is shown
-        assert ex.extras.field.arrows.value is False
+        assert ex.extras.field.arrows.value == []                           # unticked
         onload[0]()
         await asyncio.sleep(0.05)
         assert "n must be an integer" in ex.status.panel.object             # still shown after connecting

@@ -10,6 +10,7 @@ from bokeh.models import BasicTickFormatter, Legend, LegendItem, LogTickFormatte
 
 from solver.modes import Mode
 
+from ..style import BUTTON_GROUP_CSS
 from ..units import FREQUENCY_UNITS, complex_in, magnitude, si, si_formatter
 
 
@@ -22,18 +23,25 @@ class LiveHTML(pn.pane.HTML):
         model.update(text=self._get_properties(model.document)["text"])
 
 
+def button_group_stylesheet() -> str:
+    """The stylesheet for a RadioButtonGroup's ``stylesheets`` (e.g. the sidebar's case, vessel and
+    units groups): the chosen button filled with the accent colour, white text.  Panel applies a
+    widget's stylesheets inside its shadow DOM, where the template's CSS does not reach."""
+    return BUTTON_GROUP_CSS
+
+
 def add_glyph(fig, glyph, source, legend: str | None = None, selectable: bool = False):
     """Draw ``glyph`` (a Bokeh glyph model) from ``source`` on ``fig``; return the renderer.
 
     ``figure.line`` and ``figure.scatter`` build three glyph models per renderer (the glyph, its
     non-selection and its muted copy); here BokehJS derives those from "auto", so a new page builds
     fewer models.  ``selectable``: a tap selection does not dim the other points.  ``legend``: the
-    label of an entry of the figure's legend (created on first use, right of the plot; renderers
+    label of an entry of the figure's legend (created on first use by :func:`new_legend`; renderers
     with the same label share one entry)."""
     renderer = fig.add_glyph(source, glyph, nonselection_glyph=glyph if selectable else "auto")
     if legend is not None:
         if not fig.legend:
-            fig.add_layout(Legend(), "right")
+            fig.add_layout(new_legend(), "below")
         box = fig.legend[0]
         item = next((i for i in box.items if i.label == value(legend)), None)
         if item is None:
@@ -41,6 +49,14 @@ def add_glyph(fig, glyph, source, legend: str | None = None, selectable: bool = 
         else:
             item.renderers.append(renderer)
     return renderer
+
+
+def new_legend(columns: int = 2) -> Legend:
+    """A legend for below the plot, where it covers no data: entries in ``columns`` columns (a
+    row of 2 entries fits a 400 px wide figure; BokehJS does not wrap a horizontal legend to the
+    width), small text, a click on an entry hides its glyphs."""
+    return Legend(orientation="horizontal", ncols=columns, click_policy="hide", label_text_font_size="9pt",
+                  label_height=14, glyph_height=14, padding=4, spacing=8, margin=4, border_line_alpha=0)
 
 
 #: axis titles: the unit is in the tick labels for the dimensional choices

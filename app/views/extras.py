@@ -34,7 +34,7 @@ class Extras:
         else:
             from .field import FieldView
 
-            self.field = FieldView(fields_module.QUANTITIES, self.refresh)
+            self.field = FieldView(fields_module.QUANTITIES, self.refresh, explorer.state)
             self.field_panel = self.field.panel
         self._sweep = None  # built when its tab is first shown
         self._profiles = None
@@ -52,7 +52,7 @@ class Extras:
         if self._sweep is None:
             from .sweep import SweepView
 
-            self._sweep = SweepView(self.ex)
+            self._sweep = SweepView(self.services)
         return self._sweep
 
     @property

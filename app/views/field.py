@@ -13,6 +13,7 @@ import panel as pn
 from bokeh.models import (
     ColorBar,
     ColumnDataSource,
+    CustomJSTickFormatter,
     Image,
     Line,
     LinearColorMapper,
@@ -26,27 +27,39 @@ from bokeh.plotting import figure
 
 from solver.fields import QUANTITIES, Quantity
 
-from .common import LiveHTML, add_glyph
+from ..widgets import checkbox
+from .common import LiveHTML, add_glyph, button_group_stylesheet
 
 #: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
 SIGNED = {name for name, q in QUANTITIES.items() if q.signed}
+#: colour-bar labels of any magnitude in a few characters ('0', '0.25', '120', '4.0e-6')
+COMPACT_JS = """
+const a = Math.abs(tick);
+if (a === 0) return '0';
+return a >= 1e-2 && a < 1e4 ? String(+tick.toPrecision(3)) : tick.toExponential(1);
+"""
+#: streamline colour on each colour map: white vanishes in RdBu's pale middle, dark in Viridis' dark end
+STREAM_COLORS = {"signed": "#222222", "magnitude": "white"}
 
 
 class FieldView:
-    def __init__(self, quantities: dict[str, Quantity], on_change: Callable[[], None]) -> None:
+    """The field of the selected mode; its controls are made from the state's parameters
+    (``quantity``, ``arrows``, ``streamlines``, ``member``: in the URL), the phase slider feeds
+    ``state.phase`` on release."""
+
+    def __init__(self, quantities: dict[str, Quantity], on_change: Callable[[], None], state) -> None:
         self.quantities = quantities
-        self.quantity = pn.widgets.Select(
-            name="field",
-            options={q.label: k for k, q in quantities.items()},
-            value="speed" if "speed" in quantities else next(iter(quantities)),
+        self.state = state
+        self.quantity = pn.widgets.Select.from_param(
+            state.param.quantity, name="field", options={q.label: k for k, q in quantities.items()},
             width=220,
         )
-        self.arrows = pn.widgets.Checkbox(name="velocity arrows", value=True)
-        self.stream = pn.widgets.Checkbox(name="streamlines", value=True)
+        self.arrows = checkbox(state, "arrows", "velocity arrows")
+        self.stream = checkbox(state, "streamlines", "streamlines")
         # the degenerate pair (n >= 1, the paper's Fig. 9): the same mode turned by pi / 2n
-        self.member = pn.widgets.RadioButtonGroup(
-            name="member", options={"cos nθ member": "cos", "sin nθ member": "sin"}, value="cos",
-            css_classes=["md-pair"], visible=False,
+        self.member = pn.widgets.RadioButtonGroup.from_param(
+            state.param.member, name="member", options={"cos nθ member": "cos", "sin nθ member": "sin"},
+            css_classes=["md-pair"], visible=False, stylesheets=[button_group_stylesheet()],
         )
         self.phase = pn.widgets.FloatSlider(
             name="phase ωt (rad)", start=0, end=2 * math.pi, step=math.pi / 12, value=0.0, width=260
@@ -69,13 +82,15 @@ class FieldView:
         self.decay.param.watch(
             lambda e: pn.state.execute(self._redraw_decay, schedule=True), "value_throttled"
         )
-        for w in (self.quantity, self.arrows, self.stream, self.member):
-            w.param.watch(lambda e: on_change(), "value")
+        state.param.watch(lambda e: on_change(), ["quantity", "arrows", "streamlines", "member"])
         self.phase.param.watch(lambda e: on_change(), "value_throttled")
         self.phase.param.watch(lambda e: on_change() if self.player.visible else None, "value")
         self.fig = figure(
             height=520,
-            width=560,
+            width=560,   # scaled down to the width there is (a narrow window), never up
+            sizing_mode="scale_width",
+            max_width=560,
+            min_border_right=24,
             match_aspect=True,
             tools="pan,wheel_zoom,box_zoom,reset,save",
             x_axis_label="x (µm)",
@@ -87,12 +102,19 @@ class FieldView:
         self.mapper = LinearColorMapper(palette=Viridis256, nan_color=(0, 0, 0, 0))
         add_glyph(self.fig, Image(image="image", x="x", y="y", dw="dw", dh="dh", color_mapper=self.mapper),
                   self.image)
-        self.fig.add_layout(ColorBar(color_mapper=self.mapper, width=12), "right")
+        # below the plot: room for the title (quantity and unit) and the tick labels at any width
+        self.colorbar = ColorBar(color_mapper=self.mapper, orientation="horizontal", height=12, padding=8,
+                                 label_standoff=4, title_standoff=4, title_text_font_size="10pt",
+                                 title_text_font_style="normal",
+                                 # fixed: BokehJS does not redraw the labels of a new formatter
+                                 formatter=CustomJSTickFormatter(code=COMPACT_JS))
+        self.fig.add_layout(self.colorbar, "below")
         self.lines = ColumnDataSource({"xs": [], "ys": [], "color": []})
         add_glyph(self.fig, MultiLine(xs="xs", ys="ys", line_color="color", line_width=2.5), self.lines)
         self.stream_src = ColumnDataSource({"x": np.zeros(0, np.float32), "y": np.zeros(0, np.float32)})
-        add_glyph(self.fig, Line(x="x", y="y", line_color="white", line_width=1, line_alpha=0.8),
-                  self.stream_src)
+        self.stream_line = Line(x="x", y="y", line_color=STREAM_COLORS["magnitude"], line_width=1,
+                                line_alpha=0.8)
+        add_glyph(self.fig, self.stream_line, self.stream_src)
         self.arrow_src = ColumnDataSource({"x0": [], "y0": [], "x1": [], "y1": []})
         add_glyph(self.fig, Segment(x0="x0", y0="y0", x1="x1", y1="y1", line_color="black", line_width=1.2),
                   self.arrow_src)
@@ -105,30 +127,28 @@ class FieldView:
             callback=self._npz, filename="microdisk-field.npz", label="Download field (NPZ)", width=200
         )
         self._data: dict | None = None
-        controls = pn.Column(
-            self.quantity,
-            self.member,
-            self.arrows,
-            self.stream,
-            self.phase,
-            self.player,
-            self.decay,
-            self.download,
-            width=280,
-        )
-        self.panel = pn.Row(
-            controls, pn.Column(pn.pane.Bokeh(self.fig), self.caption), css_classes=["md-field"]
-        )
+        plot = pn.Column(pn.pane.Bokeh(self.fig, sizing_mode="stretch_width", max_width=560), self.caption,
+                         sizing_mode="stretch_width", min_width=300, max_width=560)
+        if state.present:  # a projector: the few controls a lecture needs, in one row above the plot
+            self.fig.height = 400
+            self.panel = pn.Column(pn.Row(self.quantity, self.member, self.player), plot,
+                                   sizing_mode="stretch_width", css_classes=["md-field"])
+            return
+        controls = pn.Column(self.quantity, self.member, self.arrows, self.stream, self.phase, self.player,
+                             self.decay, self.download, width=280)
+        # the plot goes under the controls where the window is too narrow for both side by side
+        self.panel = pn.FlexBox(controls, plot, flex_wrap="wrap", align_items="flex-start",
+                                sizing_mode="stretch_width", css_classes=["md-field"])
 
     def request(self) -> tuple[str, float, bool, bool, str]:
-        return (self.quantity.value, float(self.phase.value), self.arrows.value, self.stream.value,
-                self.member.value)
+        st = self.state
+        return st.quantity, float(self.phase.value), st.arrows, st.streamlines, st.member
 
     def set_mode(self, mode) -> None:
         """The pair toggle exists for n >= 1 (n = 0 is not degenerate)."""
         self.member.visible = mode.n >= 1
         if mode.n == 0:
-            self.member.value = "cos"
+            self.state.member = "cos"
 
     def update(self, data: dict, mode) -> None:
         self._data = data
@@ -138,6 +158,7 @@ class FieldView:
         self._draw(data, 1.0)
         q = self.quantities.get(data["quantity"])
         label, unit = (q.label, q.unit) if q else (data["quantity"], "")
+        self.colorbar.title = f"{label} ({unit})" if unit else label
         if data["oscillates"]:
             text = (
                 f"{label} ({unit}) at phase ωt = {data['phase']:.2f} rad; ring displacement drawn "
@@ -170,6 +191,7 @@ class FieldView:
                 self.mapper.palette, self.mapper.low, self.mapper.high = RdBu11[::-1], -hi, hi
             else:
                 self.mapper.palette, self.mapper.low, self.mapper.high = Viridis256, 0.0, hi
+        self.stream_line.line_color = STREAM_COLORS["signed" if q in SIGNED else "magnitude"]
         self.image.data = {
             "image": [(v * factor).astype(np.float32)],  # half the bytes of float64
             "x": [x[0]],

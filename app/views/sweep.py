@@ -3,16 +3,20 @@
 Besides every parameter, the solver's derived quantities (:data:`solver.sweep.DERIVED`) can be swept:
 the fluid gap with the vessel thickness kept (Fig. 3), the modulus ratio E2/E1 (Fig. 4), the ring
 thickness and the viscosity of both fluids.  Each choice has a default range and axis type (log for
-positive quantities spanning decades, linear for Poisson ratios and radii)."""
+positive quantities spanning decades, linear for Poisson ratios and radii).
+
+Runs are overlaid, as in the paper's figures: each run adds a coloured line with a legend entry to the
+figure, until "Clear runs" or a run of another quantity, axis type or frequency unit (Bokeh cannot
+switch an axis between log and linear in place)."""
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import panel as pn
 from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter, Title
+from bokeh.palettes import Category10_10
 from bokeh.plotting import figure
 
 from solver.params import DESCRIPTIONS, UNITS, names
@@ -20,8 +24,10 @@ from solver.sweep import DERIVED, SweepPoint, current_value, sweep_values
 
 from .. import tasks
 from ..engine import BACKGROUND, work_key
-from ..units import magnitude, si
-from .common import FrequencyAxis, LiveHTML, add_glyph, si_formatter
+from ..units import magnitude, si, si_formatter
+from ..widgets import checkbox
+from .common import FrequencyAxis, LiveHTML, add_glyph
+from .context import ModeContext, Services
 
 DERIVED_UNITS = {name: unit for name, (_, _, unit) in DERIVED.items()}
 #: the select's options: the paper's sweeps first, then the other derived quantities, then parameters
@@ -32,6 +38,12 @@ CHOICES = {
     "viscosity η of both fluids": "eta",
     **{f"{n}: {DESCRIPTIONS.get(n, n)}": n for n in names()},
 }
+
+
+def quantity_label(name: str) -> str:
+    """The axis title of a sweep of ``name``: the derived quantity's label (which says what it keeps)
+    or the parameter's description."""
+    return DERIVED[name][1] if name in DERIVED else DESCRIPTIONS.get(name, name)
 
 
 def unit_of(name: str) -> str:
@@ -58,112 +70,170 @@ def default_range(params, name: str) -> tuple[float, float, bool]:
     return 100.0, 5000.0, True  # e.g. an incompressible fluid's sound speed (c = inf)
 
 
+def run_rows(points: list[SweepPoint], name: str, units: str) -> dict:
+    """Source columns of the solved ``points`` of a sweep of ``name``: value, |ω| in ``units``, and
+    their display strings (with SI prefixes) for the hover tool."""
+    unit, yunit = unit_of(name), {"Hz": "Hz", "rad/s": "rad/s"}.get(units)
+    ys = [magnitude(p.mode, units) for p in points]
+    return {
+        "x": [p.value for p in points],
+        "y": ys,
+        "xs": [si(p.value, unit) if unit else f"{p.value:.5g}" for p in points],
+        "ys": [si(y, yunit) if yunit else f"{y:.5g}" for y in ys],
+        "zeta": [p.mode.damping_ratio for p in points],
+        "kind": [p.mode.kind for p in points],
+    }
+
+
 class SweepView:
-    def __init__(self, explorer: Any) -> None:
-        self.ex = explorer
-        self.name = pn.widgets.Select(name="quantity", options=CHOICES, value="gap", width=260)
-        self.lo = pn.widgets.FloatInput(name="from (SI)", value=0.1e-6, width=120)
-        self.hi = pn.widgets.FloatInput(name="to (SI)", value=15e-6, width=120)
-        self.num = pn.widgets.IntInput(name="points", value=25, start=3, end=explorer.limits.sweep_points_max,
-                                       width=90)
-        self.log = pn.widgets.Checkbox(name="log scale", value=True)
+    def __init__(self, services: Services) -> None:
+        self.services = services
+        self.ctx: ModeContext | None = None      # the selected mode the sweep follows
+        self.settings = st = services.state.sweep   # in the URL: sweep, sweep_from, sweep_to, ...
+        st.param["points"].bounds = (3, services.limits.sweep_points_max)
+        self.name = pn.widgets.Select.from_param(st.param.quantity, name="quantity", options=CHOICES,
+                                                 width=260, css_classes=["md-sweep-quantity"])
+        self.lo = pn.widgets.FloatInput.from_param(st.param.lo, name="from (SI)", width=120,
+                                                   css_classes=["md-sweep-from"])
+        self.hi = pn.widgets.FloatInput.from_param(st.param.hi, name="to (SI)", width=120,
+                                                   css_classes=["md-sweep-to"])
+        self.num = pn.widgets.IntInput.from_param(st.param.points, name="points", width=90,
+                                                  css_classes=["md-sweep-points"])
+        self.log = checkbox(st, "log", "log scale", margin=(28, 5, 5, 5))
         self.run = pn.widgets.Button(name="Run sweep", button_type="primary", width=120)
         self.stop = pn.widgets.Button(name="Cancel", button_type="warning", width=100, disabled=True)
+        self.clear = pn.widgets.Button(name="Clear runs", width=110)
         self.progress = pn.indicators.Progress(value=0, max=100, width=300, visible=False)
         self.info = LiveHTML("", styles={"font-size": "0.85em"}, css_classes=["md-sweep-info"])
-        self.name.param.watch(lambda e: self.set_defaults(), "value")
+        st.param.watch(lambda e: self.set_defaults(), "quantity")
         self.run.on_click(lambda e: pn.state.execute(self.start, schedule=True))  # under the doc lock
         self.stop.on_click(lambda e: pn.state.execute(self.cancel, schedule=True))
-        self._defaults_for: Any = None
-        self.fig, self.source = self._figure(True, "gap", "nondim")
-        self.plot = pn.pane.Bokeh(self.fig, sizing_mode="stretch_width")
+        self.clear.on_click(lambda e: pn.state.execute(self.clear_runs, schedule=True))
+        self._defaults_done = False
+        self.key = (True, "gap", "nondim")   # (log x axis, quantity, frequency unit) of the figure
+        self.runs: list[tuple[str, dict]] = []   # (legend label, source columns) of the runs drawn
+        self.plot = pn.pane.Bokeh(sizing_mode="stretch_width")
+        self._draw_runs()
         self.panel = pn.Column(
             pn.Row(self.name, self.lo, self.hi, self.num, self.log),
-            pn.Row(self.run, self.stop, self.progress),
+            pn.Row(self.run, self.stop, self.clear, self.progress),
             self.info,
             self.plot,
             sizing_mode="stretch_width",
             css_classes=["md-sweep"],
         )
 
-    def _figure(self, log_x: bool, name: str, units: str):
-        """A new figure (Bokeh cannot switch an axis between log and linear in place)."""
+    @staticmethod
+    def _figure(log_x: bool, name: str, units: str):
+        """An empty figure for sweeps of ``name`` with |ω| in ``units``."""
         fig = figure(
-            height=360,
+            height=400,
             sizing_mode="stretch_width",
             x_axis_type="log" if log_x else "linear",
             y_axis_type="log",
             tools="pan,wheel_zoom,box_zoom,reset,save,hover",
-            title=Title(text="Sweep"),
-            x_axis_label=DERIVED[name][1] if name in DERIVED else DESCRIPTIONS.get(name, name),
+            title=Title(text=f"Sweep of {name}"),
+            x_axis_label=quantity_label(name),
         )
         fig.toolbar.logo = None
         if unit_of(name):
             fig.xaxis.formatter = si_formatter(unit_of(name))
         FrequencyAxis(fig.yaxis[0], log=True).set(units)
-        source = ColumnDataSource({"x": [], "y": [], "xs": [], "ys": [], "zeta": [], "kind": []})
-        add_glyph(fig, Line(x="x", y="y", line_width=2, line_color="#1f77b4"), source)
-        add_glyph(fig, Scatter(x="x", y="y", size=6, fill_color="#1f77b4", line_color="#1f77b4"), source)
         fig.select_one(HoverTool).tooltips = [
+            ("run", "@run"),
             ("value", "@xs"),
             ("|ω|", "@ys"),
             ("damping", "@zeta"),
             ("kind", "@kind"),
         ]
-        return fig, source
+        return fig
 
-    def set_defaults(self, force: bool = True) -> None:
+    def clear_runs(self) -> None:
+        """An empty figure for the same quantity (the runs drawn so far are dropped)."""
+        self.runs = []
+        self._draw_runs()
+
+    def _add_run(self, label: str, data: dict) -> None:
+        """One more run with a legend entry ``label``, drawn with the earlier ones."""
+        if any(lab == label for lab, _ in self.runs):   # the same root again (another range or parameters)
+            label = f"{label} (run {len(self.runs) + 1})"
+        self.runs.append((label, {**data, "run": [label] * len(data["x"])}))
+        self._draw_runs()
+
+    def _draw_runs(self) -> None:
+        """A new figure with every run as a line with markers, each in its colour.  (A new figure: a
+        legend added to a figure on the page fails in BokehJS, 'cannot find a view for Legend', and
+        the rest of that update is lost.)"""
+        self.fig = self._figure(*self.key)
+        if not self.runs:   # an empty line: a figure without renderers is an invalid Bokeh document
+            add_glyph(self.fig, Line(x="x", y="y"), ColumnDataSource({"x": [], "y": []}))
+        for k, (label, data) in enumerate(self.runs):
+            color = Category10_10[k % len(Category10_10)]
+            source = ColumnDataSource(data)
+            add_glyph(self.fig, Line(x="x", y="y", line_width=2, line_color=color), source, legend=label)
+            add_glyph(self.fig, Scatter(x="x", y="y", size=6, fill_color=color, line_color=color), source,
+                      legend=label)
+        self.plot.object = self.fig
+
+    def set_defaults(self) -> None:
         """Range and axis type for the chosen quantity, from the current parameters."""
-        ctx = self.ex.extras.context() if hasattr(self.ex, "extras") else None
-        if ctx is None:
+        if self.ctx is None:
             return
-        key = (ctx[0], self.name.value)
-        if not force and key == self._defaults_for:
-            return
-        self._defaults_for = key
-        lo, hi, log = default_range(ctx[0], self.name.value)
-        self.lo.value, self.hi.value, self.log.value = float(f"{lo:.4g}"), float(f"{hi:.4g}"), log
-        unit = unit_of(self.name.value)
+        st = self.settings
+        lo, hi, log = default_range(self.ctx.params, st.quantity)
+        st.param.update(lo=float(f"{lo:.4g}"), hi=float(f"{hi:.4g}"), log=log)
+        self._label_range()
+
+    def _label_range(self) -> None:
+        unit = unit_of(self.settings.quantity)
         self.lo.name, self.hi.name = (f"from ({unit})", f"to ({unit})") if unit else ("from", "to")
 
-    def context_changed(self, ctx) -> None:
-        if self._defaults_for is None:
-            self.set_defaults(force=False)  # first visit: ranges from the current parameters
-        name = self.name.value
-        now = current_value(ctx[0], name)
+    def context_changed(self, ctx: ModeContext) -> None:
+        self.ctx = ctx
+        if not self._defaults_done:  # first visit: ranges from the parameters (unless the URL set them)
+            self._defaults_done = True
+            st = self.settings
+            if all(getattr(st, k) == st.param[k].default for k in ("quantity", "lo", "hi", "log")):
+                self.set_defaults()
+            self._label_range()
+        if self.services.jobs.running("sweep"):
+            return
+        name = self.settings.quantity
+        now = current_value(ctx.params, name)
         self.info.object = (
-            f"Follows root index {ctx[3].index} of n = {ctx[3].n} ({ctx[1]}, {ctx[2]} vessel) "
-            f"from the current parameters ({name} = {si(now, unit_of(name))}); press Run. "
-            "Only the chosen quantity changes: 'gap' moves the vessel with its thickness kept, "
-            "'E2/E1' changes E2 with E1 kept."
+            f"Follows root index {ctx.mode.index} of n = {ctx.mode.n} ({ctx.case}, {ctx.vessel} vessel) "
+            f"through {quantity_label(name)} from its current value {name} = {si(now, unit_of(name))}; the "
+            "other parameters stay as in the sidebar. Press Run; each run adds a line."
         )
 
     def start(self) -> None:
-        ctx = self.ex.extras.context()
+        ctx, st = self.ctx, self.settings
         if ctx is None:
             return
-        lo, hi, num = float(self.lo.value), float(self.hi.value), int(self.num.value)
-        num, clamped = self.ex.limits.clamp("sweep_points_max", num, "sweep points")
-        if clamped:
-            self.num.value = num
-        self.ex.status.set("sweep", clamped or "", "warning")
-        log = bool(self.log.value and lo > 0 and hi > 0)
+        lo, hi, num = float(st.lo), float(st.hi), int(st.points)
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo == hi:
+            self.services.status.set("sweep", f"the sweep's range must be two different finite numbers "
+                                     f"(got {lo:g} to {hi:g})", "error")
+            return
+        self.services.status.set("sweep")
+        log = bool(st.log and lo > 0 and hi > 0)
         values = np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)
         self.progress.visible, self.progress.value = True, 0
         self.stop.disabled, self.run.disabled = False, True
-        self.source.data = {k: [] for k in self.source.data}
-        self.ex.jobs.run("sweep", self._work, (ctx, self.name.value, values, self.ex.state.units, log))
+        self.services.jobs.run("sweep", self._work, (ctx, st.quantity, values, ctx.units, log))
 
     def cancel(self) -> None:
-        self.ex.jobs.cancel("sweep")
-        self.ex.status.set("sweep", "sweep cancelled")
+        self.services.jobs.cancel("sweep")
+        self.services.status.set("sweep", "sweep cancelled")
         self._done()
 
     async def _work(self, req) -> None:
         """Continuation, one point at a time on the engine (background work: the i-th point of a
         sweep gets priority BACKGROUND - i, so a long sweep never stalls another session's start)."""
-        (params, case, vessel, mode, _), name, values, units, log = req
-        jobs, engine, limit = self.ex.jobs, self.ex.engine, self.ex.limits.time_limit_s
+        ctx, name, values, units, log = req
+        params, case, vessel, mode = ctx.params, ctx.case, ctx.vessel, ctx.mode
+        services = self.services
+        jobs, engine, limit = services.jobs, services.engine, services.limits.time_limit_s
         gen = jobs.current("sweep")
         points, guesses = [], None
         for i, (v, p) in enumerate(zip(values, sweep_values(params, name, values))):
@@ -181,20 +251,10 @@ class SweepView:
     def _apply(self, req, points: list) -> None:
         ctx, name, values, units, log = req
         good = [p for p in points if p.mode is not None]
-        unit = unit_of(name)
-        self.fig, self.source = self._figure(log, name, units)
-        ys = [magnitude(p.mode, units) for p in good]
-        yunit = {"Hz": "Hz", "rad/s": "rad/s"}.get(units)
-        self.source.data = {
-            "x": [p.value for p in good],
-            "y": ys,
-            "xs": [si(p.value, unit) if unit else f"{p.value:.5g}" for p in good],
-            "ys": [si(y, yunit) if yunit else f"{y:.5g}" for y in ys],
-            "zeta": [p.mode.damping_ratio for p in good],
-            "kind": [p.mode.kind for p in good],
-        }
-        self.fig.title.text = f"Sweep of {name}: root {ctx[3].index} of n = {ctx[3].n}"
-        self.plot.object = self.fig
+        if (log, name, units) != self.key:
+            self.key, self.runs = (log, name, units), []
+        if good:
+            self._add_run(f"n = {ctx.mode.n}, root {ctx.mode.index}, {name}", run_rows(good, name, units))
         bad = [p for p in points if p.mode is None]
         msg = f"{len(good)} of {len(values)} points"
         if bad:
