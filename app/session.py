@@ -174,8 +174,8 @@ class Explorer:
         their roots are shown); the first change by the user clears the URL's messages."""
         st.param.watch(lambda *e: self.update_url(), ["quantity", "phase", "arrows", "streamlines", "member",
                                                      "tab"])
-        st.sweep.param.watch(lambda *e: self.update_url(), list(st.sweep.param)[1:])
-        st.map.param.watch(lambda *e: self.update_url(), list(st.map.param)[1:])
+        for sub in (st.sweep, st.map, st.profiles):
+            sub.param.watch(lambda *e: self.update_url(), list(sub.param)[1:])
 
     # ---- session life cycle ----------------------------------------------------------------------
     def _connected(self) -> None:

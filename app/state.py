@@ -36,6 +36,21 @@ class SweepSettings(param.Parameterized):
     log = param.Boolean(True, doc="logarithmic spacing")
 
 
+#: the quantities a radial profile can show (linear in the mode: a jump across an interface means
+#: something) and the default ones (the paper's Figs 5-7)
+PROFILE_QUANTITIES = tuple(name for name, q in QUANTITIES.items() if q.linear)
+
+
+class ProfileSettings(param.Parameterized):
+    """Radial profiles (the paper's Figs 5-7): which fields, at which angle, real or complex."""
+
+    quantities = param.ListSelector(default=["velocity_r", "velocity_theta", "stress_rr"],
+                                    objects=list(PROFILE_QUANTITIES), doc="the fields against r")
+    theta = param.Number(20.0, bounds=(0.0, 180.0), doc="the angle θ of the profile (degrees)")
+    show = param.Selector(default="real", objects=["real", "complex"],
+                          doc="the real part at the phase, or magnitude and phase")
+
+
 class MapSettings(param.Parameterized):
     """A map of two parameters: the two axes (a sweepable quantity, its range, points, spacing) and
     the quantity drawn (a key of :data:`solver.maps.QUANTITIES`)."""
@@ -88,6 +103,7 @@ class ExplorerState(param.Parameterized):
     theme = param.Selector(default="default", objects=["default", "dark"], doc="the page's colours")
     sweep = param.ClassSelector(class_=SweepSettings, default=SweepSettings(), instantiate=True)
     map = param.ClassSelector(class_=MapSettings, default=MapSettings(), instantiate=True)
+    profiles = param.ClassSelector(class_=ProfileSettings, default=ProfileSettings(), instantiate=True)
     commit = param.Event(doc="a slider was released: expensive views update")
 
     a1_um = _num("a1_um", 5.0)
@@ -207,6 +223,8 @@ URL_FIELDS: dict[str, tuple[str, str]] = {
     "sweep": ("sweep", "quantity"), "sweep_from": ("sweep", "lo"), "sweep_to": ("sweep", "hi"),
     "sweep_points": ("sweep", "points"), "sweep_log": ("sweep", "log"),
     **{f"map_{k}": ("map", k) for k in MapSettings.URL},
+    "profiles": ("profiles", "quantities"), "profiles_theta": ("profiles", "theta"),
+    "profiles_show": ("profiles", "show"),
 }
 #: integer keys beyond a server limit are clamped (with a message) rather than refused
 URL_LIMITS = {"n": "n_max", "index": "index_max", "nmin": "n_max", "nmax": "n_max", "count": "count_max",
@@ -222,6 +240,8 @@ def _rule(p: param.Parameter) -> str:
     """What a URL value of parameter ``p`` must be, in words (from its type and bounds)."""
     if isinstance(p, param.Boolean):
         return "0 or 1"
+    if isinstance(p, param.ListSelector):
+        return "a comma-separated list of " + ", ".join(map(str, p.objects))
     if isinstance(p, param.Selector):
         return "one of " + ", ".join(map(str, p.objects))
     lo, hi = p.bounds or (None, None)
@@ -238,6 +258,11 @@ def _coerce(p: param.Parameter, text: str):
         if text in TRUE or text in FALSE:
             return text in TRUE
         raise ValueError(text)
+    if isinstance(p, param.ListSelector):
+        items = [t for t in text.split(",") if t]
+        if not items or any(t not in p.objects for t in items):
+            raise ValueError(text)
+        return items
     if isinstance(p, param.Selector):
         if text not in p.objects:
             raise ValueError(text)
@@ -339,6 +364,8 @@ def _physical_from_query(state: ExplorerState, preset: str, args: dict[str, str]
 
 
 def _serialize(value) -> str:
+    if isinstance(value, list):
+        return ",".join(map(str, value))
     if isinstance(value, bool):
         return "1" if value else "0"
     if isinstance(value, float):

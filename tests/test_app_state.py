@@ -22,6 +22,8 @@ def _other_value(p: param.Parameter, current):
     """A valid value of ``p`` that differs from ``current``."""
     if isinstance(p, param.Boolean):
         return not current
+    if isinstance(p, param.ListSelector):
+        return [o for o in p.objects if o not in current][:2]
     if isinstance(p, param.Selector):
         return next(o for o in p.objects if o != current)
     lo, hi = p.bounds or (None, None)

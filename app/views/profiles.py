@@ -17,10 +17,10 @@ from solver.fields import QUANTITIES
 
 from .. import tasks
 from ..engine import FOREGROUND, work_key
-from .common import LiveHTML
+from ..state import PROFILE_QUANTITIES
+from .common import LiveHTML, button_group_stylesheet
 from .context import ModeContext, Services
 
-DEFAULT = ["velocity_r", "velocity_theta", "stress_rr"]
 COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
 
 
@@ -37,25 +37,28 @@ def _segments(r: np.ndarray, layer: np.ndarray, y: np.ndarray) -> tuple[np.ndarr
 class ProfilesView:
     def __init__(self, services: Services) -> None:
         self.services = services
-        self.quantities = pn.widgets.MultiChoice(
-            name="quantities", options={q.label: name for name, q in QUANTITIES.items() if q.linear},
-            value=list(DEFAULT), max_items=6, sizing_mode="stretch_width",
-            css_classes=["md-profiles-quantities"],
+        self.settings = st = services.state.profiles    # in the URL: profiles, profiles_theta, ...
+        self.quantities = pn.widgets.MultiChoice.from_param(
+            st.param.quantities, name="quantities",
+            options={QUANTITIES[name].label: name for name in PROFILE_QUANTITIES}, max_items=6,
+            sizing_mode="stretch_width", css_classes=["md-profiles-quantities"],
         )
-        self.theta = pn.widgets.FloatSlider(name="θ (degrees)", start=0.0, end=180.0, step=1.0, value=20.0,
-                                            width=240, css_classes=["md-profiles-theta"])
-        self.show = pn.widgets.RadioButtonGroup(
-            options={"real part at the phase": "real", "magnitude and phase": "complex"}, value="real",
-            css_classes=["md-profiles-show"],
+        # theta follows the slider on release (a drag would start a profile per step)
+        self.theta = pn.widgets.FloatSlider(name="θ (degrees)", start=0.0, end=180.0, step=1.0,
+                                            value=st.theta, width=240, css_classes=["md-profiles-theta"])
+        self.theta.param.watch(lambda e: setattr(st, "theta", e.new), "value_throttled")
+        st.param.watch(lambda e: setattr(self.theta, "value", e.new), "theta")
+        self.show = pn.widgets.RadioButtonGroup.from_param(
+            st.param.show, name="show",
+            options={"real part at the phase": "real", "magnitude and phase": "complex"},
+            css_classes=["md-profiles-show"], stylesheets=[button_group_stylesheet()],
         )
         self.csv = pn.widgets.FileDownload(callback=self._csv, filename="microdisk-profiles.csv",
                                            label="Download profiles (CSV)", width=200)
         self.caption = LiveHTML("", css_classes=["md-profiles-caption"])
         self.table = pn.pane.HTML("", css_classes=["md-profiles-continuity"])
         self.figures = pn.Column(pn.pane.HTML("<i>computing…</i>"), sizing_mode="stretch_width")
-        for w in (self.quantities, self.show):
-            w.param.watch(lambda e: self.services.refresh(), "value")
-        self.theta.param.watch(lambda e: self.services.refresh(), "value_throttled")
+        st.param.watch(lambda e: self.services.refresh(), ["quantities", "show", "theta"])
         self.panel = pn.Column(
             pn.Row(self.quantities, sizing_mode="stretch_width"),
             pn.Row(self.theta, self.show, self.csv),
@@ -66,8 +69,9 @@ class ProfilesView:
         self._data: dict | None = None
 
     def request(self) -> tuple[tuple[str, ...], float, float | None]:
-        phase = float(self.services.state.phase) if self.show.value == "real" else None
-        return tuple(self.quantities.value), math.radians(self.theta.value), phase
+        st = self.settings
+        phase = float(self.services.state.phase) if st.show == "real" else None
+        return tuple(st.quantities), math.radians(st.theta), phase
 
     def refresh(self, ctx: ModeContext) -> None:
         quantities, theta, phase = self.request()
