@@ -54,6 +54,14 @@ def slider(state: ExplorerState, attr: str) -> pn.widgets.FloatSlider:
     return w
 
 
+def choice(state: ExplorerState, attr: str, options: dict[str, str], description: str):
+    """A button group made from ``state.attr`` (``options``: label -> value), the chosen button
+    filled (:func:`app.views.common.button_group_stylesheet`), CSS class ``md-<attr>``."""
+    return pn.widgets.RadioButtonGroup.from_param(
+        state.param[attr], name=attr, options=options, css_classes=[f"md-{attr}"],
+        stylesheets=[button_group_stylesheet()], description=description)
+
+
 def symbols(*attrs: str) -> pn.widgets.TooltipIcon:
     """One '?' per card: what each of its sliders' symbols means, in plain words (one icon, not one
     per slider: every Bokeh model costs page-creation time for every student)."""
@@ -82,24 +90,12 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     preset = pn.widgets.Select.from_param(state.param.preset, name="preset", css_classes=["md-preset"])
     note = pn.pane.HTML(PRESET_NOTES.get(state.preset, ""), styles={"font-size": "0.8em"})
     state.param.watch(lambda e: setattr(note, "object", PRESET_NOTES.get(e.new, "")), "preset")
-    case = pn.widgets.RadioButtonGroup.from_param(
-        state.param.case,
-        name="case",
-        options={"vacuum": "vacuum", "outer fluid": "outer", "both fluids": "both"},
-        css_classes=["md-case"],
-        stylesheets=[button_group_stylesheet()],
-        description="Where the fluid is: none (vacuum), only outside the ring (nothing inside), or "
-                    "inside and outside.",
-    )
-    vessel = pn.widgets.RadioButtonGroup.from_param(
-        state.param.vessel,
-        name="vessel",
-        options={"rigid vessel": "rigid", "elastic vessel": "elastic"},
-        css_classes=["md-vessel"],
-        stylesheets=[button_group_stylesheet()],
-        description="The wall around the outer fluid: rigid (it cannot move) or elastic (a ring of "
-                    "thickness a4 − a3, modulus E2).",
-    )
+    case = choice(state, "case", {"vacuum": "vacuum", "outer fluid": "outer", "both fluids": "both"},
+                  "Where the fluid is: none (vacuum), only outside the ring (nothing inside), or inside "
+                  "and outside.")
+    vessel = choice(state, "vessel", {"rigid vessel": "rigid", "elastic vessel": "elastic"},
+                    "The wall around the outer fluid: rigid (it cannot move) or elastic (a ring of "
+                    "thickness a4 − a3, modulus E2).")
     choices = {"the paper's case (above)": "", **{CASE_LABELS[s]: s for s in STACKS}}
 
     def _options() -> dict[str, str]:
@@ -135,16 +131,10 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
 
     state.param.watch(_stack_note, "stack")
     _stack_note()
-    units = pn.widgets.RadioButtonGroup.from_param(
-        state.param.units,
-        name="units",
-        options={"ω a1²/ν": "nondim", "Hz": "Hz", "rad/s": "rad/s"},
-        css_classes=["md-units"],
-        stylesheets=[button_group_stylesheet()],
-        description="Ω = ω a1²/ν: the frequency made dimensionless with the time a viscous wave needs "
-                    "to cross the hole (ν = η/ρ, the kinematic viscosity; the paper's Table 2 unit); "
-                    "or |ω|/2π in Hz, or |ω| in rad/s.",
-    )
+    units = choice(state, "units", {"ω a1²/ν": "nondim", "Hz": "Hz", "rad/s": "rad/s"},
+                   "Ω = ω a1²/ν: the frequency made dimensionless with the time a viscous wave needs to "
+                   "cross the hole (ν = η/ρ, the kinematic viscosity; the paper's Table 2 unit); or "
+                   "|ω|/2π in Hz, or |ω| in rad/s.")
     nrange = pn.widgets.IntRangeSlider(
         name="range of n", start=0, end=limits.n_max, value=(state.n_min, state.n_max),
         sizing_mode="stretch_width",

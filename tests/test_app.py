@@ -65,12 +65,19 @@ def stop_server(proc: subprocess.Popen) -> None:
         proc.wait(5)
 
 
+def serving(*extra: str):
+    """The explorer on a free port for the duration of a fixture: yields its URL."""
+    port = free_port()
+    proc = start_server(port, *extra)
+    try:
+        yield f"http://127.0.0.1:{port}/"
+    finally:
+        stop_server(proc)
+
+
 @pytest.fixture(scope="module")
 def server():
-    port = free_port()
-    proc = start_server(port)
-    yield f"http://127.0.0.1:{port}/"
-    stop_server(proc)
+    yield from serving()
 
 
 def shot(page, name: str, locator=None) -> bytes:

@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("panel")
 pytest.importorskip("playwright")
 
-from test_app import CHROMIUM, free_port, shot, start_server, stop_server, wait_field, wait_readout  # noqa: E402
+from test_app import CHROMIUM, free_port, serving, shot, wait_field, wait_readout  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed")
 
@@ -57,10 +57,7 @@ def styles_url():
 
 @pytest.fixture(scope="module")
 def explorer_url():
-    port = free_port()
-    proc = start_server(port)
-    yield f"http://127.0.0.1:{port}/"
-    stop_server(proc)
+    yield from serving()
 
 
 #: the plot frame's width in px of the figure named ``name``
