@@ -173,7 +173,7 @@ class Explorer:
         """Controls that change no spectrum go to the URL at once (the spectrum's inputs go once
         their roots are shown); the first change by the user clears the URL's messages."""
         st.param.watch(lambda *e: self.update_url(), ["quantity", "phase", "arrows", "streamlines", "member",
-                                                     "tab"])
+                                                     "decay", "tab"])
         for sub in (st.sweep, st.map, st.profiles):
             sub.param.watch(lambda *e: self.update_url(), list(sub.param)[1:])
 

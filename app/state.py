@@ -98,6 +98,7 @@ class ExplorerState(param.Parameterized):
     arrows = param.Boolean(True, doc="velocity arrows on the field")
     streamlines = param.Boolean(True, doc="streamlines on the field")
     member = param.Selector(default="cos", objects=["cos", "sin"], doc="member of the degenerate pair")
+    decay = param.Number(0.0, bounds=(0.0, 3.0), doc="time t/tau of an overdamped mode's decay view")
     tab = param.Selector(default="field", objects=list(TABS), doc="the view under the spectrum")
     present = param.Boolean(False, doc="presentation: larger fonts, sidebar folded, spectrum beside the view")
     theme = param.Selector(default="default", objects=["default", "dark"], doc="the page's colours")
@@ -219,6 +220,7 @@ URL_FIELDS: dict[str, tuple[str, str]] = {
     "n": ("", "n"), "index": ("", "index"), "nmin": ("", "n_min"), "nmax": ("", "n_max"),
     "count": ("", "count"), "overlay": ("", "overlay"), "phase": ("", "phase"),
     "arrows": ("", "arrows"), "stream": ("", "streamlines"), "member": ("", "member"), "tab": ("", "tab"),
+    "decay": ("", "decay"),
     "present": ("", "present"), "theme": ("", "theme"),
     "sweep": ("sweep", "quantity"), "sweep_from": ("sweep", "lo"), "sweep_to": ("sweep", "hi"),
     "sweep_points": ("sweep", "points"), "sweep_log": ("sweep", "log"),

@@ -110,10 +110,10 @@ class ModeSet:
 def omega_scale(stack: Stack) -> float:
     """A nondimensional frequency scale: the first solid's shear-wave frequency sqrt(mu/rho)/L
     (the paper's ring); 1 (the viscous scale nu/L^2) without a solid."""
-    for layer in stack.layers:
-        if not layer.is_fluid:
-            return math.sqrt(layer.material.lame[1] / layer.rho) / stack.length * stack.time_scale
-    return 1.0
+    solid = stack.first_solid
+    if solid is None:
+        return 1.0
+    return math.sqrt(solid.material.lame[1] / solid.rho) / stack.length * stack.time_scale
 
 
 #: half-widths (relative) of the brackets that test for a root on an axis

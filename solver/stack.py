@@ -179,7 +179,13 @@ class Stack:
         return replace(self, layers=tuple(layers))
 
     def replace(self, **changes: Any) -> Stack:
+        """A copy with fields changed (validated), as :func:`dataclasses.replace`."""
         return replace(self, **changes)
+
+    @property
+    def first_solid(self) -> Layer | None:
+        """The innermost solid layer (the paper's ring), or None in a stack of fluids only."""
+        return next((layer for layer in self.layers if not layer.is_fluid), None)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -73,9 +73,9 @@ class Model:
 def stress_scale(stack: Stack) -> float:
     """Pa: the first solid's shear modulus (the paper's ring), else the viscous stress
     eta nu / L^2 of the outermost fluid."""
-    for layer in stack.layers:
-        if not layer.is_fluid:
-            return layer.material.lame[1]
+    solid = stack.first_solid
+    if solid is not None:
+        return solid.material.lame[1]
     fluid = stack.layers[stack.indices("fluid")[-1]]
     return fluid.eta / stack.time_scale
 

@@ -76,12 +76,14 @@ class FieldView:
             visible=False,
         )
         self.player.param.watch(lambda e: setattr(self.phase, "value", e.new * math.pi / 12), "value")
+        # the decay view's time is the state's (URL ``decay``), set on release
         self.decay = pn.widgets.FloatSlider(
-            name="time t/τ (decay view)", start=0, end=3, step=0.1, value=0, width=260, visible=False
+            name="time t/τ (decay view)", start=0, end=3, step=0.1, value=state.decay, width=260,
+            visible=False,
         )
-        self.decay.param.watch(
-            lambda e: pn.state.execute(self._redraw_decay, schedule=True), "value_throttled"
-        )
+        self.decay.param.watch(lambda e: setattr(state, "decay", e.new), "value_throttled")
+        state.param.watch(lambda e: setattr(self.decay, "value", e.new), "decay")
+        state.param.watch(lambda e: pn.state.execute(self._redraw_decay, schedule=True), "decay")
         state.param.watch(lambda e: on_change(), ["quantity", "arrows", "streamlines", "member"])
         self.phase.param.watch(lambda e: on_change(), "value_throttled")
         self.phase.param.watch(lambda e: on_change() if self.player.visible else None, "value")
@@ -155,7 +157,7 @@ class FieldView:
         self.player.visible = data["oscillates"]
         self.phase.visible = data["oscillates"]
         self.decay.visible = not data["oscillates"]
-        self._draw(data, 1.0)
+        self._draw(data, 1.0 if data["oscillates"] else math.exp(-self.state.decay))
         q = self.quantities.get(data["quantity"])
         label, unit = (q.label, q.unit) if q else (data["quantity"], "")
         self.colorbar.title = f"{label} ({unit})" if unit else label
@@ -178,7 +180,7 @@ class FieldView:
 
     def _redraw_decay(self) -> None:
         if self._data is not None and not self._data["oscillates"]:
-            self._draw(self._data, math.exp(-self.decay.value))
+            self._draw(self._data, math.exp(-self.state.decay))
 
     def _draw(self, data: dict, factor: float) -> None:
         x, y, v = data["x"] * 1e6, data["y"] * 1e6, data["values"]
