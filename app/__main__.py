@@ -161,7 +161,8 @@ def page_switches(state) -> list:
         fill = "#ffffff44" if active else "transparent"
         buttons.append(f'<button class="md-switch-{key}" aria-pressed="{str(active).lower()}" '
                        f'style="{_SWITCH_STYLE}{fill}" onclick="{js}">{label}</button>')
-    return [pn.pane.HTML("".join(buttons), margin=(12, 4), css_classes=["md-switches"])]
+    return [pn.pane.HTML("".join(buttons), margin=(12, 4), css_classes=["md-switches"],
+                         styles={"white-space": "nowrap"})]
 
 
 def page_key(request) -> tuple[str, str, bool]:

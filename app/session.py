@@ -151,7 +151,8 @@ class Explorer:
             self.main = [top, pn.Row(pn.Column(self.spectrum.panel, width=400), self.tabs,
                                      sizing_mode="stretch_width")]
         else:  # side by side where there is room, one under the other in a narrow window
-            plots = [pn.Column(p.panel, min_width=380, sizing_mode="stretch_width")
+            plots = [pn.Column(p.panel, min_width=380, sizing_mode="stretch_width",
+                               styles={"flex": "1 1 420px"})   # two in a row from 2 x 420 px
                      for p in (self.spectrum, self.plane)]
             self.main = [top, pn.FlexBox(*plots, flex_wrap="wrap", sizing_mode="stretch_width"), self.tabs]
         self.request_spectrum(live=False)  # waits in self.jobs until the browser connects
