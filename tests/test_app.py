@@ -27,6 +27,7 @@ from conftest import CHROMIUM  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SHOTS = ROOT / "artifacts" / "screenshots"
+LOGS = ROOT / "artifacts" / "logs"
 PAPER_N2 = 0.0406665          # both fluids, rigid vessel, n = 2: Table 2 prints 0.04(067)
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed")
@@ -66,9 +67,23 @@ def stop_server(proc: subprocess.Popen) -> None:
 
 
 def serving(*extra: str):
-    """The explorer on a free port for the duration of a fixture: yields its URL."""
+    """The explorer on a free port for the duration of a fixture: yields its URL.  Its output goes
+    to ``artifacts/server-<port>.log`` as it comes (a pipe nobody reads would block the server once
+    64 KB of log had piled up, and the log says what a failed test's server did)."""
+    import threading
+
     port = free_port()
     proc = start_server(port, *extra)
+    LOGS.mkdir(parents=True, exist_ok=True)
+    path = LOGS / f"server-{port}.log"
+
+    def drain() -> None:
+        with open(path, "w") as f:
+            for line in proc.stdout:
+                f.write(line)
+                f.flush()
+
+    threading.Thread(target=drain, daemon=True).start()
     try:
         yield f"http://127.0.0.1:{port}/"
     finally:
