@@ -22,7 +22,7 @@ QUANTITY_NAMES = tuple(QUANTITIES)
 
 #: what a sweep or a map may vary: the derived quantities of solver.sweep, then every parameter
 SWEEPABLE = (*DERIVED, *names())
-#: the tabs under the spectrum, in their order (app.views.extras.VIEWS builds them)
+#: the tabs under the spectrum, in their order (their titles: app.views.extras.TAB_TITLES)
 TABS = ("field", "3d", "sweep", "roots", "profiles", "map")
 
 
@@ -54,9 +54,6 @@ class ProfileSettings(param.Parameterized):
 class MapSettings(param.Parameterized):
     """A map of two parameters: the two axes (a sweepable quantity, its range, points, spacing) and
     the quantity drawn (a key of :data:`solver.maps.QUANTITIES`)."""
-
-    URL = ("x", "x_from", "x_to", "x_points", "x_log", "y", "y_from", "y_to", "y_points", "y_log",
-           "quantity")
 
     x = param.Selector(default="gap", objects=list(SWEEPABLE), doc="the quantity along the columns")
     x_from = param.Number(1e-6, doc="first column value (SI)")
@@ -224,7 +221,7 @@ URL_FIELDS: dict[str, tuple[str, str]] = {
     "present": ("", "present"), "theme": ("", "theme"),
     "sweep": ("sweep", "quantity"), "sweep_from": ("sweep", "lo"), "sweep_to": ("sweep", "hi"),
     "sweep_points": ("sweep", "points"), "sweep_log": ("sweep", "log"),
-    **{f"map_{k}": ("map", k) for k in MapSettings.URL},
+    **{f"map_{k}": ("map", k) for k in MapSettings.param if k != "name"},
     "profiles": ("profiles", "quantities"), "profiles_theta": ("profiles", "theta"),
     "profiles_show": ("profiles", "show"),
 }

@@ -16,7 +16,7 @@ from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 
 from solver.maps import QUANTITIES, assemble
-from solver.params import DESCRIPTIONS
+from solver.params import CASES, DESCRIPTIONS
 from solver.sweep import DERIVED, SweepPoint
 
 from .. import tasks
@@ -153,7 +153,7 @@ class MapView:
             yn, ys, ylog = axis_values(self.settings, "y")
             if xn == yn:
                 raise ValueError(f"the two axes must be different quantities (both are {xn})")
-            if ctx.case not in ("vacuum", "outer", "both"):
+            if ctx.case not in CASES:
                 raise ValueError("the map follows the paper's configurations (vacuum, outer, both): "
                                  "choose one of them instead of a stack")
         except ValueError as exc:
