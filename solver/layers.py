@@ -463,6 +463,8 @@ class _SeriesBlockPlan:
         for i, (_, _, _, log_size) in enumerate(self.groups):
             self._log_sizes[i, :log_size.shape[0], :log_size.shape[1]] = log_size
         self._from_p = np.array([g[1] == "p" for g in self.groups])
+        #: the distinct weights w_g of the groups
+        self.weights = list(dict.fromkeys(g[0] for g in self.groups))
         self._cache: dict[tuple[int, int], tuple] = {}
 
     def _needed(self, log_y_p: float, log_y_s: float) -> list[int]:
@@ -478,49 +480,86 @@ class _SeriesBlockPlan:
         return [int(k) if r.any() else 1 for k, r in zip(last, rows)]
 
     def _layout(self, ip: int, i_s: int):
+        """For grid indices (ip, i_s): the number of powers (top), the rows of B, and for each
+        feature its weight (index into ``weights``), source (0: y_p, 1: y_s) and power."""
         key = (ip, i_s)
         if key not in self._cache:
             needed = self._needed(_LOG_MIN + ip * _LOG_STEP, _LOG_MIN + i_s * _LOG_STEP)
-            used = [(w, src, k) for (w, src, _, _), k in zip(self.groups, needed)]
-            spans = [(g[2], k) for g, (_, _, k) in zip(self.groups, used)]
-            rows = np.concatenate([np.arange(off, off + k) for off, k in spans])
-            top = {src: max([k for _, s2, k in used if s2 == src], default=1) for src in ("p", "s")}
-            self._cache[key] = used, top, np.ascontiguousarray(self.B[rows]), rows
+            pairs = list(zip(self.groups, needed))
+            rows = np.concatenate([np.arange(g[2], g[2] + k) for g, k in pairs])
+            weight = np.concatenate([np.full(k, self.weights.index(g[0])) for g, k in pairs])
+            source = np.concatenate([np.full(k, int(g[1] == "s")) for g, k in pairs])
+            power = np.concatenate([np.arange(k) for k in needed])
+            self._cache[key] = max(needed), np.ascontiguousarray(self.B[rows]), rows, (weight, source, power)
         return self._cache[key]
 
     @staticmethod
-    def _grid_index(y: np.ndarray) -> int:
+    def _grid_index(y_max: float) -> int:
         """ln max|y| rounded up to the grid (at least ``_LOG_MIN``)."""
-        y_max = float(np.abs(y).max()) if y.size else 0.0
         if y_max <= 0.0:
             return 0
         return max(int(math.ceil((math.log(y_max) - _LOG_MIN) / _LOG_STEP)), 0)
 
+    def arguments(self, st: MediumState) -> tuple[np.ndarray, np.ndarray]:
+        """y = (kp^2, ks^2) r_max^2, shape (P, 2), and max |y| of each column."""
+        y = np.empty((st.kp2.shape[0], 2), complex)
+        y[:, 0] = st.kp2
+        y[:, 1] = st.ks2
+        y *= self.r_max**2
+        return y, (np.abs(y).max(axis=0) if y.shape[0] else np.zeros(2))
+
+    def features(self, st: MediumState, arguments: tuple[np.ndarray, np.ndarray] | None = None
+                 ) -> tuple[np.ndarray, tuple[int, int]]:
+        """The weighted powers [w_g(omega) y_src^e] (P, F) the block is ``features @
+        coefficients(layout)`` of, and the layout (grid indices of ln max|y|) they belong to.
+        ``arguments``: :meth:`arguments` of ``st`` if already computed."""
+        y, y_max = self.arguments(st) if arguments is None else arguments
+        layout = (self._grid_index(float(y_max[0])), self._grid_index(float(y_max[1])))
+        top, _, _, (weight, source, power) = self._layout(*layout)
+        # y^0 .. y^(top-1) of both sources by repeated multiplication
+        pw = np.empty((y.shape[0], 2, top), complex)
+        pw[:, :, 0] = 1.0
+        pw[:, :, 1:] = y[:, :, None]
+        np.multiply.accumulate(pw, axis=2, out=pw)
+        w = np.empty((y.shape[0], len(self.weights)), complex)
+        for j, name in enumerate(self.weights):
+            w[:, j] = _weight(st, name)
+        return w[:, weight] * pw[:, source, power], layout
+
+    def coefficients(self, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of B for ``layout`` (F, R 4 C) and the sums of the magnitudes each was computed
+        from (its own rounding, plan time, up to 8 eps of these sums, counts as terms)."""
+        _, Bk, rows, _ = self._layout(*layout)
+        return Bk, self.B_magnitudes[rows]
+
     def block(self, st: MediumState, magnitudes: bool = False):
         """The block (P, R, 4, C); with ``magnitudes`` also the sums of the magnitudes of the
         terms of each entry (its rounding error is about eps times that)."""
-        yp, ys = st.kp2 * self.r_max**2, st.ks2 * self.r_max**2
-        used, top, Bk, rows = self._layout(self._grid_index(yp), self._grid_index(ys))
-        pw = {"p": _powers(yp, top["p"] - 1), "s": _powers(ys, top["s"] - 1)}
-        features = np.concatenate([_weight(st, w)[:, None] * pw[src][:, :k] for w, src, k in used], axis=1)
-        P = features.shape[0]
-        shape = (P, self.R, 4, self.C)
+        features, layout = self.features(st)
+        Bk, absB = self.coefficients(layout)
+        shape = (features.shape[0], self.R, 4, self.C)
         vals = (features.real @ Bk + 1j * (features.imag @ Bk)).reshape(shape)
         if not magnitudes:
             return vals
-        # the coefficients' own rounding (plan time, up to 8 eps of these sums) counts as terms
-        absB = self.B_magnitudes[rows]
         return vals, ((np.abs(features.real) + np.abs(features.imag)) @ absB).reshape(shape)
 
 
 @lru_cache(maxsize=1024)
-def _series_block_plan(n: int, regular: bool, r: tuple[float, ...], r_c: float) -> _SeriesBlockPlan:
+def series_block_plan(n: int, regular: bool, r: tuple[float, ...], r_c: float) -> _SeriesBlockPlan:
+    """The series plan of a layer (cached): n, regular core or annulus, the radii at which the
+    block is wanted and the radius r_c of the logarithm's scale (:func:`basis_centre`)."""
     return _SeriesBlockPlan(n, regular, r, r_c)
 
 
-def _weight(st: MediumState, name: str) -> np.ndarray:
+def basis_centre(r_in: float, r_out: float) -> float:
+    """r_c of the basis Yt_n (ln(r / 2 r_c) terms): half the inner radius of an annulus, half the
+    outer one of a core."""
+    return 0.5 * (r_in if r_in > 0 else r_out)
+
+
+def _weight(st: MediumState, name: str) -> np.ndarray | float:
     if name == "1":
-        return np.ones_like(st.mu)
+        return 1.0
     if name == "q_mu":
         return st.q * st.mu
     if name == "inv_M_mu":
@@ -528,22 +567,11 @@ def _weight(st: MediumState, name: str) -> np.ndarray:
     return getattr(st, name)
 
 
-def _powers(y: np.ndarray, top: int) -> np.ndarray:
-    """y^0 .. y^top, shape (P, top + 1)."""
-    out = np.empty((y.shape[0], top + 1), complex)
-    out[:, 0] = 1.0
-    if top:
-        out[:, 1] = y
-    for e in range(2, top + 1):
-        np.multiply(out[:, e - 1], y, out=out[:, e])
-    return out
-
-
 def _series_block(n, st: MediumState, r, r_c, regular, magnitudes=False):
     """The layer block from the power series (|ks r|^2 small): one product (see
     :class:`_SeriesBlockPlan`); the log-scales are 0.  With ``magnitudes``: (vals, logs, sums of
     the magnitudes of each entry's terms)."""
-    out = _series_block_plan(n, regular, tuple(float(v) for v in r), r_c).block(st, magnitudes)
+    out = series_block_plan(n, regular, tuple(float(v) for v in r), r_c).block(st, magnitudes)
     vals = out[0] if magnitudes else out
     logs = np.zeros((vals.shape[0], vals.shape[-1]), dtype=complex)
     return (vals, logs, out[1]) if magnitudes else (vals, logs)
@@ -644,7 +672,7 @@ def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: floa
     eps.
     """
     r = np.asarray(r, dtype=float)
-    r_c = 0.5 * (r_in if r_in > 0 else r_out)
+    r_c = basis_centre(r_in, r_out)
     small = np.abs(st.ks2) * r_out**2 <= series_limit(n)
     if small.all():
         return _series_block(n, st, r, r_c, regular, magnitudes)

@@ -20,11 +20,12 @@ its winding number counts them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from . import budget, media
-from .layers import layer_block
+from .layers import basis_centre, layer_block, series_block_plan, series_limit
 from .params import Parameters
 from .stack import Stack, paper
 
@@ -139,36 +140,92 @@ def assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
 def _assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
     """(equilibrated M, logscale, column scales[, term magnitudes]): the basis coefficients of a
     null vector x of the equilibrated M are x / column scales."""
-    Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
-    omega = stack.omega(Omega)
-    P, N = Omega.shape[0], stack.size
-    M = np.zeros((P, N, N), complex)
-    mags = np.zeros((P, N, N)) if magnitudes else None
-    logscale = np.zeros(P, complex)
-    blocks = []
-    for layer in stack.layers:
-        st = media.state(layer.medium, omega, stack.length, stack.stress)
-        out = layer_block(n, st, layer_radii(layer), layer.r_in, layer.r_out, layer.regular, magnitudes)
-        blocks.append((out[0], out[2] if magnitudes else None))
-        logscale += out[1].sum(axis=1)
-    for row, col, i, pos, quantities, sign in placements(stack):
-        vals, block_mags = blocks[i]
-        block = vals[:, pos, quantities, :]
-        M[:, row:row + block.shape[1], col:col + block.shape[2]] = sign * block
+    return assembler(stack, n)(Omega, magnitudes)
+
+
+@lru_cache(maxsize=64)
+def assembler(stack: Model, n: int) -> Assembler:
+    """The (cached) :class:`Assembler` of a model and circumferential number n."""
+    return Assembler(stack, n)
+
+
+class Assembler:
+    """M(Omega) of one model and n in a few array operations.
+
+    A layer summed from its power series (all of a batch's |ks r_out|^2 below
+    :func:`solver.layers.series_limit`) gives its entries of M as one product ``features @ B``
+    (:func:`solver.layers.series_block_plan`), with the placement (which entries, which sign)
+    folded into B once per layout.  A layer evaluated from Bessel functions
+    (:func:`solver.layers.layer_block`) is placed by index."""
+
+    def __init__(self, stack: Model, n: int):
+        self.stack, self.n, self.N = stack, n, stack.size
+        self.limit = series_limit(n)
+        self.plans = [series_block_plan(n, layer.regular, tuple(float(v) for v in layer_radii(layer)),
+                                        basis_centre(layer.r_in, layer.r_out)) for layer in stack.layers]
+        index: list[tuple[list, list, list]] = [([], [], []) for _ in stack.layers]
+        for row, col, i, pos, quantities, sign in placements(stack):
+            R, C = len(layer_radii(stack.layers[i])), stack.layers[i].ncols
+            src, dst, signs = index[i]
+            for q in range(quantities.start, quantities.stop):
+                for c in range(C):
+                    src.append(((pos % R) * 4 + q) * C + c)
+                    dst.append((row + q - quantities.start) * self.N + col + c)
+                    signs.append(sign)
+        #: per layer: entries of its block (flattened (R, 4, C)) -> entries of M (flattened), sign
+        self.places = [(np.array(src, dtype=int), np.array(dst, dtype=int), np.array(signs))
+                       for src, dst, signs in index]
+        self._placed: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _coefficients(self, i: int, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of B of series layer i for ``layout``, placed: columns in the order of the
+        layer's entries of M (``places[i]``), signs applied; and their magnitudes."""
+        key = (i, layout)
+        if key not in self._placed:
+            Bk, absB = self.plans[i].coefficients(layout)
+            src, _, sign = self.places[i]
+            self._placed[key] = np.ascontiguousarray(sign * Bk[:, src]), np.ascontiguousarray(absB[:, src])
+        return self._placed[key]
+
+    def __call__(self, Omega, magnitudes: bool = False):
+        stack, N = self.stack, self.N
+        Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
+        omega = stack.omega(Omega)
+        P = Omega.shape[0]
+        logscale = np.zeros(P, complex)
+        M = np.zeros((P, N * N), complex)
+        mags = np.zeros((P, N * N)) if magnitudes else None
+        for i, (layer, plan) in enumerate(zip(stack.layers, self.plans)):
+            st = media.state(layer.medium, omega, stack.length, stack.stress)
+            dst = self.places[i][1]
+            arguments = plan.arguments(st)
+            if arguments[1][1] <= self.limit:          # max |ks r_out|^2 (r_max = r_out)
+                F, layout = plan.features(st, arguments)
+                B, absB = self._coefficients(i, layout)
+                M[:, dst] = F.real @ B + 1j * (F.imag @ B)
+                if magnitudes:
+                    mags[:, dst] = (np.abs(F.real) + np.abs(F.imag)) @ absB
+                continue
+            out = layer_block(self.n, st, layer_radii(layer), layer.r_in, layer.r_out, layer.regular,
+                              magnitudes)
+            src, _, sign = self.places[i]
+            M[:, dst] = sign * out[0].reshape(P, -1)[:, src]
+            logscale += out[1].sum(axis=1)
+            if magnitudes:
+                mags[:, dst] = out[2].reshape(P, -1)[:, src]
+        M = M.reshape(P, N, N)
+        # exact positive equilibration: columns, then rows
+        cs = np.abs(M).max(axis=1)
+        cs[cs == 0] = 1.0
+        M /= cs[:, None, :]
+        rs = np.abs(M).max(axis=2)
+        rs[rs == 0] = 1.0
+        M /= rs[:, :, None]
+        logscale += np.log(cs).sum(axis=1) + np.log(rs).sum(axis=1)
         if magnitudes:
-            mags[:, row:row + block.shape[1], col:col + block.shape[2]] = block_mags[:, pos, quantities, :]
-    # exact positive equilibration: columns, then rows
-    cs = np.abs(M).max(axis=1)
-    cs[cs == 0] = 1.0
-    M /= cs[:, None, :]
-    rs = np.abs(M).max(axis=2)
-    rs[rs == 0] = 1.0
-    M /= rs[:, :, None]
-    logscale += np.log(cs).sum(axis=1) + np.log(rs).sum(axis=1)
-    if magnitudes:
-        mags /= cs[:, None, :] * rs[:, :, None]
-        return M, logscale, cs, mags
-    return M, logscale, cs
+            mags = mags.reshape(P, N, N) / (cs[:, None, :] * rs[:, :, None])
+            return M, logscale, cs, mags
+        return M, logscale, cs
 
 
 def null_vector(stack: Model, n: int, Omega: complex) -> tuple[list[np.ndarray], float]:

@@ -134,7 +134,7 @@ def test_series_plan_scaled_from_the_unit_plan_equals_the_series_at_the_radii():
         st = media.state(medium, omega, 1e-5, 1e5)
         if np.abs(st.ks2).max() * max(r) ** 2 > layers.series_limit(n):
             continue
-        vals, mags = layers._series_block_plan(n, regular, r, r_c).block(st, magnitudes=True)
+        vals, mags = layers.series_block_plan(n, regular, r, r_c).block(st, magnitudes=True)
         direct, logs = layers._direct_block(n, st, np.array(r), r_c, r[0] if not regular else 0.0,
                                             max(r), regular)
         direct = direct * np.exp(logs)[:, None, None, :]
