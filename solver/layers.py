@@ -198,47 +198,71 @@ def series_Y(n: int, x: np.ndarray, r, r_c: float, rest: bool = False, magnitude
 # direct evaluation with SciPy's exponentially scaled functions
 # ---------------------------------------------------------------------------------------------
 
-def _cylinder(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_ref: np.ndarray):
+def _pair(n: int, kind: str, z: np.ndarray, j_pair: tuple | None = None):
+    """Exponentially scaled Z_n(z), Z_(n+1)(z) and the magnitudes of the terms each is made of.
+
+    Y (scaled as J, by exp(-|Im z|)) is Y = j (H2 - J) for Im z <= 0 and -j (H1 - J) for Im z > 0,
+    from the Hankel function that does not grow and J (``j_pair``: jve(n, z), jve(n + 1, z) if
+    already computed): AMOS's Y costs ~3x its H2 at the fluid's arg z = -45 deg, and J is needed
+    beside Y anyway.  Its rounding is eps (|H| + |J|), the magnitudes returned."""
+    if kind != "Y":
+        fn = {"J": special.jve, "H1": special.hankel1e, "H2": special.hankel2e}[kind]
+        zn, zn1 = fn(n, z), fn(n + 1, z)
+        return zn, zn1, np.abs(zn), np.abs(zn1)
+    j0, j1 = j_pair if j_pair is not None else (special.jve(n, z), special.jve(n + 1, z))
+    lower = z.imag <= 0
+    out = []
+    for order, j in ((n, j0), (n + 1, j1)):
+        h = np.empty_like(z)
+        h[lower] = special.hankel2e(order, z[lower])
+        h[~lower] = special.hankel1e(order, z[~lower])
+        # hankel2e = H2 exp(jz), hankel1e = H1 exp(-jz): rescaled by exp(-|Im z|) as jve
+        h = h * np.exp(np.where(lower, -1j * z.real + 2 * z.imag, 1j * z.real - 2 * z.imag))
+        out.append((np.where(lower, 1j, -1j) * (h - j), np.abs(h) + np.abs(j)))
+    return out[0][0], out[1][0], out[0][1], out[1][1]
+
+
+def _cylinder(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_ref: np.ndarray,
+              j_pair: tuple | None = None):
     """Z_n(k r) and Z_n'(k r) (d/dr) times exp(-s(k) r_ref) for Z = J, Y, H1, H2, where
-    s = |Im k| (J, Y), jk (H1), -jk (H2); returns values (P, R) and the exponent s*r_ref (P,)."""
+    s = |Im k| (J, Y), jk (H1), -jk (H2); returns values (P, R), the exponent s*r_ref (P,), the
+    magnitudes of the terms of the values and of the derivatives, and the unscaled pair
+    (Z_n, Z_(n+1))(k r) of :func:`_pair` (``j_pair``: that of J, for Y)."""
     kk = k[:, None]
     z = kk * r[None, :]
     if kind in ("J", "Y"):
-        fn = special.jve if kind == "J" else special.yve
         expo = np.abs(kk.imag)
-        scale = np.exp(expo * (r[None, :] - r_ref[:, None]))
     elif kind == "H1":
-        fn = special.hankel1e
         expo = 1j * kk
-        scale = np.exp(expo * (r[None, :] - r_ref[:, None]))
     else:
-        fn = special.hankel2e
         expo = -1j * kk
-        scale = np.exp(expo * (r[None, :] - r_ref[:, None]))
-    zn = fn(n, z)
-    zn1 = fn(n + 1, z)
+    scale = np.exp(expo * (r[None, :] - r_ref[:, None]))
+    zn, zn1, m0, m1 = _pair(n, kind, z, j_pair)
     val = zn * scale
     der = kk * (n / z * zn - zn1) * scale
-    der_mag = np.abs(kk) * (n / np.abs(z) * np.abs(zn) + np.abs(zn1)) * np.abs(scale)
-    return val, der, (expo[:, 0] * r_ref), der_mag
+    val_mag = m0 * np.abs(scale)
+    der_mag = np.abs(kk) * (n / np.abs(z) * m0 + m1) * np.abs(scale)
+    return val, der, (expo[:, 0] * r_ref), val_mag, der_mag, (zn, zn1)
 
 
 def direct_potential(n: int, kind: str, k: np.ndarray, r: np.ndarray, r_c: float, r_ref: np.ndarray,
-                     magnitudes: bool = False):
+                     magnitudes: bool = False, j_cylinder: tuple | None = None):
     """f, f', f'' of Jt_n (kind 'J'), Yt_n ('Y'), H1 or H2 ('H1', 'H2', unnormalised) at k r,
     scaled by exp(-logscale); returns (f, f1, f2, logscale), with ``magnitudes`` followed by the
-    sums of the magnitudes of the terms of f, f1, f2 (each Bessel value one term)."""
+    sums of the magnitudes of the terms of f, f1, f2 (each Bessel value one term).
+    ``j_cylinder``: ``_cylinder(n, "J", k, r, r_ref)`` if already computed (J and Y need it)."""
+    if kind in ("J", "Y") and j_cylinder is None:
+        j_cylinder = _cylinder(n, "J", k, r, r_ref)
     if kind == "Y":
-        yv, yd, lg, yd_mag = _cylinder(n, "Y", k, r, r_ref)
-        jv, jd, _, jd_mag = _cylinder(n, "J", k, r, r_ref)
+        jv, jd, _, jv_mag, jd_mag, j_pair = j_cylinder
+        yv, yd, lg, yv_mag, yd_mag, _ = _cylinder(n, "Y", k, r, r_ref, j_pair)
         shift = (2 / np.pi) * np.log(k * r_c)[:, None]
         f, f1 = yv - shift * jv, yd - shift * jd
-        f_mag = np.abs(yv) + np.abs(shift) * np.abs(jv)
+        f_mag = yv_mag + np.abs(shift) * jv_mag
         f1_mag = yd_mag + np.abs(shift) * jd_mag
         lg = lg + _log_gamma(n, k)
     else:
-        f, f1, lg, f1_mag = _cylinder(n, kind, k, r, r_ref)
-        f_mag = np.abs(f)
+        f, f1, lg, f_mag, f1_mag, _ = j_cylinder if kind == "J" else _cylinder(n, kind, k, r, r_ref)
         if kind == "J":
             lg = lg + n * math.log(2) + math.lgamma(n + 1) - n * np.log(k)
     rr = r[None, :]
@@ -597,6 +621,9 @@ def _potential_pair(n, k2, r, r_c, r_in, r_out, regular, magnitudes=False):
     hankel = (~small) & (np.abs(k.imag) * r_out > HANKEL_LIMIT)
     parts = 3 if magnitudes else 0
     out = []
+    j_direct = ~small
+    # J at the points evaluated directly, shared by Jt and Yt (both at r_ref = r_out)
+    j_cylinder = _cylinder(n, "J", k[j_direct], r, np.full(j_direct.sum(), r_out)) if j_direct.any() else None
     for name in ("J",) if regular else ("J", "Y"):
         fs = [np.zeros((P, len(r)), complex) for _ in range(3)]
         mags = [np.zeros((P, len(r))) for _ in range(parts)]
@@ -608,8 +635,9 @@ def _potential_pair(n, k2, r, r_c, r_in, r_out, regular, magnitudes=False):
                 dst[small] = src
         direct = ~small if name == "J" else ~small & ~hankel
         if direct.any():
-            ref = np.full(direct.sum(), r_out)
-            d = direct_potential(n, name, k[direct], r, r_c, ref, magnitudes)
+            sub = direct[j_direct]
+            shared = tuple(a[sub] for a in j_cylinder[:5]) + (tuple(a[sub] for a in j_cylinder[5]),)
+            d = direct_potential(n, name, k[direct], r, r_c, np.full(direct.sum(), r_out), magnitudes, shared)
             lg[direct] = d[3]
             for dst, src in zip(fs + mags, d[:3] + d[4:]):
                 dst[direct] = src
