@@ -619,6 +619,13 @@ def _potential_pair(n, k2, r, r_c, r_in, r_out, regular, magnitudes=False):
     k = np.sqrt(k2)
     small = np.abs(k2) * r_out**2 <= series_limit(n)
     hankel = (~small) & (np.abs(k.imag) * r_out > HANKEL_LIMIT)
+    if small.all():   # e.g. the compressional wave of a fluid: the series alone
+        out = []
+        for name in ("J",) if regular else ("J", "Y"):
+            ser = (series_J(n, k2, r, magnitudes=magnitudes) if name == "J"
+                   else series_Y(n, k2, r, r_c, magnitudes=magnitudes))
+            out.append((*ser[:3], np.zeros(P, complex), *ser[3:]))
+        return out
     parts = 3 if magnitudes else 0
     out = []
     j_direct = ~small
