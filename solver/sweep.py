@@ -7,8 +7,11 @@ the step is halved where the root moves too far.  Cancellable through ``should_s
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from .modes import Mode, find_modes
 from .params import ParameterError, Parameters
@@ -53,6 +56,19 @@ DERIVED: dict[str, tuple[Callable[[Parameters, float], Parameters], str, str]] =
     "E2/E1": (_modulus_ratio, "modulus ratio E2/E1 (E1 kept)", ""),
     "eta": (_viscosity, "viscosity of both fluids", "Pa s"),
 }
+
+
+def axis_values(lo: float, hi: float, points: int, log: bool, what: str = "range") -> np.ndarray:
+    """``points`` values from ``lo`` to ``hi``, geometrically (``log``) or evenly spaced.  Raises
+    ValueError naming ``what`` and the rule for a range that cannot be one: two different finite
+    ends, positive ends for a logarithmic one, at least 2 points."""
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo == hi:
+        raise ValueError(f"the {what} must run between two different finite numbers (got {lo:g} to {hi:g})")
+    if log and not (lo > 0 and hi > 0):
+        raise ValueError(f"a logarithmic {what} needs positive ends (got {lo:g} to {hi:g})")
+    if points < 2:
+        raise ValueError(f"the {what} needs at least 2 points (got {points})")
+    return np.geomspace(lo, hi, points) if log else np.linspace(lo, hi, points)
 
 
 def current_value(params: Parameters, name: str) -> float:

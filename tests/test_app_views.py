@@ -96,6 +96,36 @@ def test_the_sweep_info_names_the_chosen_quantity(spectrum):
     assert "gap" not in text and "E2/E1" not in text
 
 
+def test_an_impossible_sweep_range_is_named_not_run(spectrum):
+    """A log sweep from 0 (or equal ends) is refused with the rule, in md-status; nothing runs
+    (it used to turn linear silently)."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    view = sweep_view()
+    said = {}
+    ran = []
+    def status(key, message="", level="info"):
+        said[key] = (message, level)
+
+    view.services = replace(
+        view.services, status=SimpleNamespace(set=status),
+        jobs=SimpleNamespace(running=lambda name: False, run=lambda *a: ran.append(a)))
+    view.context_changed(context(spectrum[2].modes[0]))
+    st = view.settings
+    st.lo, st.hi, st.log = 0.0, 1e-5, True
+    view.start()
+    message, level = said["sweep"]
+    assert level == "error" and "logarithmic sweep of gap needs positive ends" in message
+    assert "untick log" in message
+    st.lo = st.hi
+    view.start()
+    assert "two different finite numbers" in said["sweep"][0] and not ran
+    st.lo, st.hi, st.log = 1e-6, 1e-5, False
+    view.start()
+    assert said["sweep"][0] == "" and len(ran) == 1
+
+
 def test_sweep_runs_are_overlaid_until_cleared_or_another_quantity(spectrum):
     from bokeh.models import Line
 

@@ -1,5 +1,7 @@
 """Continuation of a root along a parameter (the paper's Figs 3 and 4)."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -40,3 +42,18 @@ def test_cancellation():
     pts = follow(PAPER, "both", "rigid", 2, "eta", [0.01, 0.02, 0.03], should_stop=lambda: len(calls) >= 1,
                  progress=lambda i, total: calls.append(i))
     assert len(pts) == 1
+
+
+def test_axis_values_spacing_and_the_rules_it_names():
+    """One helper makes every sweep and map axis: geometric or even spacing, and a ValueError
+    that names the axis and the rule for a range that cannot be one."""
+    from solver.sweep import axis_values
+
+    assert np.allclose(axis_values(1.0, 100.0, 3, True), [1.0, 10.0, 100.0])
+    assert np.allclose(axis_values(-1.0, 1.0, 3, False), [-1.0, 0.0, 1.0])
+    for args, rule in [((0.0, 1.0, 3, True), "logarithmic gap sweep needs positive ends"),
+                       ((1.0, 1.0, 3, False), "two different finite numbers"),
+                       ((1.0, math.inf, 3, False), "two different finite numbers"),
+                       ((1.0, 2.0, 1, False), "at least 2 points")]:
+        with pytest.raises(ValueError, match=rule):
+            axis_values(*args, what="gap sweep")

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import asyncio
 import io
-import math
 
 import numpy as np
 import panel as pn
@@ -18,6 +17,7 @@ from bokeh.plotting import figure
 from solver.maps import QUANTITIES, assemble
 from solver.params import CASES, DESCRIPTIONS
 from solver.sweep import DERIVED, SweepPoint
+from solver.sweep import axis_values as sweep_axis
 
 from .. import tasks
 from ..engine import BACKGROUND, work_key
@@ -36,13 +36,10 @@ def axis_values(settings: MapSettings, which: str) -> tuple[str, np.ndarray, boo
     """(name, values, log) of axis 'x' or 'y' of ``settings``; ValueError for an impossible range."""
     name, num, log = (getattr(settings, f"{which}{k}") for k in ("", "_points", "_log"))
     lo, hi = getattr(settings, f"{which}_from"), getattr(settings, f"{which}_to")
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo == hi:
-        raise ValueError(f"the {which} range of {name} must be two different finite numbers "
-                         f"(got {lo:g} to {hi:g})")
-    if log and not (lo > 0 and hi > 0):
-        raise ValueError(f"a logarithmic {which} axis needs positive values (got {lo:g} to {hi:g}); "
-                         "untick 'log' for a linear one")
-    return name, (np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)), log
+    try:
+        return name, sweep_axis(lo, hi, num, log, f"{which} axis ({name})"), log
+    except ValueError as exc:
+        raise ValueError(f"{exc}{'; untick log for an evenly spaced one' if log else ''}") from None
 
 
 def _edges(values: np.ndarray, log: bool) -> np.ndarray:

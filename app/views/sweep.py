@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import panel as pn
 from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter, Title
 from bokeh.palettes import Category10_10
 from bokeh.plotting import figure
 
 from solver.params import DESCRIPTIONS, UNITS, names
-from solver.sweep import DERIVED, SweepPoint, current_value, sweep_values
+from solver.sweep import DERIVED, SweepPoint, axis_values, current_value, sweep_values
 
 from .. import tasks
 from ..engine import BACKGROUND, work_key
@@ -210,14 +209,14 @@ class SweepView:
         ctx, st = self.ctx, self.settings
         if ctx is None:
             return
-        lo, hi, num = float(st.lo), float(st.hi), int(st.points)
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo == hi:
-            self.services.status.set("sweep", f"the sweep's range must be two different finite numbers "
-                                     f"(got {lo:g} to {hi:g})", "error")
+        log = bool(st.log)
+        try:
+            values = axis_values(float(st.lo), float(st.hi), int(st.points), log, f"sweep of {st.quantity}")
+        except ValueError as exc:
+            hint = "; untick log for an evenly spaced one" if log else ""
+            self.services.status.set("sweep", f"{exc}{hint}", "error")
             return
         self.services.status.set("sweep")
-        log = bool(st.log and lo > 0 and hi > 0)
-        values = np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)
         self.progress.visible, self.progress.value = True, 0
         self.stop.disabled, self.run.disabled = False, True
         self.services.jobs.run("sweep", self._work, (ctx, st.quantity, values, ctx.units, log))
