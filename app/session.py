@@ -225,14 +225,6 @@ class Explorer:
         self.jobs.run("spectrum", self._spectrum_work, req)
         self.status.set("busy", "computing roots…")
 
-    def _start_next_live(self) -> None:
-        """After a live spectrum was shown: the drag's newest position, if it moved meanwhile."""
-        req, self._next_live = self._next_live, None
-        self._live_in_flight = False
-        if req is not None:
-            self._live_in_flight = True
-            self.jobs.run("spectrum", self._spectrum_work, req)
-
     async def _roots(self, params: Parameters, case: str, vessel: str, ns, count: int,
                      priority: int, ranked: bool) -> tuple[dict, dict[int, str]]:
         """Root sets for every n (in parallel on the engine) and, per n, why one is missing.
@@ -264,6 +256,18 @@ class Explorer:
         return out, errors
 
     async def _spectrum_work(self, req: SpectrumRequest) -> None:
+        """One spectrum request; during a drag (live requests) the same job goes on with the drag's
+        newest position as soon as a solve is done, while the previous result is being drawn."""
+        while True:
+            await self._spectrum_step(req)
+            if not req.live:
+                return
+            req, self._next_live = self._next_live, None
+            if req is None:
+                self._live_in_flight = False
+                return
+
+    async def _spectrum_step(self, req: SpectrumRequest) -> None:
         """The lowest roots first (foreground) and shown, then the higher roots and the overlaid
         cases (background)."""
         gen = self.jobs.current("spectrum")
@@ -276,8 +280,6 @@ class Explorer:
               f"{1e3 * (time.perf_counter() - t0):.0f} ms")
         first = req if final else replace(req, count=lowest, cases=(req.case,), partial=True)
         self.jobs.apply("spectrum", gen, self._spectrum_apply, first, {req.case: quick}, errors)
-        if req.live:  # the next tick, after this one is shown
-            self.jobs.apply("spectrum", gen, self._start_next_live)
         if not req.live:  # the field of the selected mode, in the foreground, before background work
             self.jobs.apply("spectrum", gen, self._after_apply)
         if final:
