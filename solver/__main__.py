@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -187,6 +186,19 @@ def build_parser() -> argparse.ArgumentParser:
     _engine(g)
     b = subs.add_parser("bench", help="run time against error of every method (table + Pareto plot)")
     b.add_argument("--out", default="bench-out")
+    e = subs.add_parser("fem", help="finite-element modes (scikit-fem): eccentric or elliptic ring too")
+    e.add_argument("--case", default="both", choices=CASES)
+    e.add_argument("--vessel", default="rigid", choices=VESSELS)
+    _stack_option(e)
+    e.add_argument("--count", type=int, default=6, help="modes nearest the target (default 6)")
+    e.add_argument("--eccentricity", type=float, default=0.0,
+                   help="ring shift along x as a fraction e/gap of the outer fluid's gap, in (-1, 1)")
+    e.add_argument("--ellipticity", type=float, default=1.0, metavar="B_OVER_A",
+                   help="ring semi-axis ratio b/a (area-preserving squeeze), > 0")
+    e.add_argument("--target", default=None, metavar="OMEGA_ND",
+                   help="nondimensional Omega to look near, e.g. 1.5 or 0.04j (default: the lowest |Omega|)")
+    e.add_argument("--refine", type=float, default=1.0, help="mesh refinement factor (0.25 to 8)")
+    _common(e)
     return parser
 
 
@@ -361,9 +373,7 @@ def cmd_stress(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    import numpy as np
-
-    from .sweep import follow, sweep_values
+    from .sweep import axis_values, follow, sweep_values
 
     p = parse_sets(args.preset, args.set)
     ns = parse_n(args.n)
@@ -371,10 +381,10 @@ def cmd_sweep(args) -> int:
         raise UsageError(f"points must be between 2 and 10000 (got --points {args.points})")
     if not 0 <= args.index <= 20:
         raise UsageError(f"index must be between 0 and 20 (got --index {args.index})")
-    if not args.linear and not (args.lo > 0 and args.hi > 0):
-        raise UsageError("a logarithmic sweep needs positive --from and --to (or use --linear)")
-    values = np.linspace(args.lo, args.hi, args.points) if args.linear else \
-        np.geomspace(args.lo, args.hi, args.points)
+    try:
+        values = axis_values(args.lo, args.hi, args.points, not args.linear, "sweep")
+    except ValueError as exc:
+        raise UsageError(f"{exc}{'' if args.linear else '; --linear for an evenly spaced one'}") from None
     sweep_values(p, args.name, values[:1])  # an unknown quantity fails here, with the known ones
     t0 = time.perf_counter()
     client = _client(args)
@@ -416,7 +426,7 @@ def cmd_sweep(args) -> int:
 
 def parse_axis(text: str, flag: str) -> tuple[str, list[float]]:
     """'gap:1e-6:20e-6:12[:lin]' -> (name, values): log spacing unless ':lin'."""
-    import numpy as np
+    from .sweep import axis_values
 
     parts = text.split(":")
     linear = len(parts) == 5 and parts[4] == "lin"
@@ -426,13 +436,12 @@ def parse_axis(text: str, flag: str) -> tuple[str, list[float]]:
         lo, hi, num = float(parts[1]), float(parts[2]), int(parts[3])
     except ValueError:
         raise UsageError(f"{flag}: FROM and TO must be numbers, POINTS an integer (got {text!r})") from None
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise UsageError(f"{flag}: FROM and TO must be finite (got {text!r})")
     if not 2 <= num <= 200:
         raise UsageError(f"{flag}: POINTS must be between 2 and 200 (got {num})")
-    if not linear and not (lo > 0 and hi > 0):
-        raise UsageError(f"{flag}: a logarithmic axis needs positive FROM and TO (or add ':lin')")
-    return parts[0], list(np.linspace(lo, hi, num) if linear else np.geomspace(lo, hi, num))
+    try:
+        return parts[0], list(axis_values(lo, hi, num, not linear, "axis"))
+    except ValueError as exc:
+        raise UsageError(f"{flag}: {exc}{'' if linear else '; add :lin for an evenly spaced one'}") from None
 
 
 def cmd_map(args) -> int:
@@ -506,6 +515,45 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_fem(args) -> int:
+    try:
+        import skfem  # noqa: F401
+
+        from .fem import fem_modes
+    except ImportError:
+        raise UsageError("the fem command needs scikit-fem: pip install 'microdisk[fem]'") from None
+    st, info = configuration(args)
+    target = None
+    if args.target is not None:
+        try:
+            target = complex(args.target.replace(" ", ""))
+        except ValueError:
+            raise UsageError(f"target must be a complex number such as 1.5 or 0.04j "
+                             f"(got --target {args.target})") from None
+    result = fem_modes(st, count=args.count, target=target, refine=args.refine,
+                       eccentricity=args.eccentricity, ellipticity=args.ellipticity)
+    if args.json:
+        out = {**info, "timing_s": result.timing_s, "dof": result.dof, "elements": result.elements,
+               "eccentricity": result.eccentricity, "ellipticity": result.ellipticity,
+               "refine": result.refine, "target": None if target is None else [target.real, target.imag],
+               "certified": False, "notes": [],
+               "modes": [{**m.as_dict(), "dof": result.dof, "timing_s": result.timing_s}
+                         for m in result.modes]}
+        print(json.dumps(out, indent=1))
+        return 0
+    where = (f"stack={st.name}" if "stack" in info
+             else f"case={args.case} vessel={args.vessel} preset={args.preset}")
+    print(f"{where}  e/gap={args.eccentricity:g} b/a={args.ellipticity:g}  FEM P2/P1, "
+          f"{result.elements} triangles, {result.dof} dof")
+    print(f"{'n':>3} {'#':>2} {'Re Omega':>14} {'Im Omega':>14} {'|Omega|':>12} {'f (Hz)':>11} "
+          f"{'kind':>11} {'purity':>7} {'mult':>4}")
+    for m in result.modes:
+        print(f"{m.n:3d} {m.index:2d} {m.Omega.real:14.8g} {m.Omega.imag:14.8g} {m.abs_nd:12.7g} "
+              f"{m.frequency_hz:11.4g} {m.kind:>11} {m.n_purity:7.4f} {m.multiplicity:4d}")
+    print(f"{len(result.modes)} modes in {result.timing_s:.3f} s")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -522,6 +570,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_map(args)
         if args.command == "bench":
             return cmd_bench(args)
+        if args.command == "fem":
+            return cmd_fem(args)
         return cmd_table2(args)
     except (UsageError, ParameterError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
