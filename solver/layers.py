@@ -436,6 +436,17 @@ class _UnitPlan:
                 values[cancelled] = 0.0
                 mags[cancelled] = 0.0
             self.groups.append((weight, src, alpha, beta, mag_alpha, mag_beta, degree))
+        # the groups' rows stacked (group-major), for a plan at any radii in a few array operations
+        sizes = [g[2].shape[0] for g in self.groups]
+        self.group_of_row = np.repeat(np.arange(len(sizes)), sizes)
+        self.power_of_row = np.concatenate([np.arange(k) for k in sizes])
+        self.alpha, self.beta, self.mag_alpha, self.mag_beta = (
+            np.concatenate([g[i] for g in self.groups]) for i in (2, 3, 4, 5))
+        self.degree = np.stack([g[6] for g in self.groups])                         # (groups, 4, C)
+        self.weights = list(dict.fromkeys(g[0] for g in self.groups))
+        #: per group: its weight's index in ``weights`` and its source (0: y_p, 1: y_s)
+        self.weight_of_group = np.array([self.weights.index(g[0]) for g in self.groups])
+        self.source_of_group = np.array([int(g[1] == "s") for g in self.groups])
 
 
 @lru_cache(maxsize=256)
@@ -461,37 +472,26 @@ class _SeriesBlockPlan:
         self.R, self.C = len(r), unit.C
         rho = rr / self.r_max
         ell = np.log(rr / (2 * r_c))
-        self.groups, rows, magnitudes, offset = [], [], [], 0
-        for weight, src, alpha, beta, mag_alpha, mag_beta, degree in unit.groups:
-            size = alpha.shape[0]
-            # (size, R, 4, C): rho^(2e) r^t (alpha + l beta)
-            scale = (rho[None, :] ** (2 * np.arange(size))[:, None])[:, :, None, None] * \
-                rr[None, :, None, None] ** degree[None, None]
-            acc = scale * (alpha[:, None] + ell[None, :, None, None] * beta[:, None])
-            mag = scale * (mag_alpha[:, None] + np.abs(ell)[None, :, None, None] * mag_beta[:, None])
-            acc = acc.reshape(size, -1)
-            used = np.abs(acc).max(axis=0) > 0
-            with np.errstate(divide="ignore"):
-                log_size = np.log(np.abs(acc[:, used]))      # per power and entry: -inf where 0
-            self.groups.append((weight, src, offset, log_size))
-            rows.append(acc)
-            magnitudes.append(mag.reshape(size, -1))
-            offset += size
-        self.B = np.concatenate(rows)
+        self.unit = unit
+        e = unit.power_of_row
+        # (rows, R, 4, C): rho^(2e) r^t (alpha + l beta), every group at once
+        r_degree = (rr[None, :, None, None] ** unit.degree[:, None])[unit.group_of_row]   # r^t per group
+        scale = (rho[None, :] ** (2 * e)[:, None])[:, :, None, None] * r_degree
+        acc = scale * (unit.alpha[:, None] + ell[None, :, None, None] * unit.beta[:, None])
+        mag = scale * (unit.mag_alpha[:, None] + np.abs(ell)[None, :, None, None] * unit.mag_beta[:, None])
+        self.B = acc.reshape(e.size, -1)
         #: sums of the magnitudes of the products each coefficient of B was computed from
-        self.B_magnitudes = np.concatenate(magnitudes)
-        # every group's log_size padded to one (groups, powers, entries) array, -inf outside
-        sizes = [g[3].shape for g in self.groups]
-        self._log_sizes = np.full((len(sizes), max(s[0] for s in sizes), max(s[1] for s in sizes) or 1),
-                                  -np.inf)
-        for i, (_, _, _, log_size) in enumerate(self.groups):
-            self._log_sizes[i, :log_size.shape[0], :log_size.shape[1]] = log_size
-        self._from_p = np.array([g[1] == "p" for g in self.groups])
+        self.B_magnitudes = mag.reshape(e.size, -1)
+        # per group, power and entry: log |coefficient| (-inf where 0)
+        self._log_sizes = np.full((len(unit.groups), int(e.max()) + 1, self.B.shape[1]), -np.inf)
+        with np.errstate(divide="ignore"):
+            self._log_sizes[unit.group_of_row, e] = np.log(np.abs(self.B))
+        self._from_p = unit.source_of_group == 0
         #: the distinct weights w_g of the groups
-        self.weights = list(dict.fromkeys(g[0] for g in self.groups))
+        self.weights = unit.weights
         self._cache: dict[tuple[int, int], tuple] = {}
 
-    def _needed(self, log_y_p: float, log_y_s: float) -> list[int]:
+    def _needed(self, log_y_p: float, log_y_s: float) -> np.ndarray:
         """For each group, the powers y^0 .. y^(k-1) whose terms matter at |y| = exp(log_y): for
         every entry, the terms above SERIES_TOL times that entry's largest term (an entry may be
         many orders below the others of its group, e.g. the log part of Yt_n at large n)."""
@@ -501,7 +501,7 @@ class _SeriesBlockPlan:
             keep = terms > terms.max(axis=1, keepdims=True) + math.log(SERIES_TOL)
         rows = keep.any(axis=2)                                     # (groups, powers)
         last = rows.shape[1] - np.argmax(rows[:, ::-1], axis=1)
-        return [int(k) if r.any() else 1 for k, r in zip(last, rows)]
+        return np.where(rows.any(axis=1), last, 1)
 
     def _layout(self, ip: int, i_s: int):
         """For grid indices (ip, i_s): the number of powers (top), the rows of B, and for each
@@ -509,12 +509,11 @@ class _SeriesBlockPlan:
         key = (ip, i_s)
         if key not in self._cache:
             needed = self._needed(_LOG_MIN + ip * _LOG_STEP, _LOG_MIN + i_s * _LOG_STEP)
-            pairs = list(zip(self.groups, needed))
-            rows = np.concatenate([np.arange(g[2], g[2] + k) for g, k in pairs])
-            weight = np.concatenate([np.full(k, self.weights.index(g[0])) for g, k in pairs])
-            source = np.concatenate([np.full(k, int(g[1] == "s")) for g, k in pairs])
-            power = np.concatenate([np.arange(k) for k in needed])
-            self._cache[key] = max(needed), np.ascontiguousarray(self.B[rows]), rows, (weight, source, power)
+            unit = self.unit
+            rows = np.flatnonzero(unit.power_of_row < needed[unit.group_of_row])
+            group = unit.group_of_row[rows]
+            features = (unit.weight_of_group[group], unit.source_of_group[group], unit.power_of_row[rows])
+            self._cache[key] = int(needed.max()), np.ascontiguousarray(self.B[rows]), rows, features
         return self._cache[key]
 
     @staticmethod

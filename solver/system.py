@@ -144,6 +144,25 @@ def _assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
 
 
 @lru_cache(maxsize=64)
+def _places(regular: tuple[bool, ...], inner: str, outer: str) -> list[tuple[np.ndarray, ...]]:
+    """Where each layer's block entries go in the flattened M, for a stack of this structure
+    (which layers hold the centre, the inner and outer conditions; see :func:`placements`)."""
+    layers = tuple(Layer("", None, 0.0 if r else 1.0, 2.0) for r in regular)
+    stack = Model(layers, inner, outer, 1.0, 1.0, 1.0)
+    index: list[tuple[list, list, list]] = [([], [], []) for _ in layers]
+    for row, col, i, pos, quantities, sign in placements(stack):
+        R, C = len(layer_radii(layers[i])), layers[i].ncols
+        src, dst, signs = index[i]
+        for q in range(quantities.start, quantities.stop):
+            for c in range(C):
+                src.append(((pos % R) * 4 + q) * C + c)
+                dst.append((row + q - quantities.start) * stack.size + col + c)
+                signs.append(sign)
+    return [(np.array(src, dtype=int), np.array(dst, dtype=int), np.array(signs, dtype=float))
+            for src, dst, signs in index]
+
+
+@lru_cache(maxsize=64)
 def assembler(stack: Model, n: int) -> Assembler:
     """The (cached) :class:`Assembler` of a model and circumferential number n."""
     return Assembler(stack, n)
@@ -163,18 +182,8 @@ class Assembler:
         self.limit = series_limit(n)
         self.plans = [series_block_plan(n, layer.regular, tuple(float(v) for v in layer_radii(layer)),
                                         basis_centre(layer.r_in, layer.r_out)) for layer in stack.layers]
-        index: list[tuple[list, list, list]] = [([], [], []) for _ in stack.layers]
-        for row, col, i, pos, quantities, sign in placements(stack):
-            R, C = len(layer_radii(stack.layers[i])), stack.layers[i].ncols
-            src, dst, signs = index[i]
-            for q in range(quantities.start, quantities.stop):
-                for c in range(C):
-                    src.append(((pos % R) * 4 + q) * C + c)
-                    dst.append((row + q - quantities.start) * self.N + col + c)
-                    signs.append(sign)
         #: per layer: entries of its block (flattened (R, 4, C)) -> entries of M (flattened), sign
-        self.places = [(np.array(src, dtype=int), np.array(dst, dtype=int), np.array(signs))
-                       for src, dst, signs in index]
+        self.places = _places(tuple(layer.regular for layer in stack.layers), stack.inner, stack.outer)
         self._placed: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def _coefficients(self, i: int, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
