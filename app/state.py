@@ -23,7 +23,7 @@ QUANTITY_NAMES = tuple(QUANTITIES)
 #: what a sweep or a map may vary: the derived quantities of solver.sweep, then every parameter
 SWEEPABLE = (*DERIVED, *names())
 #: the tabs under the spectrum, in their order (their titles: app.views.extras.TAB_TITLES)
-TABS = ("field", "3d", "sweep", "roots", "profiles", "map")
+TABS = ("field", "3d", "sweep", "roots", "profiles", "map", "fem")
 
 
 class SweepSettings(param.Parameterized):
@@ -68,6 +68,19 @@ class MapSettings(param.Parameterized):
     quantity = param.Selector(default="natural_frequency", objects=list(MAP_QUANTITIES), doc="what is drawn")
 
 
+#: the finite-element meshes offered: name -> solver.fem refine factor
+FEM_MESHES = {"coarse": 0.5, "medium": 1.0, "fine": 2.0}
+
+
+class FemSettings(param.Parameterized):
+    """The finite-element tab: the ring's geometry beyond concentric circles, and the mesh."""
+
+    eccentricity = param.Number(0.0, bounds=(-0.8, 0.8), step=0.05,
+                                doc="the ring's offset e from the vessel's centre, as a fraction of the gap")
+    ellipticity = param.Number(1.0, bounds=(0.5, 2.0), step=0.05, doc="the ring's semi-axis ratio b/a")
+    mesh = param.Selector(default="medium", objects=list(FEM_MESHES), doc="element size")
+
+
 def _num(attr: str, default: float) -> param.Number:
     s = SPEC[attr]
     return param.Number(default, bounds=(s.start, s.end), doc=s.label)
@@ -102,6 +115,7 @@ class ExplorerState(param.Parameterized):
     sweep = param.ClassSelector(class_=SweepSettings, default=SweepSettings(), instantiate=True)
     map = param.ClassSelector(class_=MapSettings, default=MapSettings(), instantiate=True)
     profiles = param.ClassSelector(class_=ProfileSettings, default=ProfileSettings(), instantiate=True)
+    fem = param.ClassSelector(class_=FemSettings, default=FemSettings(), instantiate=True)
     commit = param.Event(doc="a slider was released: expensive views update")
 
     a1_um = _num("a1_um", 5.0)
@@ -224,6 +238,7 @@ URL_FIELDS: dict[str, tuple[str, str]] = {
     **{f"map_{k}": ("map", k) for k in MapSettings.param if k != "name"},
     "profiles": ("profiles", "quantities"), "profiles_theta": ("profiles", "theta"),
     "profiles_show": ("profiles", "show"),
+    **{f"fem_{k}": ("fem", k) for k in FemSettings.param if k != "name"},
 }
 #: integer keys beyond a server limit are clamped (with a message) rather than refused
 URL_LIMITS = {"n": "n_max", "index": "index_max", "nmin": "n_max", "nmax": "n_max", "count": "count_max",

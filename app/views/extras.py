@@ -1,4 +1,5 @@
-"""The expensive views (field, 3-D, sweep): computed on release, only when their tab is visible."""
+"""The expensive views (field, 3-D, sweep, profiles, map, finite elements): computed on release, only
+when their tab is visible."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from .context import ModeContext, Services
 
 #: the tabs under the spectrum (their names are app.state.TABS, the URL's ``tab``): title of each
 TAB_TITLES = {"field": "Mode field", "3d": "3-D", "sweep": "Sweep", "roots": "Roots table",
-              "profiles": "Profiles", "map": "Map"}
+              "profiles": "Profiles", "map": "Map", "fem": "Finite elements"}
 assert tuple(TAB_TITLES) == TABS
 
 
@@ -39,6 +40,7 @@ class Extras:
         self._sweep = None  # built when its tab is first shown
         self._profiles = None
         self._map = None
+        self._fem = None
         from .three_d import ThreeDView
 
         self.three_d = ThreeDView(self.services, fields_module, gl_message)
@@ -73,6 +75,15 @@ class Extras:
             self._map = MapView(self.services)
         return self._map
 
+    @property
+    def fem(self):
+        """The finite-element tab (built on first use)."""
+        if self._fem is None:
+            from .fem import FemView
+
+            self._fem = FemView(self.services)
+        return self._fem
+
     def context(self) -> ModeContext | None:
         """The selected mode, frozen with what it was solved for (None before the first roots)."""
         ex = self.ex
@@ -85,7 +96,7 @@ class Extras:
         """The content of ``tab`` (built on first use; the roots table is the explorer's)."""
         return {"field": lambda: self.field_panel, "3d": lambda: self.three_d_panel,
                 "sweep": lambda: self.sweep.panel, "profiles": lambda: self.profiles.panel,
-                "map": lambda: self.map.panel}[tab]()
+                "map": lambda: self.map.panel, "fem": lambda: self.fem.panel}[tab]()
 
     def refresh(self) -> None:
         """Recompute what the visible tab shows, if its inputs changed."""
@@ -95,7 +106,8 @@ class Extras:
         view = {"field": self._refresh_field, "3d": self.three_d.refresh,
                 "sweep": lambda c: self.sweep.context_changed(c),
                 "profiles": lambda c: self.profiles.refresh(c) if self.field is not None else None,
-                "map": lambda c: self.map.context_changed(c)}.get(self.ex.state.tab)
+                "map": lambda c: self.map.context_changed(c),
+                "fem": lambda c: self.fem.context_changed(c)}.get(self.ex.state.tab)
         if view is not None:
             view(ctx)
 
