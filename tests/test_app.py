@@ -6,6 +6,7 @@ missing (``bash scripts/test.sh`` installs them)."""
 from __future__ import annotations
 
 import io
+import json
 import os
 import re
 import socket
@@ -453,6 +454,25 @@ def test_a_map_of_two_parameters(server, page):
     assert all(line.split(",")[-2] == "True" for line in lines[1:])     # every point certified
 
 
+def test_the_fem_tab_verifies_the_selected_mode(server, page):
+    """Finite elements in the browser: 'Verify this mode' on a coarse mesh gives the relative
+    difference from the exact root and the table of modes; the JSON download carries them."""
+    pytest.importorskip("skfem")
+    page.goto(server + "?fem_mesh=coarse")
+    wait_readout(page, 2)
+    page.get_by_text("Finite elements", exact=True).click()
+    page.locator(".md-fem-verify button").click()
+    diff = page.locator(".md-fem-diff")
+    diff.wait_for(timeout=120_000)
+    assert float(diff.inner_text()) < 3e-2                 # coarse: ~1e-2 for both/rigid n = 2
+    assert page.locator(".md-fem-table tr").count() >= 2
+    shot(page, "app-fem", page.locator(".md-fem").first)
+    with page.expect_download() as dl:
+        page.get_by_text("Download (JSON)").click()
+    data = json.loads(Path(dl.value.path()).read_text())
+    assert data["verify"] and data["exact"]["n"] == 2 and data["modes"]
+
+
 def test_the_page_needs_no_network(server, page):
     """A lecture hall without a network: no request leaves the server (no web font, no CDN
     stylesheet), on the first page and in every tab."""
@@ -469,7 +489,7 @@ def test_the_page_needs_no_network(server, page):
     page.goto(server)
     wait_readout(page, 2)
     wait_field(page)
-    for tab in ("3-D", "Sweep", "Roots table", "Profiles", "Map"):
+    for tab in ("3-D", "Sweep", "Roots table", "Profiles", "Map", "Finite elements"):
         page.get_by_text(tab, exact=True).click()
         page.wait_for_timeout(700)
     assert outside == []

@@ -161,8 +161,8 @@ def report(req, result) -> str:
     factor = per_radian(ctx.units, abs(mode.Omega) / abs(mode.omega))   # time scale T = Omega / omega
     unit = html.escape(_unit_label(ctx.units))
 
-    def show(z: complex, digits: int = 7) -> str:
-        return f"{fmt_complex(z * factor, digits)} {unit}"
+    def show(z: complex, digits: int = 7, with_unit: bool = True) -> str:
+        return f"{fmt_complex(z * factor, digits)} {unit}" if with_unit else fmt_complex(z * factor, digits)
 
     same = nearest_of_n(result, mode)
     head = f"{result.elements} elements, {result.dof} unknowns, {result.timing_s:.1f} s"
@@ -183,8 +183,9 @@ def report(req, result) -> str:
         line = (f"n = {mode.n}: {show(same[0].Omega, 6)}, multiplicity {same[0].multiplicity} "
                 "(the pair has not split)")
     rows = "".join(
-        f"<tr><td>{f.n}</td><td>{f.n_purity:.3f}</td><td>{f.multiplicity}</td><td>{show(f.Omega)}</td>"
-        f"<td>{abs(f.Omega) * factor:.6g}</td><td>{f.kind}</td></tr>" for f in result.modes)
-    table = ("<table class='md-fem-table' style='font-size:0.85em'><tr><th>n</th><th>purity</th>"
-             f"<th>pair</th><th>ω</th><th>|ω| ({unit})</th><th>kind</th></tr>{rows}</table>")
+        f"<tr><td>{f.n}</td><td>{f.n_purity:.3f}</td><td>{f.multiplicity}</td>"
+        f"<td>{show(f.Omega, 7, False)}</td><td>{abs(f.Omega) * factor:.6g}</td><td>{f.kind}</td></tr>"
+        for f in result.modes)
+    table = ("<table class='md-fem-table' style='font-size:0.85em'><tr><th>n</th><th>n purity</th>"
+             f"<th>multiplicity</th><th>ω ({unit})</th><th>|ω|</th><th>kind</th></tr>{rows}</table>")
     return f"<p>{line} ({head})</p>{table}"
