@@ -713,6 +713,9 @@ def _roots_beyond(logf, known: list[complex], radius: float, origin_zeros: int):
 
 #: at most this many roots inside the warm-start circle are located from its moments
 _WARM_MOMENT_ROOTS = 6
+#: samples on the warm-start circle: its moments locate a root at |z| = R / 1.5 to ~1.5^-31 / 31 =
+#: 1e-7, so one Halley step (error ~ step^3) finishes it
+_WARM_POINTS = 32
 
 
 def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
@@ -726,14 +729,15 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     # only the guesses inside the circle matter (a root that moved in is caught by the count)
     g = g[: max(count, int(np.sum(mags < R)))]
     batch = rootfind.BatchedLogF(logf)
-    batch.prefetch(np.concatenate([rootfind.circle_points(R), rootfind.newton_points(g)]))
+    batch.prefetch(np.concatenate([rootfind.circle_points(R, _WARM_POINTS), rootfind.newton_points(g)]))
     z, conv = None, None
     evals = 0
-    circle, _ = rootfind.sample_circle(batch, R, max_points=32, tail_tol=None)
+    circle, _ = rootfind.sample_circle(batch, R, points=_WARM_POINTS, max_points=_WARM_POINTS,
+                                       tail_tol=None)
     inside = circle.winding - origin_zeros if circle.resolved else 0
     if 0 < inside <= _WARM_MOMENT_ROOTS:
         # the circle's moments locate the roots inside it far better than the previous
-        # parameters' roots do (to ~(|z| / R)^32): one or two polishing steps instead of four
+        # parameters' roots do (see _WARM_POINTS): one polishing step instead of four
         moment_roots = rootfind.newton_sums_to_roots(circle.moments, inside)
         start = moment_roots[moment_roots.real >= -1e-6 * np.abs(moment_roots)]
         if start.size >= count:
@@ -746,7 +750,9 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     found = [w for w in rootfind._distinct([complex(v) for v in z], 1e-8) if abs(w) < R]
     if len(found) < count:
         return None
-    circle, ev = rootfind.resolved_circle(batch, R, tail_tol=None)   # only the count is needed
+    ev = 0
+    if not circle.resolved:     # only the count is needed: a nearby radius where it is resolved
+        circle, ev = rootfind.resolved_circle(batch, R, tail_tol=None)
     if not circle.resolved:
         return None
     return found, circle.radius, circle.winding - origin_zeros, evals + ev
