@@ -30,6 +30,9 @@ CASES = [
     ("elastic vessel n=3", PAPER, "both", "elastic", 3),
     ("n = 20", PAPER, "both", "rigid", 20),
 ]
+#: the cases also solved by finite elements (solver.fem, when scikit-fem is installed), and the meshes
+FEM_CASES = ("Table 2 vacuum n=2", "Table 2 outer n=3", "Table 2 both n=2", "elastic vessel n=3")
+FEM_REFINE = (0.5, 1.0, 2.0)
 #: The paper's finite-element solution (COMSOL): 454,919 DOF, 6.176 min for 11 eigenvalues.
 COMSOL_SECONDS_PER_ROOT = 6.176 * 60 / 11
 
@@ -78,6 +81,8 @@ def run(out: Path | None = None, collocation_points=(12, 16, 24, 32, 40), mp_dig
                           _polish_once(stack, n, z0, d, z0.real == 0), 1)
             z = complex(z) if z is not None else None
             rows.append((label, "mpmath determinant", f"{d} digits", t, err(z)))
+        if label in FEM_CASES:
+            rows.extend(_fem_rows(label, p, case, vessel, n, z0, err))
         rows.append((label, "reference", f"{agree} agreeing digits", math.nan, 0.0))
     # Table 2 as a whole
     t_cold, sets = _timed(lambda: [find_modes(PAPER, c, "rigid", n, 1, high_precision=False)
@@ -97,6 +102,25 @@ def run(out: Path | None = None, collocation_points=(12, 16, 24, 32, 40), mp_dig
         (out / "bench.txt").write_text(text)
         pareto_plot(rows, out / "pareto.png")
     return rows, table, text
+
+
+def _fem_rows(label, p, case, vessel, n, z0, err) -> list[tuple]:
+    """Finite elements (solver.fem) at the meshes FEM_REFINE, aimed at the root z0: the time of one
+    call (mesh, assembly, factorisation, Arnoldi) and the error of its mode of this n nearest z0;
+    none without scikit-fem."""
+    try:
+        import skfem  # noqa: F401
+
+        from .fem import fem_modes
+    except ImportError:
+        return []
+    out = []
+    for refine in FEM_REFINE:
+        t, res = _timed(lambda k=refine: fem_modes(p, case, vessel, count=2, target=z0, refine=k), 1)
+        same = [m.Omega for m in res.modes if m.n == n]
+        z = min(same, key=lambda w: abs(w - z0), default=None)
+        out.append((label, "finite elements (P2/P1)", f"refine {refine:g}, {res.dof} DOF", t, err(z)))
+    return out
 
 
 def format_table(rows, table) -> str:
@@ -119,7 +143,8 @@ def pareto_plot(rows, path: Path) -> None:
     fig = Figure(figsize=(7, 5), dpi=110)
     ax = fig.add_subplot()
     markers = {"production (cold, double)": "o", "production (warm start)": "s",
-               "production + mpmath polish": "D", "Chebyshev collocation": "^", "mpmath determinant": "v"}
+               "production + mpmath polish": "D", "Chebyshev collocation": "^", "mpmath determinant": "v",
+               "finite elements (P2/P1)": "P"}
     for method, marker in markers.items():
         pts = [(t, max(e, 1e-17)) for _, m, _, t, e in rows
                if m == method and math.isfinite(t) and math.isfinite(e)]
