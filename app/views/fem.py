@@ -26,6 +26,8 @@ from .context import ModeContext, Services
 
 #: finite-element modes computed per run (nearest the selected root)
 COUNT = 6
+#: a finite-element run may take this many times the server's time limit of one computation
+TIME_LIMIT_FACTOR = 4.0
 
 
 def _unit_label(units: str) -> str:
@@ -81,8 +83,9 @@ class FemView:
             f"Finite elements (scikit-fem, P2/P1 Taylor-Hood, no Fourier separation) for root {m.index} of "
             f"n = {m.n} ({ctx.case}, {ctx.vessel} vessel). <b>Verify</b> solves the concentric geometry "
             "and compares with the exact root; <b>Run geometry</b> moves the ring off centre (e / gap) or "
-            "squeezes it (b / a): the cos and sin members of a pair then split. A run takes seconds to a "
-            "minute on the server."
+            "squeezes it (b / a): the cos and sin members of a pair then split. A run takes seconds (coarse) "
+            "to a minute (fine) on the server"
+            + (f", at most {self._time_limit():.0f} s." if self._time_limit() else ".")
         )
 
     # ---- computing -----------------------------------------------------------------------------
@@ -111,8 +114,7 @@ class FemView:
         key = work_key("fem", ctx.params, ctx.case, ctx.vessel, m.Omega, e, b, refine, COUNT)
         try:
             result = await engine.compute(key, tasks.fem_modes, ctx.params, ctx.case, ctx.vessel, COUNT,
-                                          m.Omega, refine, e, b, self.services.limits.time_limit_s,
-                                          priority=BACKGROUND)
+                                          m.Omega, refine, e, b, self._time_limit(), priority=BACKGROUND)
         except ImportError:
             jobs.apply("fem", gen, self._failed, "the finite elements need the optional extra: "
                        "pip install 'microdisk[fem]' (scikit-fem)")
@@ -121,6 +123,10 @@ class FemView:
             jobs.apply("fem", gen, self._failed, str(exc) or type(exc).__name__)
             return
         jobs.apply("fem", gen, self._apply, req, result)
+
+    def _time_limit(self) -> float | None:
+        limit = self.services.limits.time_limit_s
+        return None if limit is None else TIME_LIMIT_FACTOR * limit
 
     def _failed(self, message: str) -> None:
         self.services.status.set("fem", f"finite elements: {message}", "error")
