@@ -27,7 +27,12 @@ which makes the pencil linear with no spurious zero-frequency fluid modes:
 with a_e(u, phi) = lam (div u)(div phi) + 2 mu eps(u):eps(phi) on the solids and
 a_v(w, phi) = 2 eps(w):eps(phi) - (2/3)(div w)(div phi) on the fluids.  Written A x = s B x, it
 is solved by shift-invert Arnoldi (scipy.sparse.linalg.eigs on (A - sigma B)^-1 B, one sparse LU)
-near the target.  Rigid wall: w = u = 0 (no slip); free surface and bore: natural (no traction).
+near the target.  The LU (SuperLU) is taken in a nested-dissection order computed here from the
+mesh (recursive median cuts in the grid's index coordinates, pressures last in every piece, rows
+and columns scaled to unit maxima, a diagonal pivot kept unless below 1 % of its column): about
+15 % less fill and half the factorisation time of SuperLU's own COLAMD order on these thin annuli
+(outer n = 6, 103k unknowns: fill 7.3e7 -> 6.4e7, 12.2 s -> 6.1 s + 1.2 s ordering).
+Rigid wall: w = u = 0 (no slip); free surface and bore: natural (no traction).
 
 Discretisation: isoparametric P2 triangles (curved edges on the circles), w and u in P2, p in P1
 continuous in each fluid layer (Taylor-Hood: no locking at rho c^2 / (eta omega) ~ 1e6, no spurious
@@ -60,8 +65,14 @@ Eigenvalues with |Omega| < ZERO_TOL (rigid-body and static states, s = 0) are dr
 growing ones (Im Omega < 0) and the mirror -conj(Omega) of an oscillatory root (Re Omega < 0);
 a +-n pair equal to round-off is one mode with ``multiplicity`` 2.
 
-Limitations: resolution is fixed by ``refine`` (no error estimate: ``error_estimate`` is None,
-``certified`` False); modes of |n| beyond ~ m/8 (m angular cells, 96 refine) are not resolved;
+Resolution: ``refine`` scales every element count.  Without ``n_hint`` the mesh has 96 refine
+angular cells; with ``n_hint`` = n (the circumferential number wanted) it has 20 (n + 8) refine
+(the eigenvalue error of mode n goes like ((n + 8)/m)^4: the thin ring's bending needs angular
+resolution even at n = 2), 12 elements per 0.1 L through the solids, 9 per L across the outer
+fluid and 12 per L in the core: every Table 2 root within 1e-4 at refine 1 (docs/fem.md).
+
+Limitations: no error estimate (``error_estimate`` is None, ``certified`` False); modes of |n|
+beyond ~ m/8 (m angular cells) are not resolved;
 the eccentric mesh map assumes the stack's first solid has a fluid layer outside it.
 """
 
@@ -75,6 +86,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import budget
 from .params import Parameters
 from .stack import Stack, configuration
 
@@ -91,6 +103,17 @@ N_THETA = 96
 SOLID_PER_TENTH = 3
 FLUID_PER_L = 6
 CORE_PER_L = 8
+#: with a known circumferential number n (``n_hint``): angular cells ANGULAR_PER_N (n + ANGULAR_SHIFT)
+#: refine, radial elements per 0.1 L of solid / per L of fluid annulus / per L of core
+ANGULAR_PER_N = 20
+ANGULAR_SHIFT = 8
+SOLID_PER_TENTH_N = 12
+FLUID_PER_L_N = 9
+CORE_PER_L_N = 12
+#: nested dissection: pieces of at most this many unknowns are not cut further; SuperLU's
+#: threshold for keeping the diagonal pivot (small: keep the fill-reducing order)
+ND_LEAF = 64
+PIVOT_THRESHOLD = 0.01
 
 
 class FemError(ValueError):
@@ -174,35 +197,44 @@ class Grid:
     circles: list[tuple[int, int, float]] = field(default_factory=list)
 
 
-def _angular_count(refine: float) -> int:
-    return 16 * math.ceil(N_THETA * refine / 16)
+def _angular_count(refine: float, n_hint: int | None = None) -> int:
+    """Angular cells: N_THETA refine, or with a known circumferential number n the count
+    ANGULAR_PER_N (n + ANGULAR_SHIFT) refine (the error of mode n grows like ((n + 8)/m)^4);
+    a multiple of 16 either way (the mirror symmetries and the core's halvings)."""
+    if n_hint is None:
+        return 16 * math.ceil(N_THETA * refine / 16)
+    return 16 * max(2, math.ceil(ANGULAR_PER_N * (n_hint + ANGULAR_SHIFT) * refine / 16))
 
 
-def _radii(mediums: list[Medium], refine: float) -> list[np.ndarray]:
-    """Radial nodes of each layer (both ends included, the core's without r = 0)."""
+def _radii(mediums: list[Medium], refine: float, n_hint: int | None = None) -> list[np.ndarray]:
+    """Radial nodes of each layer (both ends included, the core's without r = 0).  With a known
+    circumferential number n the counts ``*_N`` (more elements through the thin ring)."""
     out = []
     for m in mediums:
         width = m.r_out - m.r_in
         if m.solid:
-            k = max(2, math.ceil(SOLID_PER_TENTH * width / 0.1 * refine))
+            per = SOLID_PER_TENTH if n_hint is None else SOLID_PER_TENTH_N
+            k = max(2, math.ceil(per * width / 0.1 * refine))
             x = np.linspace(0.0, 1.0, k + 1)
             out.append(m.r_in + width * x)
         elif m.r_in == 0.0:
-            k = max(6, math.ceil(CORE_PER_L * width * refine))
+            per = CORE_PER_L if n_hint is None else CORE_PER_L_N
+            k = max(6, math.ceil(per * width * refine))
             x = np.sin(0.5 * np.pi * np.arange(1, k + 1) / k)    # clustered at r_out
             out.append(width * x)
         else:
-            k = max(6, math.ceil(FLUID_PER_L * width * refine))
+            per = FLUID_PER_L if n_hint is None else FLUID_PER_L_N
+            k = max(6, math.ceil(per * width * refine))
             x = 0.5 * (1.0 - np.cos(np.pi * np.arange(k + 1) / k))   # clustered at both ends
             out.append(m.r_in + width * x)
     return out
 
 
-def polar_grid(mediums: list[Medium], refine: float) -> Grid:
+def polar_grid(mediums: list[Medium], refine: float, n_hint: int | None = None) -> Grid:
     """Rings of vertices, quads between equal rings split by alternating diagonals, 1:2 transition
     cells where the core's angular count halves, a fan at the centre."""
-    m_out = _angular_count(refine)
-    layer_radii = _radii(mediums, refine)
+    m_out = _angular_count(refine, n_hint)
+    layer_radii = _radii(mediums, refine, n_hint)
     radii, cell_layer = [layer_radii[0][0]], []
     for i, rs in enumerate(layer_radii):
         for r in rs[1:]:
@@ -314,16 +346,18 @@ class Mesh:
     grid: Grid
     mediums: list[Medium]
     rigid: bool = True           # the outer boundary: no slip (else traction-free)
+    ref_r: np.ndarray | None = None       # reference (r, theta) of every P2 point: vertices,
+    ref_theta: np.ndarray | None = None   # then edge midpoints (for the ordering)
 
 
 def build_mesh(mediums: list[Medium], refine: float = 1.0, eccentricity: float = 0.0,
-               ellipticity: float = 1.0, rigid: bool = True) -> Mesh:
+               ellipticity: float = 1.0, rigid: bool = True, n_hint: int | None = None) -> Mesh:
     """Isoparametric P2 mesh (skfem.MeshTri2): edge midpoints placed at the mean (r, theta) of their
     ends, then everything mapped by :func:`geometry_map`, so the circles are curved edges."""
     from skfem import MeshTri, MeshTri2
 
     outer = _check_geometry(mediums, eccentricity, ellipticity)
-    g = polar_grid(mediums, refine)
+    g = polar_grid(mediums, refine, n_hint)
     xv, yv = g.r * np.cos(g.theta), g.r * np.sin(g.theta)
     lin = MeshTri(np.vstack([xv, yv]), g.t, validate=False)
     a, b = lin.facets
@@ -339,7 +373,7 @@ def build_mesh(mediums: list[Medium], refine: float = 1.0, eccentricity: float =
     mesh = MeshTri2(np.vstack([X, Y]), g.t, validate=False)
     if not np.array_equal(mesh.facets, lin.facets):     # pragma: no cover - skfem internals
         raise AssertionError("facet order of MeshTri2 differs from MeshTri")
-    return Mesh(mesh, g, mediums, rigid)
+    return Mesh(mesh, g, mediums, rigid, rr, np.concatenate([g.theta, thm]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -355,7 +389,9 @@ class Pencil:
     nodal: np.ndarray            # (2, n_vertices) global dof of w_x, w_y at each vertex
     n_global: int                # P2 vector dofs of the whole mesh
     size: int
-    xy: np.ndarray               # (2, size) location of every unknown (for the ordering)
+    xy: np.ndarray               # (2, size) location of every unknown
+    logical: np.ndarray          # (2, size) its place on the reference grid (for the ordering)
+    n_pressure: int              # pressure unknowns (after the velocities)
 
 
 def assemble(mesh: Mesh) -> Pencil:
@@ -412,23 +448,89 @@ def assemble(mesh: Mesh) -> Pencil:
     size = A.shape[0]
     A = A + sp.csc_matrix((size, size))          # make sure the shapes/blocks are complete
     xy = np.hstack([full.doflocs[:, w_dofs], m.doflocs[:, p_dofs], full.doflocs[:, u_dofs]])
-    return Pencil(A.tocsc(), Bm.tocsc(), w_dofs.size, w_dofs, full.nodal_dofs, N, size, xy)
+    node = np.empty(N, int)                     # the P2 point of every vector dof
+    for c in range(2):
+        node[full.nodal_dofs[c]] = np.arange(nv)
+        node[full.facet_dofs[c]] = nv + np.arange(full.facet_dofs.shape[1])
+    points = np.concatenate([node[w_dofs], p_dofs, node[u_dofs]])
+    logical = _logical(mesh, points)
+    return Pencil(A.tocsc(), Bm.tocsc(), w_dofs.size, w_dofs, full.nodal_dofs, N, size, xy, logical,
+                  p_dofs.size)
+
+
+def _logical(mesh: Mesh, points: np.ndarray) -> np.ndarray:
+    """Coordinates of P2 points on which the mesh is about uniform: the circle of points number i
+    (inside out) at radius R0 + i, R0 = (points on the outer circle)/(2 pi), at its reference angle.
+    The nested dissection cuts in these coordinates, i.e. by counts of unknowns, not by length."""
+    radii, ring = np.unique(np.round(mesh.ref_r, 12), return_inverse=True)
+    outer = np.count_nonzero(ring == radii.size - 1)
+    R = outer / (2 * np.pi) + ring[points]
+    th = mesh.ref_theta[points]
+    return np.vstack([R * np.cos(th), R * np.sin(th)])
+
+
+def nested_dissection(matrix: sp.spmatrix, coords: np.ndarray, late: np.ndarray | None = None,
+                      leaf: int = ND_LEAF) -> np.ndarray:
+    """A fill-reducing symmetric ordering: recursive bisection of the unknowns at the median of
+    their principal axis (``coords``), each cut's vertex separator (the unknowns of one side coupled
+    to the other) numbered after both halves; inside each piece the ``late`` unknowns (the
+    pressures, whose diagonal is ~0) last.  Returns the permutation (new -> old)."""
+    late = np.zeros(matrix.shape[0], bool) if late is None else late
+    G = (abs(matrix) + abs(matrix).T).tocsr()
+    G.data[:] = 1.0
+    order: list[np.ndarray] = []
+    pending: list[tuple[np.ndarray, bool]] = [(np.arange(matrix.shape[0]), False)]
+    while pending:                              # post-order without recursion
+        idx, split = pending.pop()
+        if split or idx.size <= leaf:
+            order.append(idx[np.argsort(late[idx], kind="stable")])
+            continue
+        c = coords[:, idx] - coords[:, idx].mean(axis=1, keepdims=True)
+        axis = np.linalg.eigh(c @ c.T)[1][:, -1]
+        proj = axis @ c
+        left = proj <= np.median(proj)
+        if left.all() or not left.any():
+            order.append(idx[np.argsort(late[idx], kind="stable")])
+            continue
+        touch = (G[idx][:, idx] @ (~left).astype(float)) > 0
+        sep = left & touch
+        pending += [(idx[sep], True), (idx[~left], False), (idx[left & ~sep], False)]
+    return np.concatenate(order)
 
 
 # ---------------------------------------------------------------------------------------------
 # eigen-solve and labelling
 # ---------------------------------------------------------------------------------------------
 
-def shift_invert(pencil: Pencil, sigma: complex, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The k eigenvalues s of A x = s B x nearest sigma and their vectors (one sparse LU)."""
+def shift_invert(pencil: Pencil, sigma: complex, k: int,
+                 ncv: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The k eigenvalues s of A x = s B x nearest sigma and their vectors: one sparse LU of
+    A - sigma B, symmetrically scaled (unit row maxima) and in the nested-dissection order of
+    :func:`nested_dissection` (pressures last in each piece), SuperLU pivoting only when a
+    diagonal pivot is below PIVOT_THRESHOLD of its column."""
     real = abs(complex(sigma).imag) == 0.0
     dtype = float if real else complex
     shifted = (pencil.A - (sigma.real if real else sigma) * pencil.B).astype(dtype).tocsc()
-    lu = spla.splu(shifted, permc_spec="COLAMD")
-    B = pencil.B.astype(dtype)
-    op = spla.LinearOperator(shifted.shape, matvec=lambda x: lu.solve(B @ x), dtype=dtype)
+    late = np.zeros(pencil.size, bool)
+    late[pencil.nw:pencil.nw + pencil.n_pressure] = True
+    perm = nested_dissection(shifted, pencil.logical, late)
+    d = 1.0 / np.sqrt(abs(shifted).tocsr().max(axis=1).toarray().ravel())
+    scaled = (sp.diags(d) @ shifted @ sp.diags(d)).tocsc()
+    budget.check()
+    lu = spla.splu(scaled[perm][:, perm].tocsc(), permc_spec="NATURAL",
+                   diag_pivot_thresh=PIVOT_THRESHOLD, options={"SymmetricMode": True})
+    budget.check()
+    B = pencil.B.astype(dtype).tocsr()
+
+    def matvec(x):
+        budget.check()
+        y = np.empty(pencil.size, dtype=dtype)
+        y[perm] = lu.solve((d * (B @ x))[perm])
+        return d * y
+
+    op = spla.LinearOperator(shifted.shape, matvec=matvec, dtype=dtype)
     k = min(k, pencil.size - 2)
-    ncv = min(pencil.size - 1, max(2 * k + 1, 20))
+    ncv = min(pencil.size - 1, max(2 * k + 1, 20) if ncv is None else ncv)
     theta, vecs = spla.eigs(op, k=k, which="LM", ncv=ncv, tol=1e-12, maxiter=2000)
     return sigma + 1.0 / theta, vecs
 
@@ -526,7 +628,10 @@ def _kind(Omega: complex) -> str:
     return "oscillatory"
 
 
-def _check_options(count: int, target, refine: float) -> None:
+def _check_options(count: int, target, refine: float, n_hint: int | None = None) -> None:
+    if n_hint is not None and (isinstance(n_hint, bool) or not isinstance(n_hint, (int, np.integer))
+                               or not 0 <= n_hint <= 200):
+        raise FemError(f"n_hint must be None or an integer between 0 and 200 (got {n_hint!r})")
     if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= 200:
         raise FemError(f"count must be an integer between 1 and 200 (got {count!r})")
     if isinstance(refine, bool) or not isinstance(refine, (int, float)) or not 0.25 <= refine <= 8:
@@ -543,32 +648,44 @@ def _check_options(count: int, target, refine: float) -> None:
 
 
 def fem_modes(config: Stack | Parameters, *args, count: int = 6, target: complex | None = None,
-              refine: float = 1.0, eccentricity: float = 0.0, ellipticity: float = 1.0) -> FemResult:
+              refine: float = 1.0, eccentricity: float = 0.0, ellipticity: float = 1.0,
+              n_hint: int | None = None) -> FemResult:
     """The ``count`` modes nearest ``target`` (nondimensional Omega = omega T; None: the lowest
     |Omega|) of a stack, ``fem_modes(stack, ...)``, or of the paper's configurations,
     ``fem_modes(params, case, vessel, ...)``.  See the module docstring for the model, the
     geometry options (``eccentricity`` e/gap, ``ellipticity`` b/a) and the labelling.  ``refine``
-    scales the element counts per direction (element size ~ 1/refine)."""
+    scales the element counts per direction (element size ~ 1/refine).  ``n_hint``: the
+    circumferential number wanted, if known; the mesh is then sized for it (angular cells
+    ANGULAR_PER_N (n + ANGULAR_SHIFT) refine, more elements through the ring), which at refine 1
+    puts every Table 2 root within 1e-4 (docs/fem.md).  Under :func:`solver.budget.time_limit`
+    the run stops with ComputationTimeout between phases (mesh, assembly, LU, Arnoldi steps)."""
     stack, _, case, vessel = configuration(config, args, ())
-    _check_options(count, target, refine)
+    _check_options(count, target, refine, n_hint)
     t0 = time.perf_counter()
+    budget.check()
     mediums = media(stack)
     mesh = build_mesh(mediums, refine, float(eccentricity), float(ellipticity),
-                      stack.outer_boundary == "rigid")
-    pencil = assemble(mesh)
+                      stack.outer_boundary == "rigid", n_hint)
+    budget.check()                                            # phase boundaries: a time limit
+    pencil = assemble(mesh)                                   # stops the run between phases
+    budget.check()
     # s = j Omega; without a target shift just right of 0 (no physical root has Re s > 0)
     sigma = 1j * complex(target) if target is not None else 0.05
     if target is not None and complex(target).real == 0.0:
         sigma = complex(-complex(target).imag, 0.0)            # overdamped target: real arithmetic
     statics = 3 * len(stack.indices("solid")) + len(stack.indices("fluid")) + 3
-    k = 2 * count + 6 + (statics if target is None else 2)
-    s, vecs = shift_invert(pencil, complex(sigma), k)
+    # a target: the 2 count roots nearest it (a +-n pair is two); more would cost Arnoldi steps on
+    # roots further out (measured: 9 solves for k = 2, ~50 for k = 4 at the same shift)
+    k = 2 * count if target is not None else 2 * count + 6 + statics
+    s, vecs = shift_invert(pencil, complex(sigma), k, ncv=None if target is None else max(2 * k + 4, 8))
+    budget.check()
     Omega = -1j * s
     keep = [i for i in range(s.size)
             if abs(Omega[i]) > ZERO_TOL and Omega[i].imag >= -1e-8 * abs(Omega[i])
             and Omega[i].real >= -1e-8 * abs(Omega[i])]
     found = []
     for i in keep:
+        budget.check()
         n, purity = label(mesh, pencil, vecs[:, i])
         x = vecs[:, i]
         res = np.linalg.norm(pencil.A @ x - s[i] * (pencil.B @ x)) / np.linalg.norm(x)

@@ -10,8 +10,11 @@ import pytest
 
 pytest.importorskip("skfem")
 
+import numpy as np  # noqa: E402
+
 from solver.__main__ import main  # noqa: E402
-from solver.fem import FemError, fem_modes  # noqa: E402
+from solver.budget import ComputationTimeout, time_limit  # noqa: E402
+from solver.fem import FemError, _angular_count, fem_modes, nested_dissection  # noqa: E402
 from solver.modes import find_modes  # noqa: E402
 from solver.params import PAPER  # noqa: E402
 from solver.stack import paper  # noqa: E402
@@ -99,10 +102,38 @@ def test_elliptic_ring_splits_the_n2_pair_at_second_order():
     ({"count": 0}, "count"),
     ({"refine": 100}, "refine"),
     ({"target": -1j}, "target"),
+    ({"n_hint": -1}, "n_hint"),
+    ({"n_hint": 2.5}, "n_hint"),
 ])
 def test_bad_input_names_the_parameter(kw, name):
     with pytest.raises(ValueError, match=name):
         fem_modes(PAPER, "both", "rigid", **kw)
+
+
+def test_time_limit_stops_the_run():
+    with pytest.raises(ComputationTimeout):
+        with time_limit(1e-6):
+            fem_modes(PAPER, "both", "rigid", count=2, refine=0.5)
+
+
+def test_n_hint_sizes_the_mesh_for_the_mode():
+    assert _angular_count(1.0, 10) > _angular_count(1.0, 2) > _angular_count(1.0, None) / 2
+    exact = find_modes(PAPER, "vacuum", "rigid", 8, 1).modes[0].Omega
+    plain = fem_modes(PAPER, "vacuum", "rigid", count=1, target=exact, refine=0.5)
+    hinted = fem_modes(PAPER, "vacuum", "rigid", count=1, target=exact, refine=0.5, n_hint=8)
+    errors = [abs(_nearest(r, 8, exact).Omega - exact) / abs(exact) for r in (plain, hinted)]
+    assert errors[1] < errors[0] / 20 and errors[1] < 1e-3, errors
+
+
+def test_nested_dissection_is_a_permutation_with_separators_last():
+    import scipy.sparse as sp
+    k = 20                                     # Laplacian of a 2k x k grid, x = index // k
+    lap = lambda m: sp.diags([-1.0, 2.0, -1.0], [-1, 0, 1], shape=(m, m))  # noqa: E731
+    A = (sp.kron(lap(2 * k), sp.eye(k)) + sp.kron(sp.eye(2 * k), lap(k))).tocsc()
+    xy = np.vstack([np.arange(2 * k * k) // k, np.arange(2 * k * k) % k]).astype(float)
+    perm = nested_dissection(A, xy, leaf=16)
+    assert np.array_equal(np.sort(perm), np.arange(2 * k * k))
+    assert (xy[0, perm[-k:]] == k - 1).all()          # the first cut: the middle column, last
 
 
 def test_eccentricity_needs_an_outer_fluid():
