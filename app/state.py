@@ -68,8 +68,9 @@ class MapSettings(param.Parameterized):
     quantity = param.Selector(default="natural_frequency", objects=list(MAP_QUANTITIES), doc="what is drawn")
 
 
-#: the finite-element meshes offered: name -> solver.fem refine factor
-FEM_MESHES = {"coarse": 0.5, "medium": 1.0, "fine": 2.0}
+#: the finite-element meshes offered: name -> solver.fem refine factor (sized for the mode's n: at 1,
+#: every Table 2 root to 1e-4 with 30k-160k unknowns)
+FEM_MESHES = {"coarse": 0.5, "medium": 0.75, "fine": 1.0}
 
 
 class FemSettings(param.Parameterized):

@@ -231,16 +231,17 @@ def map_row(params: Parameters, x_name: str, xs: tuple[float, ...], y_name: str,
         return follow_row(params, x_name, xs, y_name, y, case, vessel, n, index, guesses)
 
 
-def fem_modes(params: Parameters, case: str, vessel: str, count: int, target: complex, refine: float,
+def fem_modes(params: Parameters, case: str, vessel: str, count: int, target: complex, n: int, refine: float,
               eccentricity: float, ellipticity: float, seconds: float | None):
     """The finite-element modes nearest ``target`` (nondimensional) of (case, vessel) or a stack
-    (:func:`solver.fem.fem_modes`), for a ring at ``eccentricity`` e/gap and ``ellipticity`` b/a;
-    ``seconds`` bounds it.  ImportError when the ``fem`` extra is not installed."""
+    (:func:`solver.fem.fem_modes`), on a mesh sized for circumferential number ``n``, for a ring at
+    ``eccentricity`` e/gap and ``ellipticity`` b/a; ``seconds`` bounds it.  ImportError when the
+    ``fem`` extra is not installed."""
     from solver.fem import fem_modes as solve
 
     with time_limit(seconds):
         return solve(*configuration(params, case, vessel), count=count, target=target, refine=refine,
-                     eccentricity=eccentricity, ellipticity=ellipticity)
+                     eccentricity=eccentricity, ellipticity=ellipticity, n_hint=n)
 
 
 def refine(params: Parameters, case: str, vessel: str, mode: Mode, seconds: float | None) -> Mode:

@@ -198,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--target", default=None, metavar="OMEGA_ND",
                    help="nondimensional Omega to look near, e.g. 1.5 or 0.04j (default: the lowest |Omega|)")
     e.add_argument("--refine", type=float, default=1.0, help="mesh refinement factor (0.25 to 8)")
+    e.add_argument("--n", type=int, default=None, dest="n_hint", metavar="N",
+                   help="the circumferential number wanted: the mesh is sized for it (at refine 1 every "
+                        "Table 2 root to 1e-4)")
     _common(e)
     return parser
 
@@ -531,7 +534,7 @@ def cmd_fem(args) -> int:
             raise UsageError(f"target must be a complex number such as 1.5 or 0.04j "
                              f"(got --target {args.target})") from None
     result = fem_modes(st, count=args.count, target=target, refine=args.refine,
-                       eccentricity=args.eccentricity, ellipticity=args.ellipticity)
+                       eccentricity=args.eccentricity, ellipticity=args.ellipticity, n_hint=args.n_hint)
     if args.json:
         out = {**info, "timing_s": result.timing_s, "dof": result.dof, "elements": result.elements,
                "eccentricity": result.eccentricity, "ellipticity": result.ellipticity,

@@ -161,3 +161,18 @@ def test_cli_bad_input_exits_2(capsys, argv, name):
     assert main(["fem", "--case", "outer", *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and name in err
+
+
+def test_cli_n_sizes_the_mesh_for_that_mode(capsys):
+    """``fem --n N`` passes the mode's circumferential number: a finer angular mesh, a better root."""
+    from solver.__main__ import main
+
+    exact = find_modes(PAPER, "vacuum", "rigid", 2, 1).modes[0].Omega
+    errors = {}
+    for extra in ([], ["--n", "2"]):
+        assert main(["fem", "--case", "vacuum", "--count", "1", "--target", "1.557", "--refine", "0.5",
+                     "--json", *extra]) == 0
+        data = json.loads(capsys.readouterr().out)
+        mode = next(m for m in data["modes"] if m["n"] == 2)
+        errors[bool(extra)] = abs(complex(mode["omega_nd_re"], mode["omega_nd_im"]) - exact) / abs(exact)
+    assert errors[True] < errors[False] / 5 and errors[True] < 1e-3

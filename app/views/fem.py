@@ -111,10 +111,10 @@ class FemView:
         jobs, engine = self.services.jobs, self.services.engine
         gen = jobs.current("fem")
         m = ctx.mode
-        key = work_key("fem", ctx.params, ctx.case, ctx.vessel, m.Omega, e, b, refine, COUNT)
+        key = work_key("fem", ctx.params, ctx.case, ctx.vessel, m.Omega, m.n, e, b, refine, COUNT)
         try:
             result = await engine.compute(key, tasks.fem_modes, ctx.params, ctx.case, ctx.vessel, COUNT,
-                                          m.Omega, refine, e, b, self._time_limit(), priority=BACKGROUND)
+                                          m.Omega, m.n, refine, e, b, self._time_limit(), priority=BACKGROUND)
         except ImportError:
             jobs.apply("fem", gen, self._failed, "the finite elements need the optional extra: "
                        "pip install 'microdisk[fem]' (scikit-fem)")
