@@ -32,7 +32,7 @@ CASES = [
 ]
 #: the cases also solved by finite elements (solver.fem, when scikit-fem is installed), and the meshes
 FEM_CASES = ("Table 2 vacuum n=2", "Table 2 outer n=3", "Table 2 both n=2", "elastic vessel n=3")
-FEM_REFINE = (0.5, 1.0, 2.0)
+FEM_REFINE = (0.5, 0.75, 1.0)
 #: The paper's finite-element solution (COMSOL): 454,919 DOF, 6.176 min for 11 eigenvalues.
 COMSOL_SECONDS_PER_ROOT = 6.176 * 60 / 11
 
@@ -105,9 +105,9 @@ def run(out: Path | None = None, collocation_points=(12, 16, 24, 32, 40), mp_dig
 
 
 def _fem_rows(label, p, case, vessel, n, z0, err) -> list[tuple]:
-    """Finite elements (solver.fem) at the meshes FEM_REFINE, aimed at the root z0: the time of one
-    call (mesh, assembly, factorisation, Arnoldi) and the error of its mode of this n nearest z0;
-    none without scikit-fem."""
+    """Finite elements (solver.fem) at the meshes FEM_REFINE sized for n, aimed at the root z0: the
+    time of one call (mesh, assembly, factorisation, Arnoldi) and the error of its mode of this n
+    nearest z0; none without scikit-fem."""
     try:
         import skfem  # noqa: F401
 
@@ -116,7 +116,8 @@ def _fem_rows(label, p, case, vessel, n, z0, err) -> list[tuple]:
         return []
     out = []
     for refine in FEM_REFINE:
-        t, res = _timed(lambda k=refine: fem_modes(p, case, vessel, count=2, target=z0, refine=k), 1)
+        t, res = _timed(lambda k=refine: fem_modes(p, case, vessel, count=1, target=z0, refine=k,
+                                                   n_hint=n), 1)
         same = [m.Omega for m in res.modes if m.n == n]
         z = min(same, key=lambda w: abs(w - z0), default=None)
         out.append((label, "finite elements (P2/P1)", f"refine {refine:g}, {res.dof} DOF", t, err(z)))
