@@ -158,6 +158,6 @@ def pareto_plot(rows, path: Path) -> None:
     ax.set_xlabel("time per root [s] (one core)")
     ax.set_ylabel("relative error vs 50-digit reference (1e-17 = exact in double)")
     ax.set_title("Run time against error, 7 representative cases")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper left")
     ax.grid(True, which="both", alpha=0.3)
     fig.savefig(path)
