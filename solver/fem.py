@@ -88,7 +88,7 @@ import scipy.sparse.linalg as spla
 
 from . import budget
 from .params import Parameters
-from .stack import Stack, configuration
+from .stack import Stack, configuration, inertial_scales
 
 #: |Omega| below this: a static (s = 0) state, dropped
 ZERO_TOL = 1e-3
@@ -141,10 +141,7 @@ class Medium:
 def media(stack: Stack) -> list[Medium]:
     """The layers in units L (length), T (time), rho_ref (the outermost fluid's density, else the
     first layer's) and S = rho_ref L^2/T^2 (stress)."""
-    L, T = stack.length, stack.time_scale
-    fluids = stack.indices("fluid")
-    rho_ref = stack.layers[fluids[-1] if fluids else 0].rho
-    S = rho_ref * L**2 / T**2
+    L, T, rho_ref, S = inertial_scales(stack)
     out = []
     for layer, (r_in, r_out) in zip(stack.layers, stack.bounds):
         if layer.is_fluid:

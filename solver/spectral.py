@@ -79,7 +79,7 @@ import numpy as np
 import scipy.linalg
 
 from .params import Parameters, check_n
-from .stack import Stack, configuration
+from .stack import Stack, configuration, inertial_scales
 from .threads import single_threaded_blas
 
 #: Relative agreement between the two resolutions for an eigenvalue to count as converged.
@@ -109,10 +109,7 @@ def _layers(stack: Stack) -> list[_Layer]:
     """The layers nondimensional: lengths by L, time by T = L^2 / nu (``stack.time_scale``),
     densities by rho_ref (the outermost fluid's, else the first layer's), stresses by
     rho_ref L^2 / T^2 (for the paper: eta2 / T)."""
-    L, T = stack.length, stack.time_scale
-    fluids = stack.indices("fluid")
-    rho_ref = stack.layers[fluids[-1] if fluids else 0].rho
-    S = rho_ref * L**2 / T**2
+    L, T, rho_ref, S = inertial_scales(stack)
     out = []
     for layer, (r_in, r_out) in zip(stack.layers, stack.bounds):
         if layer.is_fluid:

@@ -389,6 +389,16 @@ def preset(name: str, params: Parameters = PAPER) -> Stack:
     return examples[name]
 
 
+def inertial_scales(stack: Stack) -> tuple[float, float, float, float]:
+    """(L m, T s, rho_ref kg/m^3, S Pa) that make the discretised methods' matrices O(1): the
+    stack's length and time scales, the outermost fluid's density (else the first layer's) and
+    S = rho_ref L^2 / T^2 (for the paper: eta2 / T)."""
+    L, T = stack.length, stack.time_scale
+    fluids = stack.indices("fluid")
+    rho_ref = stack.layers[fluids[-1] if fluids else 0].rho
+    return L, T, rho_ref, rho_ref * L**2 / T**2
+
+
 def configuration(config: Stack | Parameters, args: tuple, names: tuple[str, ...],
                   defaults: tuple = (), keywords: dict | None = None) -> tuple[Stack, tuple, str, str]:
     """The arguments of an API call made as ``f(stack, *rest)`` or, for the paper's
