@@ -2,7 +2,8 @@
 
 A mode is u_r = U(r) cos(n theta), u_theta = V(r) sin(n theta), sigma_rr = S cos, sigma_rtheta =
 T sin in every layer (paper Eqs. 10-11, 16-17), with (U, V, S, T) from the layer basis of
-:mod:`solver.layers` and the null vector of M.  The other radial amplitudes follow from these four
+:mod:`solver.layers` and the null vector of M (at n = 0 the sin factors are 1: a torsional root,
+U = S = 0, has u_theta = V(r)).  The other radial amplitudes follow from these four
 and the Lamé constants (lengths over a1, stresses over the stack's stress scale):
 
     e  = div u = (S + 2 mu (U + n V)/r) / (lam + 2 mu)        (times cos n theta)
@@ -39,6 +40,12 @@ from .stack import Stack, configuration
 from .threads import single_threaded
 
 
+def _sin_factor(n: int, theta: np.ndarray) -> np.ndarray:
+    """The angular factor of u_theta, sigma_rtheta and the vorticity: sin n theta, and 1 at n = 0
+    (torsion: u_theta = V(r), which sin 0 theta would erase)."""
+    return np.sin(n * theta) if n else np.ones_like(np.asarray(theta, dtype=float))
+
+
 @dataclass(frozen=True)
 class Frame:
     """What a quantity is evaluated from: the points (nondimensional r, theta, layer index
@@ -63,7 +70,9 @@ class Frame:
         return np.cos(self.shape.n * (self.theta - self.shift))
 
     def sin(self) -> np.ndarray:
-        return np.sin(self.shape.n * (self.theta - self.shift))
+        """sin n(theta - shift); 1 for n = 0, where the (V, T) amplitudes are the torsion u_theta = V(r)
+        (the n = 0 equations decouple: U, S breathe, V, T twist)."""
+        return _sin_factor(self.shape.n, self.theta - self.shift)
 
     def real(self, a):
         return a if self.phase is None else (a * np.exp(1j * self.phase)).real
@@ -164,6 +173,9 @@ QUANTITIES: dict[str, Quantity] = _registry(
              _von_mises, False),
 )
 
+#: the default amplitude (m) of a mode shape: the first solid's largest radial displacement
+AMPLITUDE = 1e-9
+
 #: the two members of a degenerate pair (n >= 1): u_r ~ cos n theta (the solver's) and the same
 #: mode turned by pi / 2n, u_r ~ sin n theta (the paper's Fig. 9)
 MEMBERS = ("cos", "sin")
@@ -217,8 +229,8 @@ class ModeShape:
     amplitude=1e-9)`` or ``ModeShape(params, case, vessel, mode, amplitude=1e-9)``."""
 
     def __init__(self, config: Stack | Parameters, *args, **keywords):
-        description, (mode, amplitude), _, _ = configuration(config, args, ("mode", "amplitude"), (1e-9,),
-                                                             keywords)
+        description, (mode, amplitude), _, _ = configuration(config, args, ("mode", "amplitude"),
+                                                             (AMPLITUDE,), keywords)
         self.description, self.mode = description, mode
         self.n = mode.n
         self.Omega = complex(mode.Omega)
@@ -503,7 +515,7 @@ class ModeShape:
             d = self.radial(np.array([r0 * L]), layer=i)
             ph = np.exp(1j * phase)
             ur = (d["U"][0] * ph).real * np.cos(self.n * (th - shift)) * k
-            ut = (d["V"][0] * ph).real * np.sin(self.n * (th - shift)) * k
+            ut = (d["V"][0] * ph).real * _sin_factor(self.n, th - shift) * k
             rr = r0 * L + ur
             out[label] = (rr * np.cos(th) - ut * np.sin(th), rr * np.sin(th) + ut * np.cos(th))
         if self.stack.outer == "rigid":

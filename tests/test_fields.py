@@ -107,12 +107,15 @@ def test_momentum_equation_residual(shape):
 
 
 def test_symmetry_in_theta(shape):
-    """u_r, sigma_rr, p even in theta (cos n theta); u_theta, vorticity odd (sin n theta)."""
+    """u_r, sigma_rr, p even in theta (cos n theta); u_theta, vorticity odd (sin n theta), except at
+    n = 0, where they are the torsion's, uniform in theta."""
     r = np.array([0.5, 1.02, 1.05, 1.5, 2.5, 3.05]) * PAPER.a1
     r = r[r < shape.outer_radius]
     th = np.array([0.3, 1.1, 2.0])
     x, y = np.multiply.outer(r, np.cos(th)), np.multiply.outer(r, np.sin(th))
-    for q, parity in (("displacement_r", 1), ("stress_rr", 1), ("displacement_theta", -1), ("vorticity", -1)):
+    odd = -1 if shape.n else 1
+    for q, parity in (("displacement_r", 1), ("stress_rr", 1), ("displacement_theta", odd),
+                      ("vorticity", odd)):
         a = shape.at_points(x, y, q)
         b = shape.at_points(x, -y, q)
         ok = ~np.isnan(a)
@@ -187,3 +190,22 @@ def test_the_sin_member_of_the_degenerate_pair_is_the_mode_turned_by_pi_over_2n(
     zero = mode_shape(PAPER, "both", "rigid", find_modes(PAPER, "both", "rigid", 0, 1).modes[0])
     with pytest.raises(ValueError, match="no sin member"):
         zero.grid("vorticity", 8, member="sin")
+
+
+def test_an_n0_torsional_mode_has_its_azimuthal_velocity():
+    """The lowest n = 0 root with fluid is torsion (U = 0): u_theta = V(r), uniform in theta (the
+    angular factor sin 0 theta would erase it); velocity_r is zero, the vorticity is not."""
+    from solver.fields import mode_shape
+    from solver.modes import find_modes
+    from solver.params import PAPER
+
+    mode = find_modes(PAPER, "outer", "rigid", 0, 1).modes[0]
+    sh = mode_shape(PAPER, "outer", "rigid", mode)
+    th = np.linspace(0, 2 * np.pi, 9)
+    r = np.full(th.size, 1.05)                               # in the ring
+    vt = sh._field("velocity_theta", r, th, sh._region(r), True, None)
+    vr = sh._field("velocity_r", r, th, sh._region(r), True, None)
+    V = sh.radial(np.array([1.05 * sh.stack.length]))["V"][0]
+    assert np.allclose(vt, 1j * sh.omega * V, rtol=1e-12) and abs(V) > 0.5e-9
+    assert np.abs(vr).max() < 1e-9 * np.abs(vt).max()
+    assert np.nanmax(np.abs(sh.grid("vorticity", 40).values)) > 0
