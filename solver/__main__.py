@@ -148,6 +148,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="real field at phase omega t (rad); default: complex amplitude")
     f.add_argument("--out", default="field.npz")
     f.add_argument("--png", action="store_true", help="also write a quick-look picture beside --out")
+    f.add_argument("--member", default=None, choices=("cos", "sin"),
+                   help="member of the degenerate pair (default: cos; with --fem the mode's own)")
+    f.add_argument("--fem", action="store_true",
+                   help="the finite-element field (scikit-fem) of the mode nearest the exact root")
+    f.add_argument("--eccentricity", type=float, default=None,
+                   help="with --fem: ring shift along x as a fraction e/gap of the outer fluid's gap")
+    f.add_argument("--ellipticity", type=float, default=None, metavar="B_OVER_A",
+                   help="with --fem: ring semi-axis ratio b/a (area-preserving squeeze)")
+    f.add_argument("--refine", type=float, default=None, help="with --fem: mesh refinement (default 1)")
     f.add_argument("--preset", default="paper")
     f.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     s = subs.add_parser("stress", help="random parameter sets over the slider ranges vs mpmath")
@@ -299,15 +308,26 @@ def cmd_field(args) -> int:
         raise UsageError(f"grid must be between 8 and 2000 points (got --grid {args.grid})")
     if args.index < 0 or args.index > 49:
         raise UsageError(f"index must be between 0 and 49 (got --index {args.index})")
+    fem_only = [name for name in ("eccentricity", "ellipticity", "refine") if getattr(args, name) is not None]
+    if fem_only and not args.fem:
+        raise UsageError(f"--{fem_only[0]} needs --fem (the exact solution is concentric)")
+    if args.fem:
+        from .fem import FIELD_QUANTITIES  # no scikit-fem needed to import it
+
+        if args.quantity not in FIELD_QUANTITIES:
+            raise UsageError(f"quantity {args.quantity!r} is not available with --fem (the finite elements "
+                             f"give {', '.join(FIELD_QUANTITIES)})")
     st, info = configuration(args)
     ms = find_modes(st, parse_n(str(args.n))[0], args.index + 1)
     if len(ms.modes) <= args.index:
         raise UsageError(f"only {len(ms.modes)} roots found for n={args.n}")
     mode = ms.modes[args.index]
+    if args.fem:
+        return _fem_field(args, st, info, mode)
     shape = mode_shape(st, mode)
     if args.phase is not None and not shape.oscillates:
         raise UsageError("phase: this mode is overdamped (it decays without oscillating): it has no phase")
-    g = shape.grid(args.quantity, args.grid, args.phase)
+    g = shape.grid(args.quantity, args.grid, args.phase, member=args.member or "cos")
     np.savez(args.out, x=g.x, y=g.y, region=g.region, omega=np.complex128(mode.omega),
              n=np.int64(mode.n), omega_nd=np.complex128(mode.Omega),
              configuration=np.str_(json.dumps(info)), **{args.quantity: g.values})
@@ -315,12 +335,62 @@ def cmd_field(args) -> int:
           f"|omega| L^2/nu={mode.abs_nd:.6g}; {args.quantity} on {args.grid}x{args.grid} -> {args.out}")
     if args.png:
         png = args.out.rsplit(".", 1)[0] + ".png"
-        _quicklook(shape, g, png)
+        m = shape.mode
+        _quicklook(g, png, shape.outlines(0.1, member=args.member or "cos"),
+                   f"n={m.n}, root {m.index}: omega L^2/nu = {m.Omega:.5g} ({m.kind})")
         print(f"picture -> {png}")
     return 0
 
 
-def _quicklook(shape, grid, path: str) -> None:
+def _fem_field(args, st, info: dict, exact) -> int:
+    """``field --fem``: the finite-element mode labelled n nearest the exact root ``exact`` (the
+    target; with --eccentricity / --ellipticity the geometry moves it), its member, on the grid."""
+    import numpy as np
+
+    try:
+        import skfem  # noqa: F401
+
+        from .fem import fem_modes
+    except ImportError:
+        raise UsageError("field --fem needs scikit-fem: pip install 'microdisk[fem]'") from None
+    e = 0.0 if args.eccentricity is None else args.eccentricity
+    b = 1.0 if args.ellipticity is None else args.ellipticity
+    refine = 1.0 if args.refine is None else args.refine
+    result = fem_modes(st, count=2, target=exact.Omega, refine=refine, eccentricity=e, ellipticity=b,
+                       n_hint=exact.n, fields=True)
+    found = [i for i, m in enumerate(result.modes)
+             if m.n == exact.n and (args.member is None or args.member in result.members(i))]
+    if not found:
+        seen = ", ".join(f"n={m.n} ({m.member})" for m in result.modes) or "none"
+        want = f"n={exact.n}" + (f" with a {args.member} member" if args.member else "")
+        raise UsageError(f"no finite-element mode labelled {want} near the exact root {exact.Omega:.6g} "
+                         f"(found {seen}): try a finer --refine or another --member")
+    pos = min(found, key=lambda i: abs(result.modes[i].Omega - exact.Omega))
+    fm = result.modes[pos]
+    member = args.member or result.members(pos)[0]
+    if args.phase is not None and fm.kind == "overdamped":
+        raise UsageError("phase: this mode is overdamped (it decays without oscillating): it has no phase")
+    g = result.field(pos, args.quantity, args.grid, args.phase, member)
+    np.savez(args.out, x=g.x, y=g.y, region=g.region, omega=np.complex128(fm.omega),
+             n=np.int64(fm.n), omega_nd=np.complex128(fm.Omega),
+             configuration=np.str_(json.dumps(info)), **{args.quantity: g.values},
+             method=np.str_("fem"), dof=np.int64(result.dof), eccentricity=np.float64(e),
+             ellipticity=np.float64(b), refine=np.float64(refine), member=np.str_(member),
+             n_purity=np.float64(fm.n_purity), multiplicity=np.int64(fm.multiplicity),
+             exact_omega_nd=np.complex128(exact.Omega), timing_s=np.float64(result.timing_s))
+    print(f"finite elements ({result.dof} dof, e/gap={e:g}, b/a={b:g}, refine {refine:g}): n={fm.n} "
+          f"{member} member, omega={fm.omega:.6g} rad/s ({fm.kind}), |omega| L^2/nu={fm.abs_nd:.6g} (exact "
+          f"concentric {exact.abs_nd:.6g}); {args.quantity} on {args.grid}x{args.grid} -> {args.out}")
+    if args.png:
+        png = args.out.rsplit(".", 1)[0] + ".png"
+        _quicklook(g, png, result.outlines(pos, member),
+                   f"FE n={fm.n} {member}, e/gap={e:g}, b/a={b:g}: omega L^2/nu = {fm.Omega:.5g} ({fm.kind})")
+        print(f"picture -> {png}")
+    return 0
+
+
+def _quicklook(grid, path: str, outlines: dict, title: str) -> None:
+    """A picture of a field grid (:class:`solver.fields.Grid`) with the deformed surfaces."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -336,12 +406,11 @@ def _quicklook(shape, grid, path: str) -> None:
     signed = np.nanmin(values) < 0
     mesh = ax.pcolormesh(grid.x * 1e6, grid.y * 1e6, values, shading="auto",
                          cmap="RdBu_r" if signed else "viridis", vmin=-lim if signed else 0, vmax=lim)
-    for x, y in shape.outlines(0.1).values():
+    for x, y in outlines.values():
         ax.plot(x * 1e6, y * 1e6, "k", lw=1)
     q = QUANTITIES[grid.quantity]
     fig.colorbar(mesh, ax=ax, label=f"{q.label} [{q.unit or '-'}]")
-    m = shape.mode
-    ax.set_title(f"n={m.n}, root {m.index}: omega L^2/nu = {m.Omega:.5g} ({m.kind})", fontsize=9)
+    ax.set_title(title, fontsize=9)
     ax.set_xlabel("x [um]")
     ax.set_ylabel("y [um]")
     ax.set_aspect("equal")

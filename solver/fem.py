@@ -71,6 +71,17 @@ angular cells; with ``n_hint`` = n (the circumferential number wanted) it has 20
 resolution even at n = 2), 12 elements per 0.1 L through the solids, 9 per L across the outer
 fluid and 12 per L in the core: every Table 2 root within 1e-4 at refine 1 (docs/fem.md).
 
+Fields (``fem_modes(..., fields=True)``, :meth:`FemResult.field`): the quantities of
+:data:`FIELD_QUANTITIES` on the Cartesian grid of :meth:`solver.fields.ModeShape.grid` (same names,
+SI units, regions, NaN outside a quantity's layers, and the same normalisation: the first solid's
+largest radial displacement is the amplitude, real and positive at theta = 0, or pi/2n for the sin
+member).  Every mesh is mirror-symmetric in y, so the reflection R (:class:`Mirror`) commutes with
+the pencil: a degenerate pair's eigenspace is split into its R-even ('cos', u_r ~ cos n theta) and
+R-odd ('sin') members, and a split mode (eccentric along x, elliptic) is labelled by its parity
+(``FemMode.member``).  The sample points are located in the curved elements by Newton's method on
+the isoparametric map; the values and gradients are the P2 / P1 functions there (vorticity = the
+curl of the P2 velocity, O(h^2); velocity O(h^3); measured against the exact fields in docs/fem.md).
+
 Limitations: no error estimate (``error_estimate`` is None, ``certified`` False); modes of |n|
 beyond ~ m/8 (m angular cells) are not resolved;
 the eccentric mesh map assumes the stack's first solid has a fluid layer outside it.
@@ -80,7 +91,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -345,6 +356,8 @@ class Mesh:
     rigid: bool = True           # the outer boundary: no slip (else traction-free)
     ref_r: np.ndarray | None = None       # reference (r, theta) of every P2 point: vertices,
     ref_theta: np.ndarray | None = None   # then edge midpoints (for the ordering)
+    eccentricity: float = 0.0
+    ellipticity: float = 1.0
 
 
 def build_mesh(mediums: list[Medium], refine: float = 1.0, eccentricity: float = 0.0,
@@ -370,7 +383,7 @@ def build_mesh(mediums: list[Medium], refine: float = 1.0, eccentricity: float =
     mesh = MeshTri2(np.vstack([X, Y]), g.t, validate=False)
     if not np.array_equal(mesh.facets, lin.facets):     # pragma: no cover - skfem internals
         raise AssertionError("facet order of MeshTri2 differs from MeshTri")
-    return Mesh(mesh, g, mediums, rigid, rr, np.concatenate([g.theta, thm]))
+    return Mesh(mesh, g, mediums, rigid, rr, np.concatenate([g.theta, thm]), eccentricity, ellipticity)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -389,6 +402,9 @@ class Pencil:
     xy: np.ndarray               # (2, size) location of every unknown
     logical: np.ndarray          # (2, size) its place on the reference grid (for the ordering)
     n_pressure: int              # pressure unknowns (after the velocities)
+    p_dofs: np.ndarray           # their vertices
+    dof_point: np.ndarray        # (n_global,) the P2 point of every vector dof (vertex k, or nv + facet)
+    dof_comp: np.ndarray         # (n_global,) its component (0: x, 1: y)
 
 
 def assemble(mesh: Mesh) -> Pencil:
@@ -445,14 +461,23 @@ def assemble(mesh: Mesh) -> Pencil:
     size = A.shape[0]
     A = A + sp.csc_matrix((size, size))          # make sure the shapes/blocks are complete
     xy = np.hstack([full.doflocs[:, w_dofs], m.doflocs[:, p_dofs], full.doflocs[:, u_dofs]])
-    node = np.empty(N, int)                     # the P2 point of every vector dof
-    for c in range(2):
-        node[full.nodal_dofs[c]] = np.arange(nv)
-        node[full.facet_dofs[c]] = nv + np.arange(full.facet_dofs.shape[1])
+    node, comp = dof_points(full, nv)
     points = np.concatenate([node[w_dofs], p_dofs, node[u_dofs]])
     logical = _logical(mesh, points)
     return Pencil(A.tocsc(), Bm.tocsc(), w_dofs.size, w_dofs, full.nodal_dofs, N, size, xy, logical,
-                  p_dofs.size)
+                  p_dofs.size, p_dofs, node, comp)
+
+
+def dof_points(basis, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """(P2 point, component) of every dof of a vector P2 basis: point k < nv is vertex k, nv + f the
+    midpoint of facet f (the order of ``MeshTri2.doflocs``); component 0 is x, 1 is y."""
+    node = np.empty(basis.N, int)
+    comp = np.empty(basis.N, int)
+    for c in range(2):
+        node[basis.nodal_dofs[c]] = np.arange(nv)
+        node[basis.facet_dofs[c]] = nv + np.arange(basis.facet_dofs.shape[1])
+        comp[basis.nodal_dofs[c]] = comp[basis.facet_dofs[c]] = c
+    return node, comp
 
 
 def _logical(mesh: Mesh, points: np.ndarray) -> np.ndarray:
@@ -565,7 +590,9 @@ def label(mesh: Mesh, pencil: Pencil, vec: np.ndarray) -> tuple[int, float]:
 class FemMode:
     """One finite-element eigenfrequency.  ``Omega`` = omega L^2/nu (nondimensional), ``omega``
     rad/s, ``n`` the dominant circumferential number, ``n_purity`` its energy share (1: pure),
-    ``multiplicity`` 2 for a degenerate +-n pair."""
+    ``multiplicity`` 2 for a degenerate +-n pair.  ``member``: the symmetry of the eigenvector under
+    the mirror y -> -y (:class:`Mirror`): 'cos' (y-even, u_r ~ cos n theta), 'sin' (y-odd), 'pair'
+    (a degenerate pair: both members) or 'mixed' (neither: a lone member of an unmerged pair)."""
 
     n: int
     index: int
@@ -576,6 +603,7 @@ class FemMode:
     n_purity: float
     multiplicity: int
     residual: float
+    member: str = ""
 
     @property
     def abs_nd(self) -> float:
@@ -586,7 +614,7 @@ class FemMode:
         return self.omega.real / (2 * math.pi)
 
     def as_dict(self) -> dict:
-        """The fields of :meth:`solver.modes.Mode.as_dict` plus n_purity and multiplicity."""
+        """The fields of :meth:`solver.modes.Mode.as_dict` plus n_purity, multiplicity and member."""
         return {"n": self.n, "index": self.index,
                 "omega_re": self.omega.real, "omega_im": self.omega.imag,
                 "omega_nd_re": self.Omega.real, "omega_nd_im": self.Omega.imag,
@@ -594,7 +622,7 @@ class FemMode:
                 "kind": self.kind, "damping_ratio": self.damping_ratio,
                 "residual": self.residual, "certified": False, "error_estimate": None,
                 "precision": "fem-P2", "omega_nd_digits": "",
-                "n_purity": self.n_purity, "multiplicity": self.multiplicity}
+                "n_purity": self.n_purity, "multiplicity": self.multiplicity, "member": self.member}
 
 
 @dataclass
@@ -611,9 +639,78 @@ class FemResult:
     eccentricity: float
     ellipticity: float
     refine: float
+    shapes: list[list[FemShape]] | None = field(default=None, repr=False)
+    space: FieldSpace | None = field(default=None, repr=False)
 
     def with_n(self, n: int) -> list[FemMode]:
         return [m for m in self.modes if m.n == n]
+
+    def without_fields(self) -> FemResult:
+        """The same result without the mesh and the eigenvectors (small, e.g. to send)."""
+        return replace(self, shapes=None, space=None)
+
+    def position(self, mode: FemMode | int) -> int:
+        """The index in ``modes`` of a mode given as itself or as its index."""
+        if isinstance(mode, FemMode):
+            for i, m in enumerate(self.modes):
+                if m is mode or m == mode:
+                    return i
+            raise FemError(f"mode must be one of this result's modes (got n={mode.n}, "
+                           f"Omega={mode.Omega:.6g})")
+        count = len(self.modes)
+        if isinstance(mode, bool) or not isinstance(mode, (int, np.integer)) or not 0 <= mode < count:
+            raise FemError(f"mode must be a FemMode of this result or a position 0..{count - 1} "
+                           f"(got {mode!r})")
+        return int(mode)
+
+    def members(self, mode: FemMode | int) -> list[str]:
+        """The members whose fields are kept: ['cos', 'sin'] for a degenerate pair, else the mode's
+        own ('cos', 'sin' or 'mixed')."""
+        return [sh.member for sh in self._shapes(mode)]
+
+    def _shapes(self, mode: FemMode | int) -> list[FemShape]:
+        if self.shapes is None or self.space is None:
+            raise FemError("fields were not kept: call fem_modes(..., fields=True)")
+        return self.shapes[self.position(mode)]
+
+    def shape(self, mode: FemMode | int, member: str | None = None) -> FemShape:
+        """One member of a mode (None: the first, 'cos' for a pair)."""
+        shapes = self._shapes(mode)
+        if member is None:
+            return shapes[0]
+        names = [sh.member for sh in shapes]
+        if member not in names:
+            raise FemError(f"member must be one of {', '.join(names)} for this mode (got {member!r})")
+        return shapes[names.index(member)]
+
+    def field(self, mode: FemMode | int, quantity: str, size: int = 200, phase: float | None = None,
+              member: str | None = None, amplitude: float | None = None):
+        """``quantity`` of a mode (a FemMode of ``modes`` or its position) on a size x size grid over
+        the vessel, a :class:`solver.fields.Grid` with the exact shapes' contract (x, y in m,
+        region = layer index or -1, values NaN outside the quantity's layers, SI units for
+        ``amplitude`` m, default :data:`solver.fields.AMPLITUDE`): see :func:`sample`.  ``member``
+        'cos' / 'sin' picks one member of a degenerate pair."""
+        from .fields import AMPLITUDE
+
+        if quantity not in FIELD_QUANTITIES:
+            raise FemError(f"quantity must be one of {', '.join(FIELD_QUANTITIES)} (got {quantity!r})")
+        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not 8 <= size <= 2000:
+            raise FemError(f"size must be an integer between 8 and 2000 (got {size!r})")
+        fem_mode = self.modes[self.position(mode)]
+        if phase is not None:
+            if not math.isfinite(phase):
+                raise FemError(f"phase must be a finite number of radians (got {phase!r})")
+            if fem_mode.kind == "overdamped" and phase != 0.0:
+                raise FemError("phase: an overdamped mode does not oscillate: it has no phase (use phase 0)")
+        A = AMPLITUDE if amplitude is None else float(amplitude)
+        if not A > 0:
+            raise FemError(f"amplitude must be positive (got {amplitude!r})")
+        return sample(self.space, self.shape(mode, member), quantity, int(size), phase, A)
+
+    def outlines(self, mode: FemMode | int, member: str | None = None, scale: float = 0.1,
+                 phase: float = 0.0) -> dict[str, tuple]:
+        """The deformed surfaces of the solids and the vessel wall (m): :func:`outlines`."""
+        return outlines(self.space, self.shape(mode, member), scale, phase)
 
 
 def _kind(Omega: complex) -> str:
@@ -646,7 +743,7 @@ def _check_options(count: int, target, refine: float, n_hint: int | None = None)
 
 def fem_modes(config: Stack | Parameters, *args, count: int = 6, target: complex | None = None,
               refine: float = 1.0, eccentricity: float = 0.0, ellipticity: float = 1.0,
-              n_hint: int | None = None) -> FemResult:
+              n_hint: int | None = None, fields: bool = False) -> FemResult:
     """The ``count`` modes nearest ``target`` (nondimensional Omega = omega T; None: the lowest
     |Omega|) of a stack, ``fem_modes(stack, ...)``, or of the paper's configurations,
     ``fem_modes(params, case, vessel, ...)``.  See the module docstring for the model, the
@@ -655,7 +752,9 @@ def fem_modes(config: Stack | Parameters, *args, count: int = 6, target: complex
     circumferential number wanted, if known; the mesh is then sized for it (angular cells
     ANGULAR_PER_N (n + ANGULAR_SHIFT) refine, more elements through the ring), which at refine 1
     puts every Table 2 root within 1e-4 (docs/fem.md).  Under :func:`solver.budget.time_limit`
-    the run stops with ComputationTimeout between phases (mesh, assembly, LU, Arnoldi steps)."""
+    the run stops with ComputationTimeout between phases (mesh, assembly, LU, Arnoldi steps).
+    ``fields``: keep the mesh and the normalised eigenvectors of the modes returned, for
+    :meth:`FemResult.field` (a degenerate pair as its cos and sin members)."""
     stack, _, case, vessel = configuration(config, args, ())
     _check_options(count, target, refine, n_hint)
     t0 = time.perf_counter()
@@ -686,7 +785,7 @@ def fem_modes(config: Stack | Parameters, *args, count: int = 6, target: complex
         n, purity = label(mesh, pencil, vecs[:, i])
         x = vecs[:, i]
         res = np.linalg.norm(pencil.A @ x - s[i] * (pencil.B @ x)) / np.linalg.norm(x)
-        found.append([complex(Omega[i]), n, purity, 1, float(res)])
+        found.append([complex(Omega[i]), n, purity, 1, float(res), [i]])
     found.sort(key=lambda f: abs(f[0]))
     merged: list[list] = []
     for f in found:                                           # a +-n pair: one mode, multiplicity 2
@@ -694,19 +793,380 @@ def fem_modes(config: Stack | Parameters, *args, count: int = 6, target: complex
                      and abs(g[0] - f[0]) <= PAIR_RTOL * abs(f[0])), None)
         if twin is not None and f[1] > 0:
             twin[3] = 2
+            twin[5] += f[5]
         else:
             merged.append(f)
     ref = complex(target) if target is not None else 0.0
     merged.sort(key=lambda f: abs(f[0] - ref))
     merged = merged[:count]
     T = stack.time_scale
-    modes, seen = [], {}
+    mirror = mirror_map(mesh, pencil)
+    space = field_space(stack, mesh, pencil) if fields else None
+    out, seen = [], {}
     for f in sorted(merged, key=lambda f: (f[1], abs(f[0]))):
+        budget.check()
         Om = f[0]
         idx = seen.get(f[1], 0)
         seen[f[1]] = idx + 1
-        modes.append(FemMode(f[1], idx, Om, Om / T, _kind(Om), Om.imag / abs(Om), f[2], f[3], f[4]))
-    modes.sort(key=lambda m: abs(m.Omega - ref))
-    return FemResult(modes, pencil.size, mesh.skfem.t.shape[1], time.perf_counter() - t0,
+        vectors = [global_fields(pencil, vecs[:, i]) for i in f[5]]
+        members = split_members(mirror, vectors) if fields or len(vectors) == 1 else []
+        name = "pair" if len(vectors) == 2 else members[0][0]
+        mode = FemMode(f[1], idx, Om, Om / T, _kind(Om), Om.imag / abs(Om), f[2], f[3], f[4], name)
+        shapes = [normalise(space, mem, f[1], 1j * Om, w, p) for mem, w, p in members] if fields else None
+        out.append((mode, shapes))
+    out.sort(key=lambda ms: abs(ms[0].Omega - ref))
+    return FemResult([m for m, _ in out], pencil.size, mesh.skfem.t.shape[1], time.perf_counter() - t0,
                      None if target is None else complex(target), case, vessel,
-                     float(eccentricity), float(ellipticity), float(refine))
+                     float(eccentricity), float(ellipticity), float(refine),
+                     [sh for _, sh in out] if fields else None, space)
+
+
+# ---------------------------------------------------------------------------------------------
+# fields of the modes (fem_modes(..., fields=True))
+# ---------------------------------------------------------------------------------------------
+
+#: the quantities of :data:`solver.fields.QUANTITIES` the finite elements give: same names, SI
+#: units, layers (NaN elsewhere) and normalisation as the exact mode shapes
+FIELD_QUANTITIES = ("velocity_x", "velocity_y", "velocity_r", "velocity_theta", "speed",
+                    "displacement_x", "displacement_y", "displacement_r", "displacement_theta",
+                    "displacement", "vorticity", "dilatation", "pressure")
+#: a single eigenvector whose mirror parity is within this of +-1 is a cos (y-even) or sin (y-odd)
+#: member; otherwise 'mixed' (a lone member of a pair that did not merge)
+PARITY_TOL = 1e-3
+#: the phase reference: among the points whose |u_r| is within this fraction of the largest, the
+#: one nearest the member's angle (0 for cos, pi/2n for sin), as the exact shapes have it
+REFERENCE_RTOL = 1e-2
+#: candidates (nearest element centres) tried per sample point, then the wider second round
+LOCATE_CANDIDATES = (8, 32)
+#: Newton steps of the inverse isoparametric map (the P2 triangles are nearly affine)
+NEWTON_STEPS = 6
+
+
+@dataclass
+class Mirror:
+    """The reflection y -> -y on the finite-element functions, (R w)(x, y) = (w_x, -w_y)(x, -y) and
+    (R p)(x, y) = p(x, -y), as a signed permutation of the global P2 velocity dofs and of the
+    vertices.  The polar mesh and its eccentric (along x) and elliptic maps are mirror-symmetric, so
+    R commutes with the pencil: a cos n theta member is R-even, a sin n theta member R-odd."""
+
+    dof: np.ndarray
+    sign: np.ndarray
+    vertex: np.ndarray
+
+    def velocity(self, w: np.ndarray) -> np.ndarray:
+        """R applied to global velocity dof vectors (N,) or (N, k)."""
+        return self.sign.reshape(-1, *(1,) * (w.ndim - 1)) * w[self.dof]
+
+    def pressure(self, p: np.ndarray) -> np.ndarray:
+        return p[self.vertex]
+
+
+def dof_table(pencil: Pencil, points: int) -> np.ndarray:
+    """(2, points): the global dof of w_x and w_y at every P2 point."""
+    table = np.full((2, points), -1, int)
+    table[pencil.dof_comp, pencil.dof_point] = np.arange(pencil.n_global)
+    return table
+
+
+def mirror_map(mesh: Mesh, pencil: Pencil) -> Mirror:
+    """The :class:`Mirror` of the mesh's P2 points (matched to 1e-9 of the domain's size)."""
+    from scipy.spatial import cKDTree
+
+    pts = mesh.skfem.doflocs
+    dist, image = cKDTree(pts.T).query(np.vstack([pts[0], -pts[1]]).T)
+    if dist.max() > 1e-9 * np.abs(pts).max():       # pragma: no cover - construction guarantees it
+        raise AssertionError(f"the mesh is not mirror-symmetric in y (a point misses by {dist.max():.2g})")
+    table = dof_table(pencil, pts.shape[1])
+    dof = table[pencil.dof_comp, image[pencil.dof_point]]
+    nv = pencil.nodal.shape[1]
+    return Mirror(dof, np.where(pencil.dof_comp == 0, 1.0, -1.0), image[:nv])
+
+
+def global_fields(pencil: Pencil, vec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(w on every P2 vector dof, p on every vertex) of an eigenvector (zero where fixed / solid)."""
+    w = np.zeros(pencil.n_global, dtype=complex)
+    w[pencil.w_dofs] = vec[:pencil.nw]
+    p = np.zeros(pencil.nodal.shape[1], dtype=complex)
+    p[pencil.p_dofs] = vec[pencil.nw:pencil.nw + pencil.n_pressure]
+    return w, p
+
+
+def parity(mirror: Mirror, w: np.ndarray) -> float:
+    """Re <w, R w> / <w, w>: +1 for a y-even (cos) velocity field, -1 for a y-odd (sin) one."""
+    return float(np.vdot(w, mirror.velocity(w)).real / np.vdot(w, w).real)
+
+
+def member_of(par: float) -> str:
+    """'cos', 'sin' or 'mixed' from a :func:`parity`."""
+    return "cos" if par > 1 - PARITY_TOL else "sin" if par < -1 + PARITY_TOL else "mixed"
+
+
+def split_members(mirror: Mirror, fields: list[tuple[np.ndarray, np.ndarray]]) \
+        -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """The canonical members (name, w, p) of one mode's eigenvectors: a single one labelled by its
+    parity and projected on it (the eigensolver's error of the other parity, ~1e-6 of a split pair,
+    dropped); a degenerate pair's 2-D eigenspace projected on its y-even part ('cos', u_r ~ cos n
+    theta) and its y-odd part ('sin'), each the dominant direction of the projected pair (the
+    eigenspace is R-invariant, so both projections are eigenvectors)."""
+    if len(fields) == 1:
+        w, p = fields[0]
+        name = member_of(parity(mirror, w))
+        if name == "mixed":
+            return [(name, w, p)]
+        sign = 1.0 if name == "cos" else -1.0
+        return [(name, 0.5 * (w + sign * mirror.velocity(w)), 0.5 * (p + sign * mirror.pressure(p)))]
+    W = np.stack([f[0] for f in fields], axis=1)
+    P = np.stack([f[1] for f in fields], axis=1)
+    out = []
+    for name, sign in (("cos", 1.0), ("sin", -1.0)):
+        Wp = 0.5 * (W + sign * mirror.velocity(W))
+        Pp = 0.5 * (P + sign * mirror.pressure(P))
+        c = np.linalg.eigh(Wp.conj().T @ Wp)[1][:, -1]
+        out.append((name, Wp @ c, Pp @ c))
+    return out
+
+
+@dataclass(frozen=True)
+class FemShape:
+    """One member of a finite-element mode, nondimensional (velocity w by L/T, pressure by S, in
+    units of the displacement amplitude over L) and normalised: the first solid's largest radial
+    displacement |u_r| (u = w/s, radial about the ring's centre) is 1, and u_r is real and positive
+    at the reference point (:data:`REFERENCE_RTOL`).  ``s`` = j Omega."""
+
+    member: str
+    s: complex
+    w: np.ndarray
+    p: np.ndarray
+
+
+@dataclass
+class FieldSpace:
+    """What sampling the modes' fields needs, kept by ``fem_modes(..., fields=True)``: the mesh, the
+    P2 velocity and P1 pressure bases on the whole mesh, the dof table, the ring's P2 points and
+    centre (nondimensional), the layers, the scales (L m, T s, S Pa) and the sampling operators of
+    each grid size asked for (cached)."""
+
+    mesh: Mesh
+    velocity: object
+    pressure: object
+    table: np.ndarray
+    ring_points: np.ndarray
+    centre: tuple[float, float]
+    fluid: tuple[int, ...]
+    labels: tuple[str, ...]
+    scales: tuple[float, float, float]
+    rigid: bool
+    outer_radius: float          # the vessel's radius (m): the outermost circle is never mapped
+    operators: dict = field(default_factory=dict, repr=False)
+
+
+def field_space(stack: Stack, mesh: Mesh, pencil: Pencil) -> FieldSpace:
+    """The :class:`FieldSpace` of an assembled mesh."""
+    from skfem import Basis, ElementTriP1, ElementTriP2, ElementVector
+
+    m = mesh.skfem
+    velocity = Basis(m, ElementVector(ElementTriP2()), intorder=1)
+    pressure = Basis(m, ElementTriP1(), intorder=1)
+    solids = [i for i, med in enumerate(mesh.mediums) if med.solid]
+    elems = np.nonzero(mesh.grid.layer == solids[0])[0] if solids else np.arange(m.t.shape[1])
+    ring = np.unique(np.concatenate([m.t[:, elems].ravel(), m.nvertices + m.t2f[:, elems].ravel()]))
+    outer = _check_geometry(mesh.mediums, mesh.eccentricity, mesh.ellipticity)
+    cx, cy = geometry_map(np.zeros(1), np.zeros(1), np.zeros(1), mesh.mediums, mesh.eccentricity,
+                          mesh.ellipticity, outer)
+    L, T, _, S = inertial_scales(stack)
+    return FieldSpace(mesh, velocity, pressure, dof_table(pencil, m.doflocs.shape[1]), ring,
+                      (float(cx[0]), float(cy[0])), tuple(stack.indices("fluid")), tuple(stack.labels()),
+                      (L, T, S), mesh.rigid, stack.outer_radius)
+
+
+def normalise(space: FieldSpace, member: str, n: int, s: complex, w: np.ndarray,
+              p: np.ndarray) -> FemShape:
+    """The member scaled as :mod:`solver.fields` scales a mode: the first solid's largest |u_r| is 1
+    (without radial motion, n = 0 torsion: the largest |u_theta|), real and positive at the point
+    of near-largest |u_r| nearest the member's angle (0, or pi/2n for sin: the exact sin member is
+    the cos member turned by pi/2n)."""
+    pts = space.ring_points
+    x, y = space.mesh.skfem.doflocs[:, pts] - np.array(space.centre)[:, None]
+    th = np.arctan2(y, x)
+    ux, uy = w[space.table[0, pts]] / s, w[space.table[1, pts]] / s
+    ur = ux * np.cos(th) + uy * np.sin(th)
+    if np.abs(ur).max() <= 1e-6 * np.abs(np.hypot(np.abs(ux), np.abs(uy))).max():
+        ur = -ux * np.sin(th) + uy * np.cos(th)
+    mag = np.abs(ur)
+    top = mag.max()
+    angle = math.pi / (2 * n) if member == "sin" and n > 0 else 0.0
+    near = np.nonzero(mag >= (1 - REFERENCE_RTOL) * top)[0]
+    ref = near[np.argmin(np.abs(np.angle(np.exp(1j * (th[near] - angle)))))]
+    factor = np.conj(ur[ref]) / abs(ur[ref]) / top
+    return FemShape(member, complex(s), w * factor, p * factor)
+
+
+def locate(basis, points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """(element, reference coordinates (2, P)) of points (2, P) of the mesh (nondimensional);
+    element -1 for a point outside it (beyond ``radius`` or between a curved edge and its circle).
+    The candidates are the elements with the nearest centres (:data:`LOCATE_CANDIDATES`); each is
+    tried by Newton's method on its isoparametric map."""
+    from scipy.spatial import cKDTree
+
+    m, mapping = basis.mesh, basis.mapping
+    cells = np.full(points.shape[1], -1)
+    ref = np.zeros(points.shape)
+    todo = np.nonzero(np.hypot(*points) <= radius * (1 + 1e-12))[0]
+    nodes = m.doflocs[:, np.vstack([m.t, m.nvertices + m.t2f])]          # (2, 6, elements)
+    centres = nodes.mean(axis=1)
+    reach = 1.01 * np.hypot(*(nodes - centres[:, None])).max(axis=0)     # no point of it is further
+    tree = cKDTree(centres.T)
+    tried = 0
+    for k in LOCATE_CANDIDATES:
+        k = min(k, m.t.shape[1])
+        if todo.size == 0 or k <= tried:
+            break
+        dist, cand = (a.reshape(todo.size, k) for a in tree.query(points[:, todo].T, k))
+        for j in range(tried, k):
+            near = np.nonzero(dist[:, j] <= reach[cand[:, j]])[0]
+            if near.size == 0:
+                continue
+            c = cand[near, j]
+            target = points[:, todo[near]][:, :, None]
+            X = np.full((2, near.size, 1), 1.0 / 3.0)
+            with np.errstate(all="ignore"):
+                for _ in range(NEWTON_STEPS):
+                    step = target - mapping.F(X, tind=c)
+                    X = X + np.einsum("ijkl,jkl->ikl", mapping.invDF(X, tind=c), step)
+                miss = np.abs(mapping.F(X, tind=c) - target).max(axis=0)[:, 0]
+            a, b = X[0, :, 0], X[1, :, 0]
+            ok = (a >= -1e-9) & (b >= -1e-9) & (a + b <= 1 + 1e-9) & (miss < 1e-9 * radius)
+            cells[todo[near[ok]]] = c[ok]
+            ref[:, todo[near[ok]]] = X[:, ok, 0]
+            left = np.ones(todo.size, bool)
+            left[near[ok]] = False
+            todo, dist, cand = todo[left], dist[left], cand[left]
+        tried = k
+    return cells, ref
+
+
+def _probe(basis, cells: np.ndarray, ref: np.ndarray, parts: dict) -> dict[str, sp.csr_matrix]:
+    """Sparse operators (points x dofs) that evaluate the parts of a finite-element function at the
+    located points: ``parts`` name -> (component or None, None or derivative direction)."""
+    inside = np.nonzero(cells >= 0)[0]
+    X = ref[:, inside][:, :, None]
+    rows = {k: [] for k in parts}
+    cols = {k: [] for k in parts}
+    data = {k: [] for k in parts}
+    for j in range(basis.Nbfun):
+        phi = basis.elem.gbasis(basis.mapping, X, j, tind=cells[inside])[0]
+        dofs = basis.element_dofs[j, cells[inside]]
+        for name, (comp, d) in parts.items():
+            arr = np.array(phi) if d is None else np.array(phi.grad)
+            arr = arr if comp is None else arr[comp]
+            arr = arr if d is None else arr[d]
+            rows[name].append(inside)
+            cols[name].append(dofs)
+            data[name].append(arr[:, 0])
+    shape = (cells.size, basis.N)
+    return {k: sp.csr_matrix((np.concatenate(data[k]), (np.concatenate(rows[k]), np.concatenate(cols[k]))),
+                             shape=shape) for k in parts}
+
+
+def sampling(space: FieldSpace, size: int) -> dict:
+    """The grid of ``size`` x ``size`` points over [-R, R]^2 (R the vessel's radius): x (m, 1-D),
+    region (layer index, -1 outside; values[i, j] at (x[j], y[i]) as :meth:`ModeShape.grid`),
+    and the sparse operators giving w, its gradient and p there (cached per size)."""
+    if size not in space.operators:
+        L = space.scales[0]
+        x = np.linspace(-space.outer_radius, space.outer_radius, size)
+        X, Y = np.meshgrid(x / L, x / L)
+        pts = np.vstack([X.ravel(), Y.ravel()])
+        cells, ref = locate(space.velocity, pts, space.mesh.mediums[-1].r_out)
+        ops = _probe(space.velocity, cells, ref, {
+            "wx": (0, None), "wy": (1, None), "wx_x": (0, 0), "wx_y": (0, 1), "wy_x": (1, 0), "wy_y": (1, 1)})
+        ops.update(_probe(space.pressure, cells, ref, {"p": (None, None)}))
+        region = np.where(cells >= 0, space.mesh.grid.layer[np.maximum(cells, 0)], -1)
+        space.operators[size] = {"x": x, "region": region, "theta": np.arctan2(Y, X).ravel(), **ops}
+    return space.operators[size]
+
+
+def sample(space: FieldSpace, shape: FemShape, quantity: str, size: int, phase: float | None,
+           amplitude: float):
+    """``quantity`` (a name of :data:`FIELD_QUANTITIES`) of one member on the Cartesian grid of
+    :func:`sampling`, as a :class:`solver.fields.Grid` in SI units for ``amplitude`` (m, the first
+    solid's largest radial displacement): the complex amplitude (``phase`` None) or the real field
+    Re[a exp(j phase)]; a magnitude (speed, displacement) is always a real field (phase 0 if None).
+
+    From the nondimensional member (lengths by L, time by T, stresses by S, u = w/s): velocity
+    w A/T (m/s), displacement u A (m; w/s in the fluids too, v = j omega u as the exact shapes
+    have it), vorticity (curl w)_z A/(T L) (1/s), pressure p S A/L (Pa), dilatation (div u) A/L in
+    the solids and -p/(rho c^2) in the fluids (the continuity equation, which Taylor-Hood satisfies
+    against P1 only: the pointwise div of the P2 velocity there is discretisation error, 1e4 times
+    the true ~1e-9 of the paper's water); velocity_r / velocity_theta are about the origin (the
+    vessel's centre)."""
+    from .fields import QUANTITIES, Grid
+
+    ops = sampling(space, size)
+    L, T, S = space.scales
+    A = float(amplitude)
+    s = shape.s
+    w = shape.w
+    q = QUANTITIES[quantity]
+    c, sn = np.cos(ops["theta"]), np.sin(ops["theta"])
+
+    def vector(scale: float, component: str) -> np.ndarray:
+        vx, vy = (ops["wx"] @ w) * scale, (ops["wy"] @ w) * scale
+        return {"x": vx, "y": vy, "r": vx * c + vy * sn, "theta": -vx * sn + vy * c}[component]
+
+    def real(a: np.ndarray) -> np.ndarray:
+        return a if phase is None else (a * np.exp(1j * phase)).real
+
+    kind, _, comp = quantity.partition("_")
+    scale = {"velocity": A / T, "speed": A / T, "displacement": A / s}.get(kind)
+    if quantity in ("speed", "displacement"):
+        turn = np.exp(1j * (0.0 if phase is None else phase))
+        value = np.hypot((vector(scale, "x") * turn).real, (vector(scale, "y") * turn).real)
+    elif kind in ("velocity", "displacement"):
+        value = real(vector(scale, comp))
+    elif quantity == "vorticity":
+        value = real((ops["wy_x"] @ w - ops["wx_y"] @ w) * A / (T * L))
+    elif quantity == "dilatation":          # fluids: -p/(rho c^2), the continuity equation's
+        inv_kappa = np.array([med.inv_kappa for med in space.mesh.mediums])[np.maximum(ops["region"], 0)]
+        value = np.where(np.isin(ops["region"], space.fluid), -inv_kappa * (ops["p"] @ shape.p),
+                         (ops["wx_x"] @ w + ops["wy_y"] @ w) / s)
+        value = real(value * A / L)
+    else:                                                      # pressure
+        value = real((ops["p"] @ shape.p) * S * A / L)
+    region = ops["region"]
+    fluid = np.isin(region, space.fluid)
+    mask = {"fluid": fluid, "solid": (region >= 0) & ~fluid, "all": region >= 0}[q.where]
+    values = np.where(mask, value, np.nan).reshape(size, size)
+    x = ops["x"]
+    return Grid(x, x.copy(), region.reshape(size, size), values, quantity, phase)
+
+
+def outlines(space: FieldSpace, shape: FemShape, scale: float = 0.1, phase: float = 0.0) -> dict[str, tuple]:
+    """The surfaces of the solids, deformed (x, y in m): the mesh's circles of vertices on every
+    boundary of a solid (an interface of two solids once), moved by the displacement drawn
+    ``scale`` L at its largest (the member's normalisation makes that |u_r| = 1); the rigid wall
+    undeformed as 'vessel wall'.  The names are the layers' labels + ' inner' / ' outer' (as
+    :meth:`solver.fields.ModeShape.outlines`)."""
+    m, g = space.mesh.skfem, space.mesh.grid
+    L = space.scales[0]
+    radii = {round(c[2], 12): c for c in g.circles}
+    meds = space.mesh.mediums
+    out = {}
+    for i, med in enumerate(meds):
+        if not med.solid:
+            continue
+        sides = [("outer", med.r_out)]
+        if med.r_in > 0 and not (i > 0 and meds[i - 1].solid):
+            sides.insert(0, ("inner", med.r_in))
+        for side, r in sides:
+            start, count, _ = radii[round(r, 12)]
+            idx = np.arange(start, start + count)
+            u = np.vstack([shape.w[space.table[c, idx]] for c in range(2)]) / shape.s
+            xy = m.doflocs[:, idx] + scale * (u * np.exp(1j * phase)).real
+            xy = np.hstack([xy, xy[:, :1]]) * L
+            out[f"{space.labels[i]} {side}"] = (xy[0], xy[1])
+    if space.rigid:
+        start, count, _ = g.circles[-1]
+        xy = m.doflocs[:, list(range(start, start + count)) + [start]] * L
+        out["vessel wall"] = (xy[0], xy[1])
+    return out
