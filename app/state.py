@@ -73,13 +73,20 @@ class MapSettings(param.Parameterized):
 FEM_MESHES = {"coarse": 0.5, "medium": 0.75, "fine": 1.0}
 
 
+#: the fields of the finite-element tab's pair (names of solver.fem.FIELD_QUANTITIES)
+FEM_QUANTITIES = ("vorticity", "pressure", "speed", "displacement")
+
+
 class FemSettings(param.Parameterized):
-    """The finite-element tab: the ring's geometry beyond concentric circles, and the mesh."""
+    """The finite-element tab: the ring's geometry beyond concentric circles, the mesh, and the field
+    shown for the pair."""
 
     eccentricity = param.Number(0.0, bounds=(-0.8, 0.8), step=0.05,
                                 doc="the ring's offset e from the vessel's centre, as a fraction of the gap")
     ellipticity = param.Number(1.0, bounds=(0.5, 2.0), step=0.05, doc="the ring's semi-axis ratio b/a")
     mesh = param.Selector(default="medium", objects=list(FEM_MESHES), doc="element size")
+    quantity = param.Selector(default="vorticity", objects=list(FEM_QUANTITIES),
+                              doc="the field drawn for the pair's two members")
 
 
 def _num(attr: str, default: float) -> param.Number:

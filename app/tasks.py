@@ -16,12 +16,14 @@ import numpy as np
 from solver.budget import time_limit
 from solver.modes import Mode, ModeSet, find_modes, refine_mode
 from solver.params import CASES, Parameters
+from solver.stack import paper
 from solver.sweep import SweepPoint, follow_step
 
 from .configs import configuration, description
 from .trace import trace
 
 FIELD_SIZE = 160  # px: the field view's grid (size x size)
+FEM_FIELD_SIZE = 120  # the finite-element tab's pair fields (size x size each)
 ARROW_SIZE = 21
 STREAM_DENSITY, STREAM_GRID = 1.0, 100  # VTK stream tracer: ~40 ms
 SHAPES_KEPT = 8
@@ -232,16 +234,56 @@ def map_row(params: Parameters, x_name: str, xs: tuple[float, ...], y_name: str,
 
 
 def fem_modes(params: Parameters, case: str, vessel: str, count: int, target: complex, n: int, refine: float,
-              eccentricity: float, ellipticity: float, seconds: float | None):
+              eccentricity: float, ellipticity: float, seconds: float | None,
+              quantities: tuple[str, ...] = (), size: int = FEM_FIELD_SIZE) -> dict:
     """The finite-element modes nearest ``target`` (nondimensional) of (case, vessel) or a stack
     (:func:`solver.fem.fem_modes`), on a mesh sized for circumferential number ``n``, for a ring at
     ``eccentricity`` e/gap and ``ellipticity`` b/a; ``seconds`` bounds it.  ImportError when the
-    ``fem`` extra is not installed."""
+    ``fem`` extra is not installed.
+
+    Returns {'result': the FemResult without its mesh and eigenvectors, 'pair': the members of the
+    pair of n nearest ``target`` (:func:`fem_pair`) with ``quantities`` sampled on ``size`` x ``size``
+    points (none without ``quantities``)}: small arrays, never the eigenvectors."""
     from solver.fem import fem_modes as solve
 
     with time_limit(seconds):
-        return solve(*configuration(params, case, vessel), count=count, target=target, refine=refine,
-                     eccentricity=eccentricity, ellipticity=ellipticity, n_hint=n)
+        config = configuration(params, case, vessel)
+        result = solve(*config, count=count, target=target, refine=refine, eccentricity=eccentricity,
+                       ellipticity=ellipticity, n_hint=n, fields=bool(quantities))
+        stack = paper(*config) if len(config) == 3 else config[0]
+        solids = stack.indices("solid")
+        ring = stack.labels()[solids[0]] if solids else None
+        pair = fem_pair(result, n, target, quantities, size, ring) if quantities else []
+    return {"result": result.without_fields(), "pair": pair}
+
+
+def fem_pair(result, n: int, target: complex, quantities: tuple[str, ...], size: int,
+             ring: str | None = None) -> list[dict]:
+    """The two members of the finite-element pair of n nearest ``target``: a degenerate mode's cos
+    and sin members, or the two split modes of n nearest it (one of each parity when there are).
+    Each: {'member', 'Omega' (nondimensional), 'omega' (rad/s), 'kind', 'x', 'y' (m), 'region'
+    (int8), 'fields' {quantity: the real field at phase 0, float32}, 'outlines' (m), 'primary'
+    (the names of the outlines of the layer labelled ``ring``, the paper's ring)}."""
+    same = sorted((i for i, m in enumerate(result.modes) if m.n == n),
+                  key=lambda i: abs(result.modes[i].Omega - target))
+    if not same:
+        return []
+    chosen = [(same[0], member) for member in result.members(same[0])]
+    if len(chosen) == 1 and len(same) > 1:
+        other = next((i for i in same[1:] if result.members(i) != result.members(same[0])), same[1])
+        chosen.append((other, result.members(other)[0]))
+    out = []
+    for pos, member in sorted(chosen, key=lambda c: abs(result.modes[c[0]].Omega)):
+        mode = result.modes[pos]
+        grids = {q: result.field(pos, q, size, 0.0, member) for q in quantities}
+        first = next(iter(grids.values()))
+        outlines = result.outlines(pos, member)
+        out.append({"member": member, "Omega": complex(mode.Omega), "omega": complex(mode.omega),
+                    "kind": mode.kind, "x": first.x, "y": first.y,
+                    "region": np.asarray(first.region, np.int8),
+                    "fields": {q: np.asarray(g.values, np.float32) for q, g in grids.items()},
+                    "outlines": outlines, "primary": [k for k in outlines if k.rsplit(" ", 1)[0] == ring]})
+    return out
 
 
 def refine(params: Parameters, case: str, vessel: str, mode: Mode, seconds: float | None) -> Mode:

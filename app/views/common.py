@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import panel as pn
 from bokeh.core.properties import value
 from bokeh.models import BasicTickFormatter, Legend, LegendItem, LogTickFormatter
+from bokeh.palettes import RdBu11, Viridis256
 
+from solver.fields import QUANTITIES
 from solver.modes import Mode
 
 from ..style import BUTTON_GROUP_CSS
@@ -21,6 +24,34 @@ class LiveHTML(pn.pane.HTML):
 
     def _update(self, ref, model) -> None:
         model.update(text=self._get_properties(model.document)["text"])
+
+
+#: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
+SIGNED = {name for name, q in QUANTITIES.items() if q.signed}
+#: colour-bar labels of any magnitude in a few characters ('0', '0.25', '120', '4.0e-6')
+COMPACT_JS = """
+const a = Math.abs(tick);
+if (a === 0) return '0';
+return a >= 1e-2 && a < 1e4 ? String(+tick.toPrecision(3)) : tick.toExponential(1);
+"""
+
+
+def color_range(mapper, quantity: str, high: float) -> None:
+    """A field's colour map on ``mapper``: diverging over [-high, high] for a signed quantity,
+    Viridis over [0, high] for a magnitude (the field view, the finite-element pair)."""
+    high = float(high) or 1.0
+    if quantity in SIGNED:
+        mapper.palette, mapper.low, mapper.high = RdBu11[::-1], -high, high
+    else:
+        mapper.palette, mapper.low, mapper.high = Viridis256, 0.0, high
+
+
+def image_data(x: np.ndarray, y: np.ndarray, values: np.ndarray) -> dict:
+    """The source data of a Bokeh ``Image`` drawing ``values[i, j]`` at (x[j], y[i]) (x, y in m; the
+    plot in µm, float32: half the bytes of float64)."""
+    x, y = np.asarray(x) * 1e6, np.asarray(y) * 1e6
+    return {"image": [np.asarray(values, np.float32)], "x": [x[0]], "y": [y[0]], "dw": [x[-1] - x[0]],
+            "dh": [y[-1] - y[0]]}
 
 
 def button_group_stylesheet() -> str:

@@ -4,7 +4,10 @@ geometries the Bessel solution cannot do (an eccentric or elliptic ring: the spl
 Both runs are one engine task each (:func:`app.tasks.fem_modes`, background priority, the
 server's time limit), cancellable; the result is a table of the finite-element modes nearest the
 selected root, with their dominant circumferential number, its share of the energy and the
-difference from the exact root.
+difference from the exact root.  A geometry run also brings the fields of the pair of the selected
+n (sampled on the worker, :func:`app.tasks.fem_pair`): its cos (y-even) and sin (y-odd) members
+side by side on one colour scale (``md-fem-fields``), the quantity chosen there (instant: every
+offered quantity comes with the run).
 """
 
 from __future__ import annotations
@@ -13,15 +16,27 @@ import html
 import io
 import json
 
+import numpy as np
 import panel as pn
+from bokeh.models import (
+    ColorBar,
+    ColumnDataSource,
+    CustomJSTickFormatter,
+    Image,
+    LinearColorMapper,
+    MultiLine,
+)
+from bokeh.palettes import Viridis256
+from bokeh.plotting import figure
 
+from solver.fields import QUANTITIES
 from solver.modes import Mode
 
 from .. import tasks
 from ..engine import BACKGROUND, work_key
-from ..state import FEM_MESHES
+from ..state import FEM_MESHES, FEM_QUANTITIES
 from ..units import fmt_complex, per_radian
-from .common import LiveHTML
+from .common import COMPACT_JS, LiveHTML, add_glyph, color_range, image_data
 from .context import ModeContext, Services
 
 #: finite-element modes computed per run (nearest the selected root)
@@ -30,8 +45,99 @@ COUNT = 6
 TIME_LIMIT_FACTOR = 4.0
 
 
+#: what a member is, for the pair's titles and caption
+MEMBER_WORDS = {"cos": "cos member (y-even)", "sin": "sin member (y-odd)", "mixed": "mixed member"}
+
+
 def _unit_label(units: str) -> str:
     return {"nondim": "ω a1²/ν", "Hz": "Hz", "rad/s": "rad/s"}[units]
+
+
+def formatter(ctx: ModeContext):
+    """(z -> the nondimensional root z in the context's unit, as plain text; the unit's label; the
+    factor from nondimensional to that unit)."""
+    mode = ctx.mode
+    factor = per_radian(ctx.units, abs(mode.Omega) / abs(mode.omega))   # time scale T = Omega / omega
+    unit = _unit_label(ctx.units)
+
+    def show(z: complex, digits: int = 7, with_unit: bool = True) -> str:
+        text = fmt_complex(z * factor, digits)
+        return f"{text} {unit}" if with_unit else text
+
+    return show, unit, factor
+
+
+class PairFields:
+    """The two members of a pair side by side (``md-fem-fields``): one Bokeh image each, one colour
+    mapper for both (the same colour scale), the deformed ring drawn over, the root as title."""
+
+    def __init__(self, settings) -> None:
+        self.settings = settings
+        self.pair: list[dict] = []
+        self.titles: list[str] = []
+        self.quantity = pn.widgets.Select.from_param(
+            settings.param.quantity, name="pair field", width=220, css_classes=["md-fem-quantity"],
+            options={QUANTITIES[q].label: q for q in FEM_QUANTITIES})
+        self.mapper = LinearColorMapper(palette=Viridis256, nan_color=(0, 0, 0, 0))
+        self.figures, self.images, self.lines, self.bars = [], [], [], []
+        for _ in range(2):
+            fig = figure(height=340, width=320, sizing_mode="scale_width", max_width=360, match_aspect=True,
+                         tools="pan,wheel_zoom,reset,save", x_axis_label="x (µm)", y_axis_label="y (µm)",
+                         title="")
+            fig.toolbar.logo = None
+            image = ColumnDataSource({"image": [], "x": [], "y": [], "dw": [], "dh": []})
+            glyph = Image(image="image", x="x", y="y", dw="dw", dh="dh", color_mapper=self.mapper)
+            add_glyph(fig, glyph, image)
+            lines = ColumnDataSource({"xs": [], "ys": [], "color": []})
+            add_glyph(fig, MultiLine(xs="xs", ys="ys", line_color="color", line_width=2), lines)
+            bar = ColorBar(color_mapper=self.mapper, orientation="horizontal", height=10, padding=6,
+                           title_text_font_size="9pt", title_text_font_style="normal",
+                           formatter=CustomJSTickFormatter(code=COMPACT_JS))
+            fig.add_layout(bar, "below")
+            self.figures.append(fig)
+            self.images.append(image)
+            self.lines.append(lines)
+            self.bars.append(bar)
+        self.caption = LiveHTML("", styles={"font-size": "0.85em"}, css_classes=["md-fem-fields-caption"])
+        self.panel = pn.Column(
+            self.quantity,
+            pn.Row(*(pn.pane.Bokeh(f, sizing_mode="stretch_width", max_width=360) for f in self.figures),
+                   sizing_mode="stretch_width"),
+            self.caption, visible=False, sizing_mode="stretch_width", css_classes=["md-fem-fields"])
+        settings.param.watch(lambda e: self.draw(), "quantity")
+
+    def show(self, pair: list[dict], titles: list[str], caption: str) -> None:
+        """Draw ``pair`` (members of :func:`app.tasks.fem_pair`) with their ``titles``; none: hidden."""
+        self.pair, self.titles = pair, titles
+        self.caption.object = caption
+        self.panel.visible = bool(pair)
+        self.draw()
+
+    def shared_range(self) -> float:
+        """The largest |value| of the quantity over both members: the one colour scale."""
+        q = self.settings.quantity
+        values = [np.abs(m["fields"][q][np.isfinite(m["fields"][q])]) for m in self.pair]
+        return max((float(v.max()) for v in values if v.size), default=1.0)
+
+    def draw(self) -> None:
+        if not self.pair:
+            return
+        q = self.settings.quantity
+        color_range(self.mapper, q, self.shared_range())
+        info = QUANTITIES[q]
+        for k, fig in enumerate(self.figures):
+            member = self.pair[k] if k < len(self.pair) else None
+            fig.visible = member is not None
+            if member is None:
+                continue
+            self.images[k].data = image_data(member["x"], member["y"], member["fields"][q])
+            primary = set(member["primary"])
+            outlines = member["outlines"]
+            self.lines[k].data = {"xs": [np.asarray(x) * 1e6 for x, _ in outlines.values()],
+                                  "ys": [np.asarray(y) * 1e6 for _, y in outlines.values()],
+                                  "color": ["#d62728" if name in primary else "#444444" for name in outlines]}
+            fig.title.text = self.titles[k]
+            self.bars[k].title = f"{info.label} ({info.unit})" if info.unit else info.label
 
 
 class FemView:
@@ -63,12 +169,14 @@ class FemView:
         self.download = pn.widgets.FileDownload(callback=self._json, filename="microdisk-fem.json",
                                                 label="Download (JSON)", width=150, disabled=True)
         self.result = None          # (request, FemResult) of the last run shown
+        self.pair = PairFields(s)
         self.panel = pn.Column(
             self.info,
             pn.Row(self.widgets["mesh"], self.verify),
             pn.Row(self.widgets["eccentricity"], self.widgets["ellipticity"], self.run, self.stop,
                    self.spinner),
             self.result_html,
+            self.pair.panel,
             self.download,
             sizing_mode="stretch_width",
             css_classes=["md-fem"],
@@ -83,7 +191,8 @@ class FemView:
             f"Finite elements (scikit-fem, P2/P1 Taylor-Hood, no Fourier separation) for root {m.index} of "
             f"n = {m.n} ({ctx.case}, {ctx.vessel} vessel). <b>Verify</b> solves the concentric geometry "
             "and compares with the exact root; <b>Run geometry</b> moves the ring off centre (e / gap) or "
-            "squeezes it (b / a): the cos and sin members of a pair then split. A run takes seconds (coarse) "
+            "squeezes it (b / a): the cos and sin members of a pair then split, and their fields are "
+            "shown side by side. A run takes seconds (coarse) "
             "to a minute (fine) on the server"
             + (f", at most {self._time_limit():.0f} s." if self._time_limit() else ".")
         )
@@ -111,10 +220,13 @@ class FemView:
         jobs, engine = self.services.jobs, self.services.engine
         gen = jobs.current("fem")
         m = ctx.mode
-        key = work_key("fem", ctx.params, ctx.case, ctx.vessel, m.Omega, m.n, e, b, refine, COUNT)
+        quantities = () if verify else FEM_QUANTITIES        # a geometry run brings the pair's fields
+        key = work_key("fem", ctx.params, ctx.case, ctx.vessel, m.Omega, m.n, e, b, refine, COUNT, quantities,
+                       tasks.FEM_FIELD_SIZE)
         try:
             result = await engine.compute(key, tasks.fem_modes, ctx.params, ctx.case, ctx.vessel, COUNT,
-                                          m.Omega, m.n, refine, e, b, self._time_limit(), priority=BACKGROUND)
+                                          m.Omega, m.n, refine, e, b, self._time_limit(), quantities,
+                                          tasks.FEM_FIELD_SIZE, priority=BACKGROUND)
         except ImportError:
             jobs.apply("fem", gen, self._failed, "the finite elements need the optional extra: "
                        "pip install 'microdisk[fem]' (scikit-fem)")
@@ -137,10 +249,19 @@ class FemView:
         self.stop.disabled, self.run.disabled, self.verify.disabled = True, False, False
 
     # ---- showing -------------------------------------------------------------------------------
-    def _apply(self, req, result) -> None:
+    def _apply(self, req, run: dict) -> None:
+        result = run["result"]
         self.result = (req, result)
         self.services.status.set("fem")
         self.result_html.object = report(req, result)
+        ctx, verify, e, b, _ = req
+        show, _, _ = formatter(ctx)
+        pair = run["pair"]
+        titles = [f"{MEMBER_WORDS.get(m['member'], m['member'])}: ω = {show(m['Omega'], 6)}" for m in pair]
+        caption = (f"n = {ctx.mode.n} at e / gap = {e:g}, b / a = {b:g}: the pair's members (parity about "
+                   "the x axis, the direction of the shift) on one colour scale, real field at phase 0; "
+                   "the ring displacement drawn 0.1 a1 at its largest (1 nm amplitude).") if pair else ""
+        self.pair.show(pair, titles, caption)
         self.download.disabled = False
         self._done()
 
@@ -164,11 +285,11 @@ def report(req, result) -> str:
     split pair (eccentric, elliptic), then every mode found."""
     ctx, verify, e, b, _ = req
     mode = ctx.mode
-    factor = per_radian(ctx.units, abs(mode.Omega) / abs(mode.omega))   # time scale T = Omega / omega
-    unit = html.escape(_unit_label(ctx.units))
+    plain, unit, factor = formatter(ctx)
+    unit = html.escape(unit)
 
     def show(z: complex, digits: int = 7, with_unit: bool = True) -> str:
-        return f"{fmt_complex(z * factor, digits)} {unit}" if with_unit else fmt_complex(z * factor, digits)
+        return html.escape(plain(z, digits, with_unit))
 
     same = nearest_of_n(result, mode)
     head = f"{result.elements} elements, {result.dof} unknowns, {result.timing_s:.1f} s"
@@ -182,16 +303,18 @@ def report(req, result) -> str:
         lo, hi = sorted(same[:2], key=lambda f: abs(f.Omega))
         split = abs(hi.Omega - lo.Omega) / abs(mode.Omega)
         moved = abs(0.5 * (lo.Omega + hi.Omega) - mode.Omega) / abs(mode.Omega)
-        line = (f"<b>n = {mode.n} pair at e / gap = {e:g}, b / a = {b:g}</b>: {show(lo.Omega, 6)} and "
-                f"{show(hi.Omega, 6)}, split <b class='md-fem-split'>{split:.3e}</b> of |ω|; their mean "
+        line = (f"<b>n = {mode.n} pair at e / gap = {e:g}, b / a = {b:g}</b>: {show(lo.Omega, 6)} "
+                f"({lo.member}) and {show(hi.Omega, 6)} ({hi.member}), split "
+                f"<b class='md-fem-split'>{split:.3e}</b> of |ω|; their mean "
                 f"{moved:.2e} from the concentric exact root")
     else:
         line = (f"n = {mode.n}: {show(same[0].Omega, 6)}, multiplicity {same[0].multiplicity} "
                 "(the pair has not split)")
     rows = "".join(
-        f"<tr><td>{f.n}</td><td>{f.n_purity:.3f}</td><td>{f.multiplicity}</td>"
+        f"<tr><td>{f.n}</td><td>{f.n_purity:.3f}</td><td>{f.multiplicity}</td><td>{f.member}</td>"
         f"<td>{show(f.Omega, 7, False)}</td><td>{abs(f.Omega) * factor:.6g}</td><td>{f.kind}</td></tr>"
         for f in result.modes)
     table = ("<table class='md-fem-table' style='font-size:0.85em'><tr><th>n</th><th>n purity</th>"
-             f"<th>multiplicity</th><th>ω ({unit})</th><th>|ω|</th><th>kind</th></tr>{rows}</table>")
+             f"<th>multiplicity</th><th>member</th><th>ω ({unit})</th><th>|ω|</th><th>kind</th></tr>{rows}"
+             "</table>")
     return f"<p>{line} ({head})</p>{table}"

@@ -22,22 +22,14 @@ from bokeh.models import (
     Segment,
     Title,
 )
-from bokeh.palettes import RdBu11, Viridis256
+from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
 
-from solver.fields import QUANTITIES, Quantity
+from solver.fields import Quantity
 
 from ..widgets import checkbox
-from .common import LiveHTML, add_glyph, button_group_stylesheet
+from .common import COMPACT_JS, SIGNED, LiveHTML, add_glyph, button_group_stylesheet, color_range, image_data
 
-#: signed fields get a diverging colour map: all but the magnitudes (the solver's nonlinear ones)
-SIGNED = {name for name, q in QUANTITIES.items() if q.signed}
-#: colour-bar labels of any magnitude in a few characters ('0', '0.25', '120', '4.0e-6')
-COMPACT_JS = """
-const a = Math.abs(tick);
-if (a === 0) return '0';
-return a >= 1e-2 && a < 1e4 ? String(+tick.toPrecision(3)) : tick.toExponential(1);
-"""
 #: streamline colour on each colour map: white vanishes in RdBu's pale middle, dark in Viridis' dark end
 STREAM_COLORS = {"signed": "#222222", "magnitude": "white"}
 
@@ -183,24 +175,14 @@ class FieldView:
             self._draw(self._data, math.exp(-self.state.decay))
 
     def _draw(self, data: dict, factor: float) -> None:
-        x, y, v = data["x"] * 1e6, data["y"] * 1e6, data["values"]
+        v = data["values"]
         finite = v[np.isfinite(v)]
         q = data["quantity"]
         if finite.size:
             # the pair's members share the cos member's colour scale
-            hi = float(data.get("scale") or np.max(np.abs(finite))) or 1.0
-            if q in SIGNED:
-                self.mapper.palette, self.mapper.low, self.mapper.high = RdBu11[::-1], -hi, hi
-            else:
-                self.mapper.palette, self.mapper.low, self.mapper.high = Viridis256, 0.0, hi
+            color_range(self.mapper, q, data.get("scale") or np.max(np.abs(finite)))
         self.stream_line.line_color = STREAM_COLORS["signed" if q in SIGNED else "magnitude"]
-        self.image.data = {
-            "image": [(v * factor).astype(np.float32)],  # half the bytes of float64
-            "x": [x[0]],
-            "y": [y[0]],
-            "dw": [x[-1] - x[0]],
-            "dh": [y[-1] - y[0]],
-        }
+        self.image.data = image_data(data["x"], data["y"], v * factor)
         xs, ys, colors = [], [], []
         primary = set(data.get("primary", ()))   # the first solid's surfaces (the paper's ring)
         for name, (ox, oy) in data["outlines"].items():
