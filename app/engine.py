@@ -369,10 +369,10 @@ class Engine:
         return max(1, self._seen_workers)
 
     async def modes_many(self, params, case: str, vessel: str, ns, count: int, priority: int,
-                         guesses: dict | None = None) -> dict:
-        """Root sets of several n, n -> ModeSet (or the exception of that n), computed in one task
-        per worker instead of one per n (fewer scheduler messages while many sessions are open;
-        for one session the solves, ~5-15 ms per n, dominate either way)."""
+                         guesses: dict | None = None, tasks: int | None = None) -> dict:
+        """Root sets of several n, n -> ModeSet (or the exception of that n), computed in ``tasks``
+        tasks (default: one per worker) instead of one per n: a task costs ~7 ms of scheduling on
+        this 2-core machine (11 empty tasks: 71-116 ms), a warm solve 5-25 ms."""
         from .tasks import solve_modes_many
 
         out: dict = {}
@@ -385,7 +385,7 @@ class Engine:
                 todo.append(n)
         if not todo:
             return out
-        chunks = min(len(todo), self.worker_count())
+        chunks = min(len(todo), tasks or self.worker_count())
         groups = [tuple(todo[i::chunks]) for i in range(chunks)]   # interleaved: similar costs
         given = guesses or {}
         t0 = time.perf_counter()

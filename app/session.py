@@ -84,6 +84,11 @@ REFINE_ABOVE = 1e-11
 #: at most this long (s) a session's background roots wait for its visible field
 FIELD_FIRST_S = 2.0
 
+#: during a drag the spectrum is redrawn at most every LIVE_REDRAW_S (s), and the n are solved
+#: in this many groups per worker (each one engine task at a time)
+LIVE_REDRAW_S = 0.05
+LIVE_GROUPS_PER_WORKER = 2
+
 #: the sessions alive in this process (for /health; a closed tab's session leaves once collected)
 LIVE: weakref.WeakSet = weakref.WeakSet()
 
@@ -122,7 +127,7 @@ class Explorer:
         self._refining: str | None = None  # the key of the selected root's mpmath polish
         self._url_settled = False  # the URL has been rewritten from the state once (after connecting)
         self._live_in_flight = False  # the spectrum job running is a live one (a slider is dragged)
-        self._next_live: SpectrumRequest | None = None  # the drag's newest position, after that one
+        self._live_req: SpectrumRequest | None = None  # the drag's newest position
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
@@ -215,20 +220,21 @@ class Explorer:
         case = st.configuration
         cases = ("vacuum", "outer", "both") if (st.overlay and not live and not st.stack) else (case,)
         req = SpectrumRequest(p, case, st.vessel, ns, count, cases, live, index=st.index)
-        if live and self._live_in_flight and self.jobs.running("spectrum"):
-            # during a drag the solve in flight finishes and is shown; the newest position goes next
-            # (cancelling it for each new position showed 0-3 spectra in a 2-s drag)
-            self._next_live = req
-            return
-        self._next_live = None
+        if live:
+            self._live_req = req
+            if self._live_in_flight and self.jobs.running("spectrum"):
+                # during a drag the solves in flight finish and are shown; the newest position goes
+                # next (cancelling them for each new position showed 0-3 spectra in a 2-s drag)
+                return
         self._live_in_flight = live
         self.jobs.run("spectrum", self._spectrum_work, req)
         self.status.set("busy", "computing roots…")
 
     async def _roots(self, params: Parameters, case: str, vessel: str, ns, count: int,
-                     priority: int, ranked: bool) -> tuple[dict, dict[int, str]]:
+                     priority: int, ranked: bool, tasks: int | None = None) -> tuple[dict, dict[int, str]]:
         """Root sets for every n (in parallel on the engine) and, per n, why one is missing.
-        ``ranked``: the i-th n gets priority - i, so all sessions' first units go first."""
+        ``ranked``: one task per n, the i-th at priority - i, so all sessions' first units go first;
+        else ``tasks`` tasks (default: one per worker)."""
         if ranked:
             results = await asyncio.gather(
                 *(self.engine.modes(params, case, vessel, n, count, priority - i,
@@ -239,7 +245,7 @@ class Explorer:
         else:  # foreground: all n in as few tasks as there are workers
             many = await self.engine.modes_many(
                 params, case, vessel, ns, count, priority,
-                {n: self._guesses.get((case, vessel, n)) for n in ns})
+                {n: self._guesses.get((case, vessel, n)) for n in ns}, tasks=tasks)
             results = [many[n] for n in ns]
         out, errors = {}, {}
         for n, r in zip(ns, results):
@@ -256,39 +262,97 @@ class Explorer:
         return out, errors
 
     async def _spectrum_work(self, req: SpectrumRequest) -> None:
-        """One spectrum request; during a drag (live requests) the same job goes on with the drag's
-        newest position as soon as a solve is done, while the previous result is being drawn."""
-        while True:
+        """One spectrum request: a committed one in phases (:meth:`_spectrum_step`), a drag's
+        positions by :meth:`_live_work` until it has caught up with the newest."""
+        if not req.live:
             await self._spectrum_step(req)
-            if not req.live:
-                return
-            req, self._next_live = self._next_live, None
-            if req is None:
-                self._live_in_flight = False
-                return
+            return
+        try:
+            await self._live_work()
+        finally:
+            self._live_in_flight = False
+
+    async def _live_work(self) -> None:
+        """A slider drag.  The n are split into interleaved groups (LIVE_GROUPS_PER_WORKER per
+        worker); each group, one engine task at a time, solves the drag's newest position as soon as
+        its previous solve is done.  The spectrum is redrawn whenever a group has new roots (at most
+        every LIVE_REDRAW_S), the other n keeping the roots of the position their group solved
+        last: updates come every fraction of a full solve, and the n that cost more (high n, a
+        cold search after a jump) do not hold the others back.  The release recomputes every n at
+        one position (a committed request)."""
+        gen = self.jobs.current("spectrum")
+        first = self._live_req
+        shown = self.shown
+        solved: dict[int, object] = {}        # n -> the roots of the position its group solved last
+        position: dict[int, SpectrumRequest] = {}    # n -> that position
+        if shown is not None and shown.case == first.case and shown.vessel == first.vessel:
+            solved = dict(self.spectra.get(shown.case, {}))
+            position = dict.fromkeys(solved, shown)
+        errors: dict[int, str] = {}
+        fresh = asyncio.Event()
+
+        def apply() -> None:
+            # shown: the position of the selected n (its roots, the readout and any field agree)
+            newest = self._live_req
+            req = position.get(self.state.n, newest)
+            spectra = {n: ms for n, ms in solved.items() if n in newest.ns}
+            self.jobs.apply("spectrum", gen, self._spectrum_apply, req, {req.case: spectra}, dict(errors))
+
+        async def chain(group: tuple[int, ...]) -> None:
+            done_for = None
+            while True:
+                req = self._live_req
+                if req is done_for or req.case != first.case or req.vessel != first.vessel:
+                    return
+                ns = tuple(n for n in group if n in req.ns)
+                out, errs = await self._roots(req.params, req.case, req.vessel, ns, req.count, FOREGROUND,
+                                              False, tasks=1)
+                for n in ns:
+                    errors.pop(n, None)
+                solved.update(out)
+                position.update(dict.fromkeys(out, req))
+                errors.update(errs)
+                done_for = req
+                fresh.set()
+
+        async def redraw() -> None:
+            while True:
+                await fresh.wait()
+                fresh.clear()
+                apply()
+                await asyncio.sleep(LIVE_REDRAW_S)
+
+        groups = max(1, min(len(first.ns), LIVE_GROUPS_PER_WORKER * self.engine.worker_count()))
+        t0 = time.perf_counter()
+        drawing = asyncio.ensure_future(redraw())
+        try:
+            await asyncio.gather(*(chain(first.ns[i::groups]) for i in range(groups)))
+            if fresh.is_set():
+                apply()
+        finally:
+            drawing.cancel()
+        trace(f"live roots: {1e3 * (time.perf_counter() - t0):.0f} ms")
 
     async def _spectrum_step(self, req: SpectrumRequest) -> None:
         """The lowest roots first (foreground) and shown, then the higher roots and the overlaid
         cases (background)."""
         gen = self.jobs.current("spectrum")
         need = max(1, req.index + 1)
-        lowest = req.count if req.live else min(need, req.count)
-        final = req.live or (lowest >= req.count and len(req.cases) == 1)
+        lowest = min(need, req.count)
+        final = lowest >= req.count and len(req.cases) == 1
         t0 = time.perf_counter()
         quick, errors = await self._roots(req.params, req.case, req.vessel, req.ns, lowest, FOREGROUND, False)
-        trace(f"lowest roots ({'live' if req.live else 'committed'}): "
-              f"{1e3 * (time.perf_counter() - t0):.0f} ms")
+        trace(f"lowest roots (committed): {1e3 * (time.perf_counter() - t0):.0f} ms")
         first = req if final else replace(req, count=lowest, cases=(req.case,), partial=True)
         self.jobs.apply("spectrum", gen, self._spectrum_apply, first, {req.case: quick}, errors)
-        if not req.live:  # the field of the selected mode, in the foreground, before background work
-            self.jobs.apply("spectrum", gen, self._after_apply)
+        # the field of the selected mode, in the foreground, before background work
+        self.jobs.apply("spectrum", gen, self._after_apply)
         if final:
             return
-        if not req.live:
-            # the field job starts in that tick: let it take a worker before this session's own
-            # background work does (Dask does not preempt a running task; the field waited ~350 ms)
-            await self.jobs.flush()
-            await self.jobs.settled("field", FIELD_FIRST_S)
+        # the field job starts in that tick: let it take a worker before this session's own
+        # background work does (Dask does not preempt a running task; the field waited ~350 ms)
+        await self.jobs.flush()
+        await self.jobs.settled("field", FIELD_FIRST_S)
         out = {}
         for case in req.cases:
             out[case], errs = await self._roots(
@@ -468,7 +532,7 @@ class Explorer:
             and st.n in self.spectra.get(self.shown.case, {})
             and len(self.spectra[self.shown.case][st.n].modes) > st.index
         )
-        if not have:
+        if not have or self._live_in_flight:  # during a drag the n shown may be of other positions
             self.request_spectrum(live=False)
         else:
             self._redraw()

@@ -165,6 +165,11 @@ def _error_estimate(z: complex, x: np.ndarray, y: np.ndarray, sens: float, log_d
     return float(min(max(err, ERROR_FLOOR), 1.0))
 
 
+def _mirrored(found: list[complex]) -> list[complex]:
+    """The distinct roots with Re >= 0 (a root and its mirror -conj(z) are one), by |z|."""
+    return sorted(rootfind._distinct([complex(abs(z.real), z.imag) for z in found], 1e-8), key=abs)
+
+
 def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vacuum: bool):
     """Snap axis roots, keep Re >= 0, and estimate the quality of the ``count`` lowest: one batch.
 
@@ -173,7 +178,7 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
     real axis), so a sign change of D across a bracket on the axis, wider than ten times the
     error estimate, proves the root lies on the axis exactly.  Returns (roots, [(residual,
     error)], notes)."""
-    mirrored = sorted(rootfind._distinct([complex(abs(z.real), z.imag) for z in found], 1e-8), key=abs)
+    mirrored = _mirrored(found)
     chosen = np.array(mirrored[:count], dtype=complex)
     axis = []   # (index, t, axis direction)
     for i, z in enumerate(mirrored):
@@ -755,4 +760,15 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
         circle, ev = rootfind.resolved_circle(batch, R, tail_tol=None)
     if not circle.resolved:
         return None
-    return found, circle.radius, circle.winding - origin_zeros, evals + ev
+    inside = circle.winding - origin_zeros
+    if len(_mirrored(found)) < inside <= _WARM_MOMENT_ROOTS:
+        # roots moved into the disk below the tracked ones (the overdamped fluid roots descend
+        # as a gap widens): the circle's moments locate them all, one more polish finishes them
+        located = rootfind.newton_sums_to_roots(circle.moments, inside)
+        start = located[located.real >= -1e-6 * np.abs(located)]
+        z, conv, ev2 = rootfind.polish(batch, start)
+        ev += ev2
+        if conv.all():
+            found = [w for w in rootfind._distinct(found + [complex(v) for v in z], 1e-8)
+                     if abs(w) < circle.radius]
+    return found, circle.radius, inside, evals + ev

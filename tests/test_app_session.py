@@ -51,7 +51,10 @@ class GatedEngine:
             raise
         return find_modes(params, case, vessel, n, count, high_precision=False)
 
-    async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None):
+    def worker_count(self) -> int:
+        return 2
+
+    async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None, tasks=None):
         results = await asyncio.gather(*(self.modes(params, case, vessel, n, count, priority) for n in ns),
                                        return_exceptions=True)
         return dict(zip(ns, results))
@@ -469,15 +472,30 @@ def test_a_drag_shows_intermediate_spectra(monkeypatch):
     then the newest position is solved (the ones in between are skipped)."""
 
     class StepEngine(GatedEngine):
+        """Every computation at one position (the ring radius a1) waits for that position's event."""
+
         def __init__(self):
             super().__init__()
             self.steps: list[tuple[float, asyncio.Event]] = []
 
-        async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None):
-            step = asyncio.Event()
-            self.steps.append((params.a1, step))
+        def position(self, params) -> asyncio.Event:
+            for a1, event in self.steps:
+                if a1 == params.a1:
+                    return event
+            self.steps.append((params.a1, asyncio.Event()))
+            return self.steps[-1][1]
+
+        async def modes(self, params, case, vessel, n, count, priority, guesses=None):
             try:
-                await step.wait()
+                await self.position(params).wait()
+            except asyncio.CancelledError:
+                self.cancelled += 1
+                raise
+            return find_modes(params, case, vessel, n, count, high_precision=False)
+
+        async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None, tasks=None):
+            try:
+                await self.position(params).wait()
             except asyncio.CancelledError:
                 self.cancelled += 1
                 raise
@@ -514,6 +532,74 @@ def test_a_drag_shows_intermediate_spectra(monkeypatch):
             if ex.shown.params.a1 == pytest.approx(5.3e-6):
                 break
         assert ex.shown.params.a1 == pytest.approx(5.3e-6) and engine.cancelled == cancelled
+        ex._destroyed(None)
+
+    run(main)
+
+
+def test_a_drag_redraws_each_group_as_it_is_solved(monkeypatch):
+    """During a drag the n are solved in groups, each one task at a time: the spectrum is redrawn
+    as soon as one group has the new position's roots, the other n keeping the previous ones."""
+
+    class Groups(GatedEngine):
+        def __init__(self):
+            super().__init__()
+            self.groups: dict[tuple[int, ...], asyncio.Event] = {}
+            self.tasks: list[int | None] = []
+
+        async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None, tasks=None):
+            if abs(params.a1 - 5.2e-6) < 1e-12:        # the drag's position: one gate per group
+                self.tasks.append(tasks)
+                await self.groups.setdefault(tuple(ns), asyncio.Event()).wait()
+            return {n: find_modes(params, case, vessel, n, count, high_precision=False) for n in ns}
+
+    async def main():
+        engine = Groups()
+        engine.release()
+        ex, onload = explorer(engine, monkeypatch=monkeypatch)
+        onload[0]()
+        for _ in range(300):
+            await asyncio.sleep(0.01)
+            if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
+                break
+        before = dict(ex.spectra[ex.shown.case])
+        ns = sorted(before)
+        PAPER_A1 = ex.shown.params.a1
+        ex.state.a1_um = 5.2                            # a live position
+        for _ in range(100):
+            await asyncio.sleep(0.01)
+            if len(engine.groups) == 4:
+                break
+        groups = sorted(engine.groups)                  # two per worker, interleaved, one task each
+        assert sorted(n for g in groups for n in g) == ns and len(groups) == 4
+        assert set(engine.tasks) == {1}
+        selected = next(g for g in groups if ex.state.n in g)
+        other = next(g for g in groups if ex.state.n not in g)
+        engine.groups[other].set()                      # one group is solved
+        for _ in range(100):
+            await asyncio.sleep(0.01)
+            if ex.spectra[ex.shown.case][other[0]] is not before[other[0]]:
+                break
+        shown = ex.spectra[ex.shown.case]
+        assert all(shown[n] is not before[n] for n in other)            # the new position's roots
+        assert shown[other[0]].modes[0].Omega != before[other[0]].modes[0].Omega
+        assert all(shown[n] is before[n] for g in groups if g != other for n in g)  # the previous ones
+        # the position shown is the selected n's (the readout and the field use it with its roots)
+        assert ex.shown.params.a1 == pytest.approx(PAPER_A1)
+        engine.groups[selected].set()
+        for _ in range(100):
+            await asyncio.sleep(0.01)
+            if ex.shown.params.a1 == pytest.approx(5.2e-6):
+                break
+        assert ex.shown.params.a1 == pytest.approx(5.2e-6)
+        groups = [g for g in groups if g not in (selected, other)]
+        for g in groups:
+            engine.groups[g].set()
+        for _ in range(200):
+            await asyncio.sleep(0.01)
+            if all(ex.spectra[ex.shown.case][n] is not before[n] for n in ns):
+                break
+        assert all(ex.spectra[ex.shown.case][n] is not before[n] for n in ns)
         ex._destroyed(None)
 
     run(main)
