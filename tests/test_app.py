@@ -473,6 +473,23 @@ def test_the_fem_tab_verifies_the_selected_mode(server, page):
     assert data["verify"] and data["exact"]["n"] == 2 and data["modes"]
 
 
+def test_the_fem_tab_shows_the_split_pair_fields(server, page):
+    """An eccentric ring (coarse mesh, e / gap = 0.4 from the URL): 'Run geometry' gives the split
+    and the two members' fields side by side (md-fem-fields: two plots), their roots as titles."""
+    pytest.importorskip("skfem")
+    page.goto(server + "?fem_mesh=coarse&fem_eccentricity=0.4")
+    wait_readout(page, 2)
+    page.get_by_text("Finite elements", exact=True).click()
+    page.locator(".md-fem-run button").click()
+    page.locator(".md-fem-split").wait_for(timeout=120_000)
+    fields = page.locator(".md-fem-fields")
+    fields.locator("canvas").first.wait_for(timeout=60_000)
+    page.wait_for_timeout(500)
+    assert fields.locator(".bk-Canvas, .bk-canvas, canvas").count() >= 2
+    assert "the pair's members" in page.locator(".md-fem-fields-caption div").first.inner_text()
+    shot(page, "app-fem-pair", page.locator(".md-fem").first)
+
+
 def test_the_page_needs_no_network(server, page):
     """A lecture hall without a network: no request leaves the server (no web font, no CDN
     stylesheet), on the first page and in every tab."""

@@ -68,7 +68,7 @@ def test_fem_tab_verifies_the_mode_and_splits_an_eccentric_pair(monkeypatch):
         assert len(glyphs) == 2 and glyphs[0].color_mapper is glyphs[1].color_mapper is panel.mapper
         top = max(np.nanmax(np.abs(src.data["image"][0])) for src in panel.images)
         assert panel.mapper.high == pytest.approx(top, rel=1e-6) and panel.mapper.low == -panel.mapper.high
-        assert sorted(f.title.text.split(" member")[0] for f in panel.figures) == ["cos", "sin"]
+        assert sorted(f.title.text.split(" (")[0] for f in panel.figures) == ["cos", "sin"]
         assert all("ω =" in f.title.text for f in panel.figures)
         calls = len(engine.calls)
         view.settings.quantity = "speed"            # every quantity came with the run: no new task

@@ -45,8 +45,8 @@ COUNT = 6
 TIME_LIMIT_FACTOR = 4.0
 
 
-#: what a member is, for the pair's titles and caption
-MEMBER_WORDS = {"cos": "cos member (y-even)", "sin": "sin member (y-odd)", "mixed": "mixed member"}
+#: what a member is, for the pair's titles
+MEMBER_WORDS = {"cos": "cos (y-even)", "sin": "sin (y-odd)", "mixed": "mixed"}
 
 
 def _unit_label(units: str) -> str:
@@ -85,6 +85,7 @@ class PairFields:
                          tools="pan,wheel_zoom,reset,save", x_axis_label="x (µm)", y_axis_label="y (µm)",
                          title="")
             fig.toolbar.logo = None
+            fig.title.text_font_size = "10pt"
             image = ColumnDataSource({"image": [], "x": [], "y": [], "dw": [], "dh": []})
             glyph = Image(image="image", x="x", y="y", dw="dw", dh="dh", color_mapper=self.mapper)
             add_glyph(fig, glyph, image)
@@ -255,12 +256,14 @@ class FemView:
         self.services.status.set("fem")
         self.result_html.object = report(req, result)
         ctx, verify, e, b, _ = req
-        show, _, _ = formatter(ctx)
+        show, unit, _ = formatter(ctx)
         pair = run["pair"]
-        titles = [f"{MEMBER_WORDS.get(m['member'], m['member'])}: ω = {show(m['Omega'], 6)}" for m in pair]
-        caption = (f"n = {ctx.mode.n} at e / gap = {e:g}, b / a = {b:g}: the pair's members (parity about "
-                   "the x axis, the direction of the shift) on one colour scale, real field at phase 0; "
-                   "the ring displacement drawn 0.1 a1 at its largest (1 nm amplitude).") if pair else ""
+        titles = [f"{MEMBER_WORDS.get(m['member'], m['member'])}: ω = {show(m['Omega'], 6, False)}"
+                  for m in pair]
+        caption = (f"n = {ctx.mode.n} at e / gap = {e:g}, b / a = {b:g}, ω in {html.escape(unit)}: the "
+                   "pair's members (parity about the x axis, the direction of the shift) on one colour "
+                   "scale, real field at phase 0; the ring displacement drawn 0.1 a1 at its largest (1 nm "
+                   "amplitude).") if pair else ""
         self.pair.show(pair, titles, caption)
         self.download.disabled = False
         self._done()
