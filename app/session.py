@@ -84,6 +84,9 @@ REFINE_ABOVE = 1e-11
 #: at most this long (s) a session's background roots wait for its visible field
 FIELD_FIRST_S = 2.0
 
+#: the first live request of a drag waits this long (s) for a release that would supersede it
+LIVE_DEBOUNCE_S = 0.05
+
 #: during a drag the spectrum is redrawn at most every LIVE_REDRAW_S (s), and the n are solved
 #: in this many groups per worker (each one engine task at a time)
 LIVE_REDRAW_S = 0.05
@@ -123,6 +126,7 @@ class Explorer:
         self._roots_args: tuple | None = None
         self._queued: str | None = None  # 'live' | 'committed': a spectrum request waiting for the next tick
         self._flush_scheduled = False
+        self._debounce: asyncio.TimerHandle | None = None  # the first live request of a drag, waiting
         self._url_dirty = False
         self._refining: str | None = None  # the key of the selected root's mpmath polish
         self._url_settled = False  # the URL has been rewritten from the state once (after connecting)
@@ -505,15 +509,32 @@ class Explorer:
         self._queue_spectrum(live=False)
 
     def _queue_spectrum(self, live: bool) -> None:
-        """The requests of one burst of browser events (a key press sends value and value_throttled)
-        become one submission on the next tick: no live solve is started only to be superseded."""
+        """The requests of one burst of browser events become one submission: a committed one on the
+        next tick; the first live one of a drag after LIVE_DEBOUNCE_S, because a key press sends
+        its value and then, ~30 ms later, its release (a live solve started in between only kept
+        the workers busy when the committed one came)."""
         self._queued = "committed" if (not live or self._queued == "committed") else "live"
+        if self._queued == "live" and not self._live_in_flight and not self._flush_scheduled:
+            try:
+                loop = asyncio.get_running_loop()
+            except RuntimeError:  # no event loop (a script): at once
+                loop = None
+            if loop is not None:
+                self._flush_scheduled = True
+                self._debounce = loop.call_later(
+                    LIVE_DEBOUNCE_S, lambda: self.jobs.apply("queue", None, self._flush_spectrum))
+                return
+        if self._queued == "committed" and self._debounce is not None:
+            self._debounce.cancel()
+            self._debounce = None
+            self._flush_scheduled = False
         if not self._flush_scheduled:
             self._flush_scheduled = True
             self.jobs.apply("queue", None, self._flush_spectrum)
 
     def _flush_spectrum(self) -> None:
         self._flush_scheduled = False
+        self._debounce = None
         kind, self._queued = self._queued, None
         if kind is not None:
             self.request_spectrum(live=kind == "live")

@@ -18,7 +18,7 @@ pytest.importorskip("distributed")
 from app.engine import BACKGROUND, FOREGROUND, Engine, ResultCache, work_key  # noqa: E402
 from app.jobs import SessionJobs  # noqa: E402
 from app.limits import Limits  # noqa: E402
-from app.session import LIVE, Explorer  # noqa: E402
+from app.session import LIVE, LIVE_DEBOUNCE_S, Explorer  # noqa: E402
 from app.state import ExplorerState, from_query  # noqa: E402
 from solver.modes import find_modes  # noqa: E402
 from solver.params import PRESETS  # noqa: E402
@@ -513,7 +513,8 @@ def test_a_drag_shows_intermediate_spectra(monkeypatch):
                 break
         first = len(engine.steps)
         ex.state.a1_um = 5.1                            # a drag: the first position cancels the page's
-        await settle()                                  # background roots ...
+        await asyncio.sleep(2 * LIVE_DEBOUNCE_S)        # background roots (after the debounce) ...
+        await settle()
         cancelled = engine.cancelled
         for a1 in (5.2, 5.3):                           # ... the next two, one tick apart, cancel nothing
             ex.state.a1_um = a1
@@ -532,6 +533,49 @@ def test_a_drag_shows_intermediate_spectra(monkeypatch):
             if ex.shown.params.a1 == pytest.approx(5.3e-6):
                 break
         assert ex.shown.params.a1 == pytest.approx(5.3e-6) and engine.cancelled == cancelled
+        ex._destroyed(None)
+
+    run(main)
+
+
+def test_a_key_press_starts_no_live_solve(monkeypatch):
+    """A key press on a slider sends its value, then its release ~30 ms later: the live request
+    waits LIVE_DEBOUNCE_S, so only the committed request is solved; a drag's first position is
+    solved once that wait is over."""
+
+    class Recording(GatedEngine):
+        def __init__(self):
+            super().__init__()
+            self.live_groups = 0
+
+        async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None, tasks=None):
+            self.live_groups += tasks == 1               # the drag's groups ask for one task each
+            return await super().modes_many(params, case, vessel, ns, count, priority, guesses, tasks)
+
+    async def main():
+        engine = Recording()
+        engine.release()
+        ex, onload = explorer(engine, monkeypatch=monkeypatch)
+        onload[0]()
+        for _ in range(300):
+            await asyncio.sleep(0.01)
+            if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
+                break
+        ex.state.a1_um = 5.1                            # the value ...
+        await asyncio.sleep(0.3 * LIVE_DEBOUNCE_S)
+        ex.state.param.trigger("commit")                # ... and the release of one key press
+        for _ in range(300):
+            await asyncio.sleep(0.01)
+            if ex.shown.params.a1 == pytest.approx(5.1e-6) and not ex.jobs.running("spectrum"):
+                break
+        assert ex.shown.params.a1 == pytest.approx(5.1e-6) and not ex.shown.live
+        assert engine.live_groups == 0
+        ex.state.a1_um = 5.2                            # a drag's first position: solved live
+        for _ in range(300):
+            await asyncio.sleep(0.01)
+            if ex.shown.params.a1 == pytest.approx(5.2e-6):
+                break
+        assert ex.shown.live and engine.live_groups > 0
         ex._destroyed(None)
 
     run(main)
