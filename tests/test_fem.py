@@ -302,6 +302,8 @@ def test_eccentric_pair_members_are_even_and_odd_and_differ():
 
 def test_field_input_is_checked(outer3):
     result, pos, _ = outer3
+    same = result.field(result.modes[pos], "pressure", 16, member="sin").values     # a mode or its position
+    assert np.array_equal(same, result.field(pos, "pressure", 16, member="sin").values, equal_nan=True)
     with pytest.raises(FemError, match="quantity"):
         result.field(pos, "stress_rr")
     with pytest.raises(FemError, match="member"):
