@@ -84,13 +84,12 @@ REFINE_ABOVE = 1e-11
 #: at most this long (s) a session's background roots wait for its visible field
 FIELD_FIRST_S = 2.0
 
-#: the first live request of a drag waits this long (s) for a release that would supersede it
-LIVE_DEBOUNCE_S = 0.05
-
 #: during a drag the spectrum is redrawn at most every LIVE_REDRAW_S (s), and the n are solved
 #: in this many groups per worker (each one engine task at a time)
-LIVE_REDRAW_S = 0.05
+LIVE_REDRAW_S = 0.1
 LIVE_GROUPS_PER_WORKER = 2
+#: and the complex plane at most every LIVE_PLANE_S (s)
+LIVE_PLANE_S = 0.4
 
 #: the sessions alive in this process (for /health; a closed tab's session leaves once collected)
 LIVE: weakref.WeakSet = weakref.WeakSet()
@@ -126,12 +125,15 @@ class Explorer:
         self._roots_args: tuple | None = None
         self._queued: str | None = None  # 'live' | 'committed': a spectrum request waiting for the next tick
         self._flush_scheduled = False
-        self._debounce: asyncio.TimerHandle | None = None  # the first live request of a drag, waiting
         self._url_dirty = False
         self._refining: str | None = None  # the key of the selected root's mpmath polish
         self._url_settled = False  # the URL has been rewritten from the state once (after connecting)
         self._live_in_flight = False  # the spectrum job running is a live one (a slider is dragged)
+        self._plane_drawn = 0.0  # when the complex plane was last redrawn (time.perf_counter)
+        self._dragging = False  # live requests since the last committed one (the n shown may be of
+        #                         different positions)
         self._live_req: SpectrumRequest | None = None  # the drag's newest position
+        self._commit_after_live: SpectrumRequest | None = None  # a release at that position
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
@@ -224,12 +226,20 @@ class Explorer:
         case = st.configuration
         cases = ("vacuum", "outer", "both") if (st.overlay and not live and not st.stack) else (case,)
         req = SpectrumRequest(p, case, st.vessel, ns, count, cases, live, index=st.index)
+        self._dragging = live
+        live_running = self._live_in_flight and self.jobs.running("spectrum")
         if live:
             self._live_req = req
-            if self._live_in_flight and self.jobs.running("spectrum"):
+            self._commit_after_live = None
+            if live_running:
                 # during a drag the solves in flight finish and are shown; the newest position goes
                 # next (cancelling them for each new position showed 0-3 spectra in a 2-s drag)
                 return
+        elif live_running and _inputs(self._live_req) == _inputs(req):
+            # the release of a key press or of a drag at the position being solved: the live
+            # solves are the committed request's first phase; it follows them in the same job
+            self._commit_after_live = req
+            return
         self._live_in_flight = live
         self.jobs.run("spectrum", self._spectrum_work, req)
         self.status.set("busy", "computing roots…")
@@ -275,15 +285,20 @@ class Explorer:
             await self._live_work()
         finally:
             self._live_in_flight = False
+        committed, self._commit_after_live = self._commit_after_live, None
+        if committed is not None:
+            await self._spectrum_step(committed)
 
     async def _live_work(self) -> None:
-        """A slider drag.  The n are split into interleaved groups (LIVE_GROUPS_PER_WORKER per
-        worker); each group, one engine task at a time, solves the drag's newest position as soon as
-        its previous solve is done.  The spectrum is redrawn whenever a group has new roots (at most
-        every LIVE_REDRAW_S), the other n keeping the roots of the position their group solved
-        last: updates come every fraction of a full solve, and the n that cost more (high n, a
-        cold search after a jump) do not hold the others back.  The release recomputes every n at
-        one position (a committed request)."""
+        """A slider drag.  The n are split into groups: the selected n alone (the first update of a
+        drag comes after one solve), the others interleaved (similar costs), LIVE_GROUPS_PER_WORKER
+        groups per worker.  Each group, one engine task at a time, solves the drag's newest position
+        as soon as its previous solve is done.  The spectrum is redrawn whenever a group has new
+        roots (at most every LIVE_REDRAW_S), the other n keeping the roots of the position their
+        group solved last: updates come every fraction of a full solve, and the n that cost more
+        (high n, a cold search after a jump) do not hold the others back.  The release recomputes
+        every n at one position (a committed request), or, at the position being solved, follows
+        the live solves in the same job."""
         gen = self.jobs.current("spectrum")
         first = self._live_req
         shown = self.shown
@@ -326,11 +341,13 @@ class Explorer:
                 apply()
                 await asyncio.sleep(LIVE_REDRAW_S)
 
-        groups = max(1, min(len(first.ns), LIVE_GROUPS_PER_WORKER * self.engine.worker_count()))
+        rest = tuple(n for n in first.ns if n != self.state.n)
+        count = max(1, min(len(rest), LIVE_GROUPS_PER_WORKER * self.engine.worker_count()))
+        groups = [(self.state.n,)] * (self.state.n in first.ns) + [rest[i::count] for i in range(count)]
         t0 = time.perf_counter()
         drawing = asyncio.ensure_future(redraw())
         try:
-            await asyncio.gather(*(chain(first.ns[i::groups]) for i in range(groups)))
+            await asyncio.gather(*(chain(g) for g in groups))
             if fresh.is_set():
                 apply()
         finally:
@@ -413,13 +430,19 @@ class Explorer:
         req = self.shown
         if req is None:
             return
+        t0 = time.perf_counter()
         st = self.state
         sel = (st.n, st.index)
         main = {n: ms for n, ms in self.spectra.get(req.case, {}).items() if n in st.ns() or n == st.n}
         self.spectrum.update(
             req.case, req.vessel, req.params, {**self.spectra, req.case: main}, st.units, sel
         )
-        self.plane.update(main, st.units, sel)
+        now = time.perf_counter()
+        if not self._dragging or now >= self._plane_drawn + LIVE_PLANE_S:
+            # mid-drag the complex plane follows less often than the spectrum: each redraw of a plot
+            # costs the browser ~25-50 ms of painting on this machine (a CPU profile of a drag)
+            self.plane.update(main, st.units, sel)
+            self._plane_drawn = now
         self._roots_args = (req.params, req.case, req.vessel, main)
         if self.state.tab == "roots":
             self._roots_view().update(*self._roots_args)
@@ -427,6 +450,8 @@ class Explorer:
             self.roots.stale = True
         self.readout.update(self.selected_mode(), self._selected_certified())
         self._refine_selected()
+        trace(f"spectrum drawn{' (live)' if self._dragging else ''}: "
+              f"{1e3 * (time.perf_counter() - t0):.0f} ms")
 
     # ---- the selected root in high precision ---------------------------------------------------
     def _refine_selected(self) -> None:
@@ -509,32 +534,15 @@ class Explorer:
         self._queue_spectrum(live=False)
 
     def _queue_spectrum(self, live: bool) -> None:
-        """The requests of one burst of browser events become one submission: a committed one on the
-        next tick; the first live one of a drag after LIVE_DEBOUNCE_S, because a key press sends
-        its value and then, ~30 ms later, its release (a live solve started in between only kept
-        the workers busy when the committed one came)."""
+        """The requests of one burst of browser events (a key press sends value and value_throttled)
+        become one submission on the next tick: no live solve is started only to be superseded."""
         self._queued = "committed" if (not live or self._queued == "committed") else "live"
-        if self._queued == "live" and not self._live_in_flight and not self._flush_scheduled:
-            try:
-                loop = asyncio.get_running_loop()
-            except RuntimeError:  # no event loop (a script): at once
-                loop = None
-            if loop is not None:
-                self._flush_scheduled = True
-                self._debounce = loop.call_later(
-                    LIVE_DEBOUNCE_S, lambda: self.jobs.apply("queue", None, self._flush_spectrum))
-                return
-        if self._queued == "committed" and self._debounce is not None:
-            self._debounce.cancel()
-            self._debounce = None
-            self._flush_scheduled = False
         if not self._flush_scheduled:
             self._flush_scheduled = True
             self.jobs.apply("queue", None, self._flush_spectrum)
 
     def _flush_spectrum(self) -> None:
         self._flush_scheduled = False
-        self._debounce = None
         kind, self._queued = self._queued, None
         if kind is not None:
             self.request_spectrum(live=kind == "live")
@@ -553,7 +561,7 @@ class Explorer:
             and st.n in self.spectra.get(self.shown.case, {})
             and len(self.spectra[self.shown.case][st.n].modes) > st.index
         )
-        if not have or self._live_in_flight:  # during a drag the n shown may be of other positions
+        if not have or self._dragging:  # mid-drag the n shown may be of different positions
             self.request_spectrum(live=False)
         else:
             self._redraw()

@@ -12,9 +12,12 @@ protocol competes with the server), from the key press to:
   a frame has been drawn since;
 - *field*: the field view's caption names the new root (its data arrive in the same message).
 
-Then *drag*: the mouse drags the gap slider's handle 240 px in 2 s (24 moves, 83 ms apart, as a
-slow hand), and the page logs every time the spectrum changes; printed: the updates shown during
-the drag and the longest wait between two (target: an update at least every 150 ms).
+Then *drag*: the gap slider's handle is dragged 240 px in 2 s (24 pointer moves, 83 ms apart, as a
+slow hand; dispatched by a timer in the page, so that no round trip of the test driver spaces them
+out), and the page logs every time the spectrum changes; printed: the updates shown during the
+drag, the longest wait between two (target: an update at least every 150 ms), the longest interval
+between two moves (the page's timers run late when the machine is busy: the hand's position itself
+came late) and the longest wait from a move to the next update.
 
 Then *fresh page*: a new browser context opens the page and the time from ``goto`` until the readout
 shows a root is taken, three times with the default URL (its roots are in the server's cache, as
@@ -92,9 +95,20 @@ WATCH_JS = """
 """
 
 
-# Installs window.__drag: the times (ms) at which the spectrum's lowest-root source changes.
+# Installs window.__drag and drags the gap slider's handle from inside the page: mouse events on a
+# timer (a round trip of Playwright's mouse per move took 70-300 ms on the loaded machine, so the
+# moves themselves came 120-330 ms apart); records the times (ms) of the moves and of every change
+# of the spectrum's lowest-root source.
 DRAG_JS = """
-() => {
+([moves, step, interval]) => {
+  const find = (root, sel) => {
+    const hit = root.querySelector(sel);
+    if (hit) return hit;
+    for (const el of root.querySelectorAll('*')) {
+      if (el.shadowRoot) { const h = find(el.shadowRoot, sel); if (h) return h; }
+    }
+    return null;
+  };
   const lowest = () => {
     for (const doc of Bokeh.documents) {
       const src = doc.get_model_by_name('md-lowest');
@@ -102,7 +116,11 @@ DRAG_JS = """
     }
     return '';
   };
-  const w = {t0: performance.now(), times: [], last: lowest(), stop: false};
+  const host = find(document, '.md-slider-gap_um');
+  const handle = find(host.shadowRoot || host, '.noUi-handle');
+  const box = handle.getBoundingClientRect();
+  const x0 = box.left + box.width / 2, y0 = box.top + box.height / 2;
+  const w = {t0: performance.now(), times: [], moves: [], last: lowest(), stop: false, done: false};
   window.__drag = w;
   const tick = () => {
     const v = lowest();
@@ -110,28 +128,48 @@ DRAG_JS = """
     if (!w.stop) requestAnimationFrame(tick);
   };
   requestAnimationFrame(tick);
+  // noUiSlider listens to mouse events in Chromium (navigator.pointerEnabled is undefined)
+  const opts = (x, buttons) => ({bubbles: true, composed: true, cancelable: true, clientX: x, clientY: y0,
+                                 buttons, button: 0, view: window});
+  handle.dispatchEvent(new MouseEvent('mousedown', opts(x0, 1)));
+  let i = 0;
+  const move = () => {
+    i += 1;
+    w.moves.push(performance.now() - w.t0);
+    handle.dispatchEvent(new MouseEvent('mousemove', opts(x0 + step * i, 1)));
+    if (i < moves) { setTimeout(move, interval); return; }
+    setTimeout(() => {
+      w.duration = performance.now() - w.t0;
+      handle.dispatchEvent(new MouseEvent('mouseup', opts(x0 + step * i, 0)));
+      w.done = true;
+    }, interval);
+  };
+  setTimeout(move, 0);
 }
 """
 
 
-def drag(page, moves: int = 24, step_px: float = 10.0, interval_ms: float = 83.0) -> tuple[int, float, float]:
-    """Drag the gap slider's handle slowly; (spectra shown during the drag, longest wait between
-    two updates (ms, from the first move to the release), drag duration (ms))."""
-    handle = page.locator(".md-slider-gap_um .noUi-handle").first
-    box = handle.bounding_box()
-    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-    page.mouse.move(x, y)
-    page.mouse.down()
-    page.evaluate(DRAG_JS)
-    for i in range(moves):
-        page.mouse.move(x + step_px * (i + 1), y)
-        page.wait_for_timeout(interval_ms)
-    duration = page.evaluate("() => performance.now() - window.__drag.t0")
-    page.mouse.up()
-    logged = page.evaluate("() => (window.__drag.stop = true, window.__drag.times)")
-    times = [t for t in logged if t <= duration]
-    gaps = [b - a for a, b in zip([0.0, *times], [*times, duration])]
-    return len(times), max(gaps), duration
+def drag(page, moves: int = 24, step_px: float = 10.0,
+         interval_ms: float = 83.0) -> tuple[int, float, float, float, float]:
+    """Drag the gap slider's handle slowly (from inside the page, :data:`DRAG_JS`); (spectra shown
+    during the drag, longest wait between two updates (ms, from the first move to the last move plus
+    one interval), drag duration (ms), longest interval between two moves (ms), longest wait from a
+    move to the next update (ms))."""
+    page.evaluate(DRAG_JS, [moves, step_px, interval_ms])
+    page.wait_for_function("() => window.__drag.done", timeout=60_000, polling=200)
+    w = page.evaluate("() => (window.__drag.stop = true, window.__drag)")
+    start, duration = w["moves"][0], w["duration"]
+    times = [t for t in w["times"] if start <= t <= duration]
+    gaps = [b - a for a, b in zip([start, *times], [*times, duration])]
+    move_gaps = [b - a for a, b in zip(w["moves"], w["moves"][1:])]
+    # from each update (or the start), the first move after it, to the next update: how long a
+    # position the hand has reached waits to be shown
+    lags = []
+    for a, b in zip([start - 1e-9, *times], [*times, duration]):
+        moved = [m for m in w["moves"] if a < m < b]
+        if moved:
+            lags.append(b - moved[0])
+    return len(times), max(gaps), duration - start, max(move_gaps), max(lags)
 
 
 def main() -> None:
@@ -202,9 +240,10 @@ def main() -> None:
             f"slider -> {name}: median {1e3 * statistics.median(xs):.0f} ms, p95 {1e3 * p95:.0f} ms, "
             f"max {1e3 * max(xs):.0f} ms (target p95 {1e3 * target:.0f} ms, n={len(xs)})"
         )
-    for shown, gap, duration in drags:
+    for shown, gap, duration, move_gap, lag in drags:
         print(f"drag of the gap slider for {duration / 1e3:.1f} s: {shown} spectra shown, longest wait "
-              f"{gap:.0f} ms (target: an update at least every 150 ms)")
+              f"{gap:.0f} ms (target: an update at least every 150 ms); longest interval between two "
+              f"moves {move_gap:.0f} ms, longest wait from a move to the next update {lag:.0f} ms")
     for name, xs in pages.items():
         print(f"fresh page ({name}) -> readout: {', '.join(f'{x:.2f}' for x in xs)} s (target 2 s)")
 

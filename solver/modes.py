@@ -400,8 +400,10 @@ def _relocate_near_origin(stack: system.Model, n: int, roots: list[complex], ref
     return new if len(new) == len(refuted) else None
 
 
-def _count_with_mirrors(zs: list[complex]) -> int:
-    return sum(1 if z.real == 0 else 2 for z in zs)
+def _count_with_mirrors(zs: list[complex], axis_rtol: float = 0.0) -> int:
+    """Roots in the disk that ``zs`` (Re >= 0) stand for: 1 for one on the imaginary axis (|Re z| <=
+    axis_rtol |z|; exactly 0 once snapped), 2 for a root and its mirror -conj(z)."""
+    return sum(1 if abs(z.real) <= axis_rtol * abs(z) else 2 for z in zs)
 
 
 @overload
@@ -761,7 +763,7 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     if not circle.resolved:
         return None
     inside = circle.winding - origin_zeros
-    if len(_mirrored(found)) < inside <= _WARM_MOMENT_ROOTS:
+    if _count_with_mirrors(_mirrored(found), axis_rtol=1e-5) < inside <= _WARM_MOMENT_ROOTS:
         # roots moved into the disk below the tracked ones (the overdamped fluid roots descend
         # as a gap widens): the circle's moments locate them all, one more polish finishes them
         located = rootfind.newton_sums_to_roots(circle.moments, inside)

@@ -18,7 +18,7 @@ pytest.importorskip("distributed")
 from app.engine import BACKGROUND, FOREGROUND, Engine, ResultCache, work_key  # noqa: E402
 from app.jobs import SessionJobs  # noqa: E402
 from app.limits import Limits  # noqa: E402
-from app.session import LIVE, LIVE_DEBOUNCE_S, Explorer  # noqa: E402
+from app.session import LIVE, Explorer  # noqa: E402
 from app.state import ExplorerState, from_query  # noqa: E402
 from solver.modes import find_modes  # noqa: E402
 from solver.params import PRESETS  # noqa: E402
@@ -513,8 +513,7 @@ def test_a_drag_shows_intermediate_spectra(monkeypatch):
                 break
         first = len(engine.steps)
         ex.state.a1_um = 5.1                            # a drag: the first position cancels the page's
-        await asyncio.sleep(2 * LIVE_DEBOUNCE_S)        # background roots (after the debounce) ...
-        await settle()
+        await settle()                                  # background roots ...
         cancelled = engine.cancelled
         for a1 in (5.2, 5.3):                           # ... the next two, one tick apart, cancel nothing
             ex.state.a1_um = a1
@@ -538,22 +537,34 @@ def test_a_drag_shows_intermediate_spectra(monkeypatch):
     run(main)
 
 
-def test_a_key_press_starts_no_live_solve(monkeypatch):
-    """A key press on a slider sends its value, then its release ~30 ms later: the live request
-    waits LIVE_DEBOUNCE_S, so only the committed request is solved; a drag's first position is
-    solved once that wait is over."""
+def test_a_key_press_is_solved_once(monkeypatch):
+    """A key press on a slider sends its value, then its release ~30 ms later: the live solve of the
+    value is the committed request's first phase, which follows it in the same job (nothing is
+    cancelled, no root is solved twice)."""
 
-    class Recording(GatedEngine):
+    class Caching(GatedEngine):
+        """Caches root sets per (a1, n, count), as the engine does."""
+
         def __init__(self):
             super().__init__()
+            self.solved: list[tuple[float, int, int]] = []
             self.live_groups = 0
+            self.cache: dict = {}
 
         async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None, tasks=None):
             self.live_groups += tasks == 1               # the drag's groups ask for one task each
-            return await super().modes_many(params, case, vessel, ns, count, priority, guesses, tasks)
+            out = {}
+            for n in ns:
+                key = (params.a1, n, count)
+                if key not in self.cache:
+                    await asyncio.sleep(0.02)
+                    self.solved.append(key)
+                    self.cache[key] = find_modes(params, case, vessel, n, count, high_precision=False)
+                out[n] = self.cache[key]
+            return out
 
     async def main():
-        engine = Recording()
+        engine = Caching()
         engine.release()
         ex, onload = explorer(engine, monkeypatch=monkeypatch)
         onload[0]()
@@ -561,21 +572,19 @@ def test_a_key_press_starts_no_live_solve(monkeypatch):
             await asyncio.sleep(0.01)
             if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
                 break
+        cancelled = engine.cancelled
         ex.state.a1_um = 5.1                            # the value ...
-        await asyncio.sleep(0.3 * LIVE_DEBOUNCE_S)
+        await asyncio.sleep(0.03)
         ex.state.param.trigger("commit")                # ... and the release of one key press
         for _ in range(300):
             await asyncio.sleep(0.01)
-            if ex.shown.params.a1 == pytest.approx(5.1e-6) and not ex.jobs.running("spectrum"):
+            if (ex.shown.params.a1 == pytest.approx(5.1e-6) and not ex.shown.live
+                    and not ex.jobs.running("spectrum")):
                 break
-        assert ex.shown.params.a1 == pytest.approx(5.1e-6) and not ex.shown.live
-        assert engine.live_groups == 0
-        ex.state.a1_um = 5.2                            # a drag's first position: solved live
-        for _ in range(300):
-            await asyncio.sleep(0.01)
-            if ex.shown.params.a1 == pytest.approx(5.2e-6):
-                break
-        assert ex.shown.live and engine.live_groups > 0
+        assert ex.shown.params.a1 == pytest.approx(5.1e-6) and not ex.shown.live  # committed, shown
+        assert engine.live_groups > 0 and engine.cancelled == cancelled
+        at = [key for key in engine.solved if key[0] == pytest.approx(5.1e-6) and key[2] == 1]
+        assert len(at) == len(set(at)) == len(ex.shown.ns)   # every n once
         ex._destroyed(None)
 
     run(main)
@@ -612,12 +621,13 @@ def test_a_drag_redraws_each_group_as_it_is_solved(monkeypatch):
         ex.state.a1_um = 5.2                            # a live position
         for _ in range(100):
             await asyncio.sleep(0.01)
-            if len(engine.groups) == 4:
+            if len(engine.groups) == 1 + min(len(ns) - 1, 4):
                 break
-        groups = sorted(engine.groups)                  # two per worker, interleaved, one task each
-        assert sorted(n for g in groups for n in g) == ns and len(groups) == 4
+        groups = sorted(engine.groups)                  # the selected n, then two per worker, one task each
+        assert sorted(n for g in groups for n in g) == ns and len(groups) == 1 + min(len(ns) - 1, 4)
+        assert (ex.state.n,) in groups
         assert set(engine.tasks) == {1}
-        selected = next(g for g in groups if ex.state.n in g)
+        selected = (ex.state.n,)
         other = next(g for g in groups if ex.state.n not in g)
         engine.groups[other].set()                      # one group is solved
         for _ in range(100):

@@ -47,6 +47,9 @@ class ReadoutView:
                 "padding": "4px 8px",
                 "background": "rgba(31, 119, 180, 0.08)",  # a tint of the accent: light and dark themes
                 "border-radius": "4px",
+                # two lines whatever the digits: a readout whose height changed with its text made
+                # the browser lay out (and repaint) the whole page at each update of a drag
+                "min-height": "3.4em",
             },
         )
 
