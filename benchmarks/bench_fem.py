@@ -1,6 +1,7 @@
-"""Table 2 (rigid vessel, lowest root of each n) by the finite-element solver against the exact
-Bessel solver, and a mesh-convergence table: ``OPENBLAS_NUM_THREADS=1 python benchmarks/bench_fem.py
-[table|convergence] [--refine K]``.  Prints Markdown rows (FE, exact, relative error, DOF, seconds)."""
+"""Table 2 (rigid vessel, lowest root of each n) and the elastic vessel by the finite-element solver
+against the exact Bessel solver, and a mesh-convergence table: ``OPENBLAS_NUM_THREADS=1 python
+benchmarks/bench_fem.py [table|elastic|convergence] [--refine K]``.  Prints Markdown rows (FE, exact,
+relative error, DOF, seconds)."""
 
 from __future__ import annotations
 
@@ -14,12 +15,15 @@ from solver.params import PAPER
 from solver.reference import TABLE2
 
 
-def one(case: str, n: int, refine: float = 1.0) -> tuple[complex, complex, float, int, float, float]:
-    exact = find_modes(PAPER, case, "rigid", n, 1).modes[0].Omega
-    printed = TABLE2[case][n]
+def one(case: str, n: int, refine: float = 1.0,
+        vessel: str = "rigid") -> tuple[complex, complex, float, int, float, float]:
+    exact = find_modes(PAPER, case, vessel, n, 1).modes[0].Omega
+    # the target: the paper's printed value for the rigid vessel (what a user without the exact
+    # solver would give), the exact root for the elastic one (the paper prints none)
+    printed = TABLE2[case][n] if vessel == "rigid" else abs(exact)
     target = printed if case == "vacuum" else 1j * printed
     t0, c0 = time.perf_counter(), time.process_time()
-    result = fem_modes(PAPER, case, "rigid", count=1, target=target, refine=refine, n_hint=n)
+    result = fem_modes(PAPER, case, vessel, count=1, target=target, refine=refine, n_hint=n)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     mode = min((m for m in result.modes if m.n == n), key=lambda m: abs(m.Omega - exact))
     return mode.Omega, exact, abs(mode.Omega - exact) / abs(exact), result.dof, seconds, cpu
@@ -39,6 +43,15 @@ def table(refine: float) -> None:
                   flush=True)
 
 
+def elastic(refine: float) -> None:
+    """Both fluids, elastic vessel (no printed reference: against the exact solver)."""
+    print("| n | FE | exact | rel. err | DOF | wall s | CPU s |")
+    print("|---|---|---|---|---|---|---|")
+    for n in range(11):
+        fe, exact, rel, dof, s, cpu = one("both", n, refine, "elastic")
+        print(f"| {n} | {_fmt(fe)} | {_fmt(exact)} | {rel:.1e} | {dof} | {s:.1f} | {cpu:.1f} |", flush=True)
+
+
 def convergence() -> None:
     print("| case, n | refine | DOF | wall s | CPU s | rel. error | rate |")
     print("|---|---|---|---|---|---|---|")
@@ -54,7 +67,8 @@ def convergence() -> None:
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", nargs="?", default="table", choices=("table", "convergence"))
+    ap.add_argument("what", nargs="?", default="table", choices=("table", "elastic", "convergence"))
     ap.add_argument("--refine", type=float, default=1.0)
     args = ap.parse_args()
-    table(args.refine) if args.what == "table" else convergence()
+    {"table": lambda: table(args.refine), "elastic": lambda: elastic(args.refine),
+     "convergence": convergence}[args.what]()
