@@ -316,6 +316,11 @@ class Explorer:
             req = position.get(self.state.n, newest)
             spectra = {n: ms for n, ms in solved.items() if n in newest.ns}
             self.jobs.apply("spectrum", gen, self._spectrum_apply, req, {req.case: spectra}, dict(errors))
+            committed = self._commit_after_live
+            if committed is not None and req is newest and _inputs(newest) == _inputs(committed):
+                # released where the selected n is solved: its field need not wait for the other n
+                # (the committed request's own refresh then finds it computed or running)
+                self.jobs.apply("spectrum", gen, self._after_apply)
 
         async def chain(group: tuple[int, ...]) -> None:
             done_for = None
