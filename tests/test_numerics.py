@@ -89,6 +89,40 @@ def test_warm_start_matches_cold():
         assert a.Omega == pytest.approx(b.Omega, rel=1e-11)
 
 
+def test_warm_start_through_a_widening_gap():
+    """A dragged gap slider: each position 70 % wider than the last, warm-started from the previous
+    roots.  The overdamped fluid roots descend as the gap widens, so roots move into the warm circle
+    below the tracked one: they are located from the circle's moments (before, the count failed and
+    the cold search ran), and every result equals the cold search's and is certified."""
+    import solver.modes as modes
+
+    cold_runs = []
+    real_cold = modes._cold
+
+    def counting_cold(*args, **kwargs):
+        cold_runs.append(1)
+        return real_cold(*args, **kwargs)
+
+    guesses = {}
+    warm_runs = 0
+    for gap in 9.5e-6 * 1.7 ** np.arange(5):                 # 9.5 -> 79 um
+        p = PAPER.replace(a3=PAPER.a2 + gap, a4=PAPER.a2 + gap + (PAPER.a4 - PAPER.a3))
+        for n in (0, 7, 9):
+            cold = find_modes(p, "both", "rigid", n, 1, high_precision=False)
+            if n in guesses:
+                before = len(cold_runs)
+                modes._cold = counting_cold
+                try:
+                    warm = find_modes(p, "both", "rigid", n, 1, guesses=guesses[n], high_precision=False)
+                finally:
+                    modes._cold = real_cold
+                warm_runs += len(cold_runs) == before
+                assert warm.certified
+                assert warm.modes[0].Omega == pytest.approx(cold.modes[0].Omega, rel=1e-9)
+            guesses[n] = cold.guesses()
+    assert warm_runs >= 10                                  # of 12: the warm path, not the fallback
+
+
 def test_bad_warm_start_falls_back_to_cold():
     """Guesses that miss a root fail the count and trigger the full search: never silently wrong."""
     p = PAPER
