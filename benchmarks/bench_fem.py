@@ -16,7 +16,8 @@ from solver.reference import TABLE2
 
 
 def one(case: str, n: int, refine: float = 1.0,
-        vessel: str = "rigid") -> tuple[complex, complex, float, int, float, float]:
+        vessel: str = "rigid") -> tuple[complex, complex, float, int, float, float, int]:
+    """(FE root, exact root, relative error, DOF, wall s, CPU s, triangles) of the lowest root of n."""
     exact = find_modes(PAPER, case, vessel, n, 1).modes[0].Omega
     # the target: the paper's printed value for the rigid vessel (what a user without the exact
     # solver would give), the exact root for the elastic one (the paper prints none)
@@ -26,7 +27,8 @@ def one(case: str, n: int, refine: float = 1.0,
     result = fem_modes(PAPER, case, vessel, count=1, target=target, refine=refine, n_hint=n)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     mode = min((m for m in result.modes if m.n == n), key=lambda m: abs(m.Omega - exact))
-    return mode.Omega, exact, abs(mode.Omega - exact) / abs(exact), result.dof, seconds, cpu
+    rel = abs(mode.Omega - exact) / abs(exact)
+    return mode.Omega, exact, rel, result.dof, seconds, cpu, result.elements
 
 
 def _fmt(z: complex) -> str:
@@ -38,7 +40,7 @@ def table(refine: float) -> None:
     print("|---|---|---|---|---|---|---|---|")
     for case in ("vacuum", "outer", "both"):
         for n in range(11):
-            fe, exact, rel, dof, s, cpu = one(case, n, refine)
+            fe, exact, rel, dof, s, cpu, _ = one(case, n, refine)
             print(f"| {case} | {n} | {_fmt(fe)} | {_fmt(exact)} | {rel:.1e} | {dof} | {s:.1f} | {cpu:.1f} |",
                   flush=True)
 
@@ -48,20 +50,20 @@ def elastic(refine: float) -> None:
     print("| n | FE | exact | rel. err | DOF | wall s | CPU s |")
     print("|---|---|---|---|---|---|---|")
     for n in range(11):
-        fe, exact, rel, dof, s, cpu = one("both", n, refine, "elastic")
+        fe, exact, rel, dof, s, cpu, _ = one("both", n, refine, "elastic")
         print(f"| {n} | {_fmt(fe)} | {_fmt(exact)} | {rel:.1e} | {dof} | {s:.1f} | {cpu:.1f} |", flush=True)
 
 
 def convergence() -> None:
-    print("| case, n | refine | DOF | wall s | CPU s | rel. error | rate |")
-    print("|---|---|---|---|---|---|---|")
+    print("| case, n | refine | triangles | DOF | wall s | CPU s | rel. error | rate |")
+    print("|---|---|---|---|---|---|---|---|")
     for case, n in (("vacuum", 10), ("outer", 2), ("outer", 10), ("both", 10)):
         prev = None
         for refine in (0.5, 0.7):
-            _, _, rel, dof, s, cpu = one(case, n, refine)
+            _, _, rel, dof, s, cpu, triangles = one(case, n, refine)
             rate = "" if prev is None else f"{math.log(prev[0] / rel) / math.log(refine / prev[1]):.2f}"
-            print(f"| {case}, {n} | {refine} | {dof} | {s:.1f} | {cpu:.1f} | {rel:.2e} | {rate} |",
-                  flush=True)
+            print(f"| {case}, {n} | {refine} | {triangles} | {dof} | {s:.1f} | {cpu:.1f} | {rel:.2e} "
+                  f"| {rate} |", flush=True)
             prev = (rel, refine)
 
 
