@@ -88,8 +88,10 @@ FIELD_FIRST_S = 2.0
 #: in this many groups per worker (each one engine task at a time)
 LIVE_REDRAW_S = 0.1
 LIVE_GROUPS_PER_WORKER = 2
-#: and the complex plane at most every LIVE_PLANE_S (s)
+#: and the complex plane at most every LIVE_PLANE_S (s); a drag's solves queue just below the
+#: foreground (a field, any session's committed roots go first)
 LIVE_PLANE_S = 0.4
+LIVE_PRIORITY = FOREGROUND - 1
 
 #: the sessions alive in this process (for /health; a closed tab's session leaves once collected)
 LIVE: weakref.WeakSet = weakref.WeakSet()
@@ -329,7 +331,7 @@ class Explorer:
                 if req is done_for or req.case != first.case or req.vessel != first.vessel:
                     return
                 ns = tuple(n for n in group if n in req.ns)
-                out, errs = await self._roots(req.params, req.case, req.vessel, ns, req.count, FOREGROUND,
+                out, errs = await self._roots(req.params, req.case, req.vessel, ns, req.count, LIVE_PRIORITY,
                                               False, tasks=1)
                 for n in ns:
                     errors.pop(n, None)
