@@ -98,6 +98,17 @@ def run(main) -> None:
     assert not t.is_alive(), "test coroutine did not finish"
 
 
+async def shown_page(engine, monkeypatch) -> Explorer:
+    """An explorer whose browser has connected and whose first spectrum, every phase, is shown."""
+    ex, onload = explorer(engine, monkeypatch=monkeypatch)
+    onload[0]()
+    for _ in range(300):
+        await asyncio.sleep(0.01)
+        if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
+            break
+    return ex
+
+
 async def settle(steps: int = 20) -> None:
     for _ in range(steps):
         await asyncio.sleep(0)
@@ -566,12 +577,7 @@ def test_a_key_press_is_solved_once(monkeypatch):
     async def main():
         engine = Caching()
         engine.release()
-        ex, onload = explorer(engine, monkeypatch=monkeypatch)
-        onload[0]()
-        for _ in range(300):
-            await asyncio.sleep(0.01)
-            if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
-                break
+        ex = await shown_page(engine, monkeypatch)
         cancelled = engine.cancelled
         ex.state.a1_um = 5.1                            # the value ...
         await asyncio.sleep(0.03)
@@ -609,12 +615,7 @@ def test_a_drag_redraws_each_group_as_it_is_solved(monkeypatch):
     async def main():
         engine = Groups()
         engine.release()
-        ex, onload = explorer(engine, monkeypatch=monkeypatch)
-        onload[0]()
-        for _ in range(300):
-            await asyncio.sleep(0.01)
-            if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
-                break
+        ex = await shown_page(engine, monkeypatch)
         before = dict(ex.spectra[ex.shown.case])
         ns = sorted(before)
         PAPER_A1 = ex.shown.params.a1
