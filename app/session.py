@@ -258,7 +258,7 @@ class Explorer:
                   for i, n in enumerate(ns)),
                 return_exceptions=True,
             )
-        else:  # foreground: all n in as few tasks as there are workers
+        else:  # foreground: all n in ``tasks`` tasks (default: one per worker)
             many = await self.engine.modes_many(
                 params, case, vessel, ns, count, priority,
                 {n: self._guesses.get((case, vessel, n)) for n in ns}, tasks=tasks)
@@ -311,17 +311,21 @@ class Explorer:
             position = dict.fromkeys(solved, shown)
         errors: dict[int, str] = {}
         fresh = asyncio.Event()
+        field_started = False
 
         def apply() -> None:
+            nonlocal field_started
             # shown: the position of the selected n (its roots, the readout and any field agree)
             newest = self._live_req
             req = position.get(self.state.n, newest)
             spectra = {n: ms for n, ms in solved.items() if n in newest.ns}
             self.jobs.apply("spectrum", gen, self._spectrum_apply, req, {req.case: spectra}, dict(errors))
             committed = self._commit_after_live
-            if committed is not None and req is newest and _inputs(newest) == _inputs(committed):
+            if (not field_started and committed is not None and req is newest
+                    and _inputs(newest) == _inputs(committed)):
                 # released where the selected n is solved: its field need not wait for the other n
                 # (the committed request's own refresh then finds it computed or running)
+                field_started = True
                 self.jobs.apply("spectrum", gen, self._after_apply)
 
         async def chain(group: tuple[int, ...]) -> None:
@@ -348,9 +352,12 @@ class Explorer:
                 apply()
                 await asyncio.sleep(LIVE_REDRAW_S)
 
-        rest = tuple(n for n in first.ns if n != self.state.n)
-        count = max(1, min(len(rest), LIVE_GROUPS_PER_WORKER * self.engine.worker_count()))
-        groups = [(self.state.n,)] * (self.state.n in first.ns) + [rest[i::count] for i in range(count)]
+        selected = self.state.n
+        rest = tuple(n for n in first.ns if n != selected)
+        n_groups = max(1, min(len(rest), LIVE_GROUPS_PER_WORKER * self.engine.worker_count()))
+        groups = [rest[i::n_groups] for i in range(n_groups)]
+        if selected in first.ns:
+            groups.insert(0, (selected,))
         t0 = time.perf_counter()
         drawing = asyncio.ensure_future(redraw())
         try:

@@ -118,6 +118,8 @@ def omega_scale(stack: Stack) -> float:
 
 #: half-widths (relative) of the brackets that test for a root on an axis
 _SNAP_WIDTHS = (1e-9, 1e-7, 1e-5, 1e-3)
+#: a root with |Re| (|Im| in vacuum) below this fraction of |z| is a candidate for the axis
+_AXIS_RTOL = 1e-5
 
 
 #: the error estimate (:func:`_error_estimate`) is the largest of ENTRIES_FACTOR x the running
@@ -182,9 +184,9 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
     chosen = np.array(mirrored[:count], dtype=complex)
     axis = []   # (index, t, axis direction)
     for i, z in enumerate(mirrored):
-        if abs(z.real) < 1e-5 * abs(z):
+        if abs(z.real) < _AXIS_RTOL * abs(z):
             axis.append((i, z.imag, 1j))
-        elif vacuum and abs(z.imag) < 1e-5 * abs(z):
+        elif vacuum and abs(z.imag) < _AXIS_RTOL * abs(z):
             axis.append((i, z.real, 1.0))
     snap_pts = [t * (1 + s * w) * d for _, t, d in axis for w in _SNAP_WIDTHS for s in (-1, 1)]
     h = 1e-7 * np.abs(chosen)
@@ -725,6 +727,13 @@ _WARM_MOMENT_ROOTS = 6
 _WARM_POINTS = 32
 
 
+def _moment_starts(circle, inside: int) -> np.ndarray:
+    """The ``inside`` roots located from a circle's contour moments, those with Re >= 0 (to
+    round-off): starting values one polishing step from the roots."""
+    located = rootfind.newton_sums_to_roots(circle.moments, inside)
+    return located[located.real >= -1e-6 * np.abs(located)]
+
+
 def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     """Polish ``guesses`` and count the roots inside one circle (argument principle).
 
@@ -745,8 +754,7 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     if 0 < inside <= _WARM_MOMENT_ROOTS:
         # the circle's moments locate the roots inside it far better than the previous
         # parameters' roots do (see _WARM_POINTS): one polishing step instead of four
-        moment_roots = rootfind.newton_sums_to_roots(circle.moments, inside)
-        start = moment_roots[moment_roots.real >= -1e-6 * np.abs(moment_roots)]
+        start = _moment_starts(circle, inside)
         if start.size >= count:
             z, conv, evals = rootfind.polish(batch, start)
     if z is None or not conv.all() or len(rootfind._distinct([complex(v) for v in z], 1e-8)) < count:
@@ -763,12 +771,10 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     if not circle.resolved:
         return None
     inside = circle.winding - origin_zeros
-    if _count_with_mirrors(_mirrored(found), axis_rtol=1e-5) < inside <= _WARM_MOMENT_ROOTS:
+    if _count_with_mirrors(_mirrored(found), axis_rtol=_AXIS_RTOL) < inside <= _WARM_MOMENT_ROOTS:
         # roots moved into the disk below the tracked ones (the overdamped fluid roots descend
         # as a gap widens): the circle's moments locate them all, one more polish finishes them
-        located = rootfind.newton_sums_to_roots(circle.moments, inside)
-        start = located[located.real >= -1e-6 * np.abs(located)]
-        z, conv, ev2 = rootfind.polish(batch, start)
+        z, conv, ev2 = rootfind.polish(batch, _moment_starts(circle, inside))
         ev += ev2
         if conv.all():
             found = [w for w in rootfind._distinct(found + [complex(v) for v in z], 1e-8)
