@@ -25,6 +25,7 @@ from bokeh.models import (
     Image,
     LinearColorMapper,
     MultiLine,
+    Title,
 )
 from bokeh.palettes import Viridis256
 from bokeh.plotting import figure
@@ -83,9 +84,8 @@ class PairFields:
         for _ in range(2):
             fig = figure(height=340, width=320, sizing_mode="scale_width", max_width=360, match_aspect=True,
                          tools="pan,wheel_zoom,reset,save", x_axis_label="x (µm)", y_axis_label="y (µm)",
-                         title="")
-            fig.toolbar.logo = None
-            fig.title.text_font_size = "10pt"
+                         title=Title(text="", text_font_size="10pt"))   # a model: a str title is not
+            fig.toolbar.logo = None                                     # converted in every context
             image = ColumnDataSource({"image": [], "x": [], "y": [], "dw": [], "dh": []})
             glyph = Image(image="image", x="x", y="y", dw="dw", dh="dh", color_mapper=self.mapper)
             add_glyph(fig, glyph, image)
