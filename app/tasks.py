@@ -119,8 +119,6 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
     ``phase`` rad), outlines, optional velocity arrows and streamlines (µm, float32); ``member``
     'sin': the other member of the degenerate pair, on the colour scale of the cos member
     (``scale``: the largest |value| of the cos member's grid)."""
-    from solver.fields import streamlines
-
     with time_limit(seconds):
         t0 = time.perf_counter()
         shape = mode_shape(params, case, vessel, mode)
@@ -147,7 +145,7 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
             "quantity": quantity,
             "phase": ph,
             "arrows": None,
-            "stream_xy": (np.zeros(0, np.float32), np.zeros(0, np.float32)),
+            "stream_xy": None,    # not asked for (stream_data computes them on their own)
         }
         if arrows:
             gx = shape.grid("velocity_x", ARROW_SIZE, ph, member=member)
@@ -155,11 +153,28 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
             out["arrows"] = (gx.x, gx.y, np.asarray(gx.values, float), np.asarray(gy.values, float))
         t2 = time.perf_counter()
         if stream:
-            out["stream_xy"] = polyline(streamlines(shape, ph, density=STREAM_DENSITY, size=STREAM_GRID,
-                                                    member=member))
+            out["stream_xy"] = _stream_xy(shape, ph, member)
         trace(f"  field on the worker: shape {1e3 * (t1 - t0):.0f} ms, grid and arrows "
               f"{1e3 * (t2 - t1):.0f} ms, streamlines {1e3 * (time.perf_counter() - t2):.0f} ms")
     return out
+
+
+def stream_data(params: Parameters, case: str, vessel: str, mode: Mode, phase: float, seconds: float | None,
+                member: str = "cos") -> tuple[np.ndarray, np.ndarray]:
+    """The streamlines of :func:`field_data` alone (x, y in µm, float32, NaN-separated): the field view
+    shows the field first and draws these when they arrive (they cost ~2/3 of the field's time)."""
+    with time_limit(seconds):
+        t0 = time.perf_counter()
+        shape = mode_shape(params, case, vessel, mode)
+        xy = _stream_xy(shape, phase if shape.oscillates else 0.0, member)
+        trace(f"  streamlines on the worker: {1e3 * (time.perf_counter() - t0):.0f} ms")
+    return xy
+
+
+def _stream_xy(shape, phase: float, member: str) -> tuple[np.ndarray, np.ndarray]:
+    from solver.fields import streamlines
+
+    return polyline(streamlines(shape, phase, density=STREAM_DENSITY, size=STREAM_GRID, member=member))
 
 
 def profile_data(params: Parameters, case: str, vessel: str, mode: Mode, quantities: tuple[str, ...],

@@ -10,7 +10,9 @@ protocol competes with the server), from the key press to:
 - *readout*: the selected mode's |ω| in ``md-readout`` shows the new root;
 - *spectrum*: the spectrum's lowest-root source (Bokeh model ``md-lowest``) holds the new values and
   a frame has been drawn since;
-- *field*: the field view's caption names the new root (its data arrive in the same message).
+- *field*: the field view's caption names the new root (its data arrive in the same message);
+- *streamlines*: the field's streamlines (Bokeh model ``md-streamlines``, their own task after the
+  field) have been redrawn.
 
 Then *drag*: the gap slider's handle is dragged 240 px in 2 s (24 pointer moves, 83 ms apart, as a
 slow hand; dispatched by a timer in the page, so that no round trip of the test driver spaces them
@@ -75,8 +77,16 @@ WATCH_JS = """
     };
     WebSocket.prototype.__md = true;
   }
+  const streams = () => {                 // the field's streamlines: their data object, its length
+    for (const doc of Bokeh.documents) {
+      const src = doc.get_model_by_name('md-streamlines');
+      if (src) { const d = src.data; return [d, (d instanceof Map ? d.get('x') : d.x).length]; }
+    }
+    return [null, 0];
+  };
   const w = {t0: performance.now(), sent: null, readout0: text('md-readout', '.md-abs-nd'),
-             spectrum0: lowest(), readout: null, spectrum: null, field: null, done: false, value: null};
+             spectrum0: lowest(), streams0: streams()[0], readout: null, spectrum: null, field: null,
+             streamlines: null, done: false, value: null};
   window.__md = w;
   const tick = () => {
     const now = performance.now();
@@ -87,7 +97,11 @@ WATCH_JS = """
     if (w.spectrum === null && lowest() !== w.spectrum0) w.spectrum = now - w.t0;
     if (w.field === null && w.value && text('md-field-caption').includes('= ' + w.value + '.'))
       w.field = now - w.t0;
-    w.done = w.readout !== null && w.spectrum !== null && w.field !== null;
+    if (w.streamlines === null && w.field !== null) {
+      const [d, length] = streams();
+      if (d !== w.streams0 && length > 0) w.streamlines = now - w.t0;
+    }
+    w.done = w.readout !== null && w.spectrum !== null && w.field !== null && w.streamlines !== null;
     if (!w.done && now - w.t0 < 30000) requestAnimationFrame(tick);
   };
   requestAnimationFrame(tick);
@@ -184,7 +198,7 @@ def main() -> None:
 
     port = free_port()
     proc = start_server(port, "--no-3d")
-    times: dict[str, list[float]] = {"readout": [], "spectrum": [], "field": []}
+    times: dict[str, list[float]] = {"readout": [], "spectrum": [], "field": [], "streamlines": []}
     pages: dict[str, list[float]] = {"default URL": [], "own ?eta2=": []}
     try:
         with sync_playwright() as p:
@@ -233,12 +247,13 @@ def main() -> None:
             browser.close()
     finally:
         stop_server(proc)
-    for name, target in (("readout", 0.100), ("spectrum", 0.100), ("field", 0.250)):
+    for name, target in (("readout", 0.100), ("spectrum", 0.100), ("field", 0.250), ("streamlines", None)):
         xs = times[name]
         p95 = statistics.quantiles(xs, n=20, method="inclusive")[-1] if len(xs) > 1 else xs[0]
         print(
             f"slider -> {name}: median {1e3 * statistics.median(xs):.0f} ms, p95 {1e3 * p95:.0f} ms, "
-            f"max {1e3 * max(xs):.0f} ms (target p95 {1e3 * target:.0f} ms, n={len(xs)})"
+            f"max {1e3 * max(xs):.0f} ms ("
+            + (f"target p95 {1e3 * target:.0f} ms, " if target else "no target, ") + f"n={len(xs)})"
         )
     for shown, gap, duration, move_gap, lag in drags:
         print(f"drag of the gap slider for {duration / 1e3:.1f} s: {shown} spectra shown, longest wait "

@@ -555,3 +555,26 @@ def test_presentation_and_dark_switches(server, page):
     wait_readout(page, 3)
     assert page.locator("#sidebar.hidden").count() == 0 and "n=3" in page.url
     page.set_viewport_size({"width": 1500, "height": 1100})
+
+
+def test_a_page_opened_on_each_tab_builds_without_a_server_error(server, page):
+    """Every ``?tab=`` as the page's first view: the tab is the open one and shows its content, and
+    the server logs no error (a page opened on the FE tab once failed in the server while clicking
+    to it worked).  Then plain GETs (no browser) of the layouts a URL can ask for."""
+    from app.state import TABS
+    from app.views.extras import TAB_TITLES
+
+    log = LOGS / f"server-{urllib.parse.urlsplit(server).port}.log"
+    start = log.stat().st_size
+    for tab in TABS:
+        page.goto(f"{server}?tab={tab}")
+        wait_readout(page, 2)
+        active = page.locator(".bk-tab.bk-active")
+        active.first.wait_for(timeout=30_000)
+        assert active.first.inner_text().strip() == TAB_TITLES[tab], tab
+    for query in ("?tab=fem&present=1", "?tab=map&theme=dark", "?tab=sweep&present=1&theme=dark"):
+        with urllib.request.urlopen(server + query, timeout=60) as r:
+            assert r.status == 200 and b"microdisk" in r.read(), query
+    page.wait_for_timeout(1000)
+    text = log.read_text()[start:]
+    assert not re.search(r"Traceback|update failed|ERROR|Exception", text), text[-3000:]

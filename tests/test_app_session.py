@@ -98,9 +98,9 @@ def run(main) -> None:
     assert not t.is_alive(), "test coroutine did not finish"
 
 
-async def shown_page(engine, monkeypatch) -> Explorer:
+async def shown_page(engine, monkeypatch, args=None) -> Explorer:
     """An explorer whose browser has connected and whose first spectrum, every phase, is shown."""
-    ex, onload = explorer(engine, monkeypatch=monkeypatch)
+    ex, onload = explorer(engine, args, monkeypatch=monkeypatch)
     onload[0]()
     for _ in range(300):
         await asyncio.sleep(0.01)
@@ -656,5 +656,69 @@ def test_a_drag_redraws_each_group_as_it_is_solved(monkeypatch):
                 break
         assert all(ex.spectra[ex.shown.case][n] is not before[n] for n in ns)
         ex._destroyed(None)
+
+    run(main)
+
+
+def test_the_field_is_shown_before_its_streamlines(monkeypatch):
+    """The field view in two steps: the field, then its streamlines (their own task).  A new mode's
+    field clears the old mode's streamlines at once; another quantity keeps them (not recomputed);
+    another phase keeps them until the new ones arrive."""
+    import param
+
+    from app import tasks
+
+    class StreamGate(GatedEngine):
+        def __init__(self):
+            super().__init__()
+            self.streams = asyncio.Event()
+            self.release()
+
+        async def compute(self, key, fn, *args, priority=BACKGROUND):
+            self.calls.append((fn.__name__, priority))
+            if fn is tasks.stream_data:
+                await self.streams.wait()
+            return fn(*args)
+
+    async def until(condition, steps=500):
+        for _ in range(steps):
+            if condition():
+                return
+            await asyncio.sleep(0.01)
+        raise AssertionError("condition not reached")
+
+    async def main():
+        engine = StreamGate()
+        ex = await shown_page(engine, monkeypatch, {"n": "1", "index": "1"})   # an oscillating mode
+        field = ex.extras.field
+        lines = lambda: len(field.stream_src.data["x"])  # noqa: E731
+        streams = lambda: [c for c in engine.calls if c[0] == "stream_data"]  # noqa: E731
+        await until(lambda: field._data is not None and streams())
+        assert lines() == 0 and str(ex.selected_mode().n) in field.caption.object   # field first
+        assert streams()[0][1] == FOREGROUND
+        engine.streams.set()
+        await until(lambda: lines() > 0)
+        drawn = field.stream_src.data["x"]
+        engine.streams.clear()
+        before = len(streams())
+        ex.state.quantity = "vorticity"                     # same mode and phase: kept, not recomputed
+        await until(lambda: field._data["quantity"] == "vorticity")
+        await settle()
+        assert len(streams()) == before and field.stream_src.data["x"] is drawn
+        field.phase.value = 1.0                             # same mode, another phase (released)
+        with param.edit_constant(field.phase):
+            field.phase.value_throttled = 1.0
+        await until(lambda: field._data["phase"] == 1.0 and len(streams()) > before)
+        assert field.stream_src.data["x"] is drawn          # the old ones until the new arrive
+        engine.streams.set()
+        await until(lambda: field.stream_src.data["x"] is not drawn)
+        assert lines() > 0
+        engine.streams.clear()
+        ex.state.n = 2                                      # another mode: cleared with its field
+        await until(lambda: field._data["n"] == 2)
+        assert lines() == 0
+        engine.streams.set()
+        await until(lambda: lines() > 0)
+        ex.jobs.close()
 
     run(main)

@@ -27,6 +27,9 @@ class Extras:
                                  explorer.state, self.refresh)
         self.fields = fields_module
         self._last: dict[str, Any] = {}
+        #: what the field view's streamlines are of: (params, case, vessel, n, index, Omega, member,
+        #: phase), None when it shows none
+        self._streamlines: tuple | None = None
         if fields_module is None:
             self.field = None
             self.field_panel = pn.pane.HTML(
@@ -126,21 +129,43 @@ class Extras:
             self.ex.jobs.run("field", self._field_work, (ctx, self.field.request()))
 
     async def _field_work(self, req) -> None:
-        """The visible field of the selected mode, computed on the engine (foreground)."""
+        """The visible field of the selected mode, computed on the engine (foreground), in two steps:
+        the field (with arrows and outlines), then its streamlines (~2/3 of the time), so the field is
+        shown without waiting for them.  Streamlines of another mode are cleared at once; those of the
+        same mode at another phase stay until the new ones arrive; the same ones are not recomputed."""
         ctx, (quantity, phase, arrows, stream, member) = req
         params, case, vessel, mode = ctx.params, ctx.case, ctx.vessel, ctx.mode
         gen = self.ex.jobs.current("field")
         size = min(tasks.FIELD_SIZE, self.ex.limits.field_grid_max)
         key = work_key("field", params, case, vessel, mode.n, mode.index, mode.Omega, quantity, phase,
-                       arrows, stream, size, member)
+                       arrows, size, member)
         t0 = time.perf_counter()
         data = await self.ex.engine.compute(
-            key, tasks.field_data, params, case, vessel, mode, quantity, phase, arrows, stream, size,
+            key, tasks.field_data, params, case, vessel, mode, quantity, phase, arrows, False, size,
             self.ex.limits.time_limit_s, member, priority=FOREGROUND,
         )
         trace(f"field: {1e3 * (time.perf_counter() - t0):.0f} ms")
-        self.ex.jobs.apply("field", gen, self._field_apply, req, data)
+        wanted = (params, case, vessel, mode.n, mode.index, mode.Omega, member, phase) if stream else None
+        shown = self._streamlines
+        keep = wanted is not None and shown is not None and shown[:7] == wanted[:7]
+        self.ex.jobs.apply("field", gen, self._field_apply, req, data, keep)
+        if wanted is None or wanted == shown:
+            return
+        t0 = time.perf_counter()
+        xy = await self.ex.engine.compute(
+            work_key("streamlines", *wanted), tasks.stream_data, params, case, vessel, mode, phase,
+            self.ex.limits.time_limit_s, member, priority=FOREGROUND,
+        )
+        trace(f"streamlines: {1e3 * (time.perf_counter() - t0):.0f} ms")
+        self.ex.jobs.apply("field", gen, self._streamlines_apply, wanted, xy)
 
-    def _field_apply(self, req, data: dict) -> None:
+    def _streamlines_apply(self, wanted: tuple, xy) -> None:
+        self.field.set_streamlines(xy)
+        self._streamlines = wanted
+
+    def _field_apply(self, req, data: dict, keep_streamlines: bool) -> None:
         self.field.update(data, req[0].mode)
+        if not keep_streamlines:
+            self.field.set_streamlines(None)
+            self._streamlines = None
         self.ex.status.set("field")

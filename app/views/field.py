@@ -105,7 +105,8 @@ class FieldView:
         self.fig.add_layout(self.colorbar, "below")
         self.lines = ColumnDataSource({"xs": [], "ys": [], "color": []})
         add_glyph(self.fig, MultiLine(xs="xs", ys="ys", line_color="color", line_width=2.5), self.lines)
-        self.stream_src = ColumnDataSource({"x": np.zeros(0, np.float32), "y": np.zeros(0, np.float32)})
+        self.stream_src = ColumnDataSource({"x": np.zeros(0, np.float32), "y": np.zeros(0, np.float32)},
+                                           name="md-streamlines")
         self.stream_line = Line(x="x", y="y", line_color=STREAM_COLORS["magnitude"], line_width=1,
                                 line_alpha=0.8)
         add_glyph(self.fig, self.stream_line, self.stream_src)
@@ -145,7 +146,11 @@ class FieldView:
             self.state.member = "cos"
 
     def update(self, data: dict, mode) -> None:
+        """Draw :func:`app.tasks.field_data`'s ``data`` of ``mode``; its streamlines too if they are in
+        it (else :meth:`set_streamlines` draws them)."""
         self._data = data
+        if data.get("stream_xy") is not None:
+            self.set_streamlines(data["stream_xy"])
         self.player.visible = data["oscillates"]
         self.phase.visible = data["oscillates"]
         self.decay.visible = not data["oscillates"]
@@ -170,6 +175,12 @@ class FieldView:
         self.caption.object = (f"n = {mode.n}, root {mode.index}{member}, |ω| a1²/ν = {mode.abs_nd:.6g}. "
                                + text)
 
+    def set_streamlines(self, xy: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """The streamlines drawn (x, y in µm, NaN-separated), or none."""
+        empty = np.zeros(0, np.float32)
+        sx, sy = xy if xy is not None else (empty, empty)
+        self.stream_src.data = {"x": sx, "y": sy}
+
     def _redraw_decay(self) -> None:
         if self._data is not None and not self._data["oscillates"]:
             self._draw(self._data, math.exp(-self.state.decay))
@@ -190,8 +201,6 @@ class FieldView:
             ys.append(np.asarray(oy) * 1e6)
             colors.append("#d62728" if name in primary else "#444444")
         self.lines.data = {"xs": xs, "ys": ys, "color": colors}
-        sx, sy = data["stream_xy"]
-        self.stream_src.data = {"x": sx, "y": sy}
         if data["arrows"] is not None:
             ax, ay, u, w = data["arrows"]
             X, Y = np.meshgrid(ax * 1e6, ay * 1e6)
