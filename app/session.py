@@ -92,6 +92,8 @@ LIVE_GROUPS_PER_WORKER = 2
 #: foreground (a field, any session's committed roots go first)
 LIVE_PLANE_S = 0.4
 LIVE_PRIORITY = FOREGROUND - 1
+#: the other n of a drag start after the selected n's first solve, or after this long (s)
+LIVE_HEAD_START_S = 0.15
 
 #: the sessions alive in this process (for /health; a closed tab's session leaves once collected)
 LIVE: weakref.WeakSet = weakref.WeakSet()
@@ -294,7 +296,10 @@ class Explorer:
     async def _live_work(self) -> None:
         """A slider drag.  The n are split into groups: the selected n alone (the first update of a
         drag comes after one solve), the others interleaved (similar costs), LIVE_GROUPS_PER_WORKER
-        groups per worker.  Each group, one engine task at a time, solves the drag's newest position
+        groups per worker.  The others start after the selected n's first solve (at most
+        LIVE_HEAD_START_S later): on this 2-core machine they slowed it and the field a release
+        starts (bench_app, key press -> field: median 371-376 -> 308-316 ms).  Each group, one
+        engine task at a time, solves the drag's newest position
         as soon as its previous solve is done.  The spectrum is redrawn whenever a group has new
         roots (at most every LIVE_REDRAW_S), the other n keeping the roots of the position their
         group solved last: updates come every fraction of a full solve, and the n that cost more
@@ -329,6 +334,15 @@ class Explorer:
                 self.jobs.apply("spectrum", gen, self._after_apply)
 
         async def chain(group: tuple[int, ...]) -> None:
+            if head and group != head:
+                # the selected n first, alone on the workers: its solve, then its field after a
+                # release there, are what the hand waits for; the others follow its first solve
+                # (and the field job that solve may start)
+                try:
+                    await asyncio.wait_for(asyncio.shield(head_done), LIVE_HEAD_START_S)
+                except TimeoutError:
+                    pass
+                await self.jobs.flush()
             done_for = None
             while True:
                 req = self._live_req
@@ -344,6 +358,8 @@ class Explorer:
                 errors.update(errs)
                 done_for = req
                 fresh.set()
+                if group == head and not head_done.done():
+                    head_done.set_result(None)
 
         async def redraw() -> None:
             while True:
@@ -356,8 +372,10 @@ class Explorer:
         rest = tuple(n for n in first.ns if n != selected)
         n_groups = max(1, min(len(rest), LIVE_GROUPS_PER_WORKER * self.engine.worker_count()))
         groups = [rest[i::n_groups] for i in range(n_groups)]
-        if selected in first.ns:
-            groups.insert(0, (selected,))
+        head = (selected,) if selected in first.ns else None
+        head_done = asyncio.get_running_loop().create_future()
+        if head:
+            groups.insert(0, head)
         t0 = time.perf_counter()
         drawing = asyncio.ensure_future(redraw())
         try:

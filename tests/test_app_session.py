@@ -660,6 +660,56 @@ def test_a_drag_redraws_each_group_as_it_is_solved(monkeypatch):
     run(main)
 
 
+def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
+    """The selected n's live solve gets the workers to itself: the other n are submitted once it
+    is solved (and the field job it may start), or LIVE_HEAD_START_S later if it is slow."""
+    from app import session
+
+    class Order(GatedEngine):
+        def __init__(self):
+            super().__init__()
+            self.submitted: list[tuple[tuple[int, ...], float]] = []
+            self.head = asyncio.Event()
+
+        async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None, tasks=None):
+            if abs(params.a1 - 5.2e-6) < 1e-12:
+                self.submitted.append((tuple(ns), time.perf_counter()))
+                if len(ns) == 1:
+                    await self.head.wait()
+            return {n: find_modes(params, case, vessel, n, count, high_precision=False) for n in ns}
+
+    async def main():
+        engine = Order()
+        engine.release()
+        ex = await shown_page(engine, monkeypatch)
+        ex.state.a1_um = 5.2                            # a live position
+        await asyncio.sleep(0.05)
+        assert [g for g, _ in engine.submitted] == [(ex.state.n,)]     # the selected n alone
+        t = time.perf_counter()
+        engine.head.set()
+        for _ in range(100):
+            await asyncio.sleep(0.01)
+            if len(engine.submitted) > 1:
+                break
+        assert len(engine.submitted) > 1
+        assert engine.submitted[1][1] - t < 0.5 * session.LIVE_HEAD_START_S   # at once, not on time-out
+        # a slow selected n holds the others back at most LIVE_HEAD_START_S
+        engine.head.clear()
+        engine.submitted.clear()
+        ex.state.a1_um = 5.1
+        ex.state.a1_um = 5.2
+        for _ in range(100):
+            await asyncio.sleep(0.01)
+            if len(engine.submitted) > 1:
+                break
+        assert len(engine.submitted) > 1
+        assert engine.submitted[1][1] - engine.submitted[0][1] >= 0.9 * session.LIVE_HEAD_START_S
+        engine.head.set()
+        ex._destroyed(None)
+
+    run(main)
+
+
 def test_the_field_is_shown_before_its_streamlines(monkeypatch):
     """The field view in two steps: the field, then its streamlines (their own task).  A new mode's
     field clears the old mode's streamlines at once; another quantity keeps them (not recomputed);
