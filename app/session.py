@@ -94,6 +94,8 @@ LIVE_PLANE_S = 0.4
 LIVE_PRIORITY = FOREGROUND - 1
 #: the other n of a drag start after the selected n's first solve, or after this long (s)
 LIVE_HEAD_START_S = 0.15
+#: ... and after the field a release there starts, or this long (s)
+LIVE_FIELD_FIRST_S = 0.3
 
 #: the sessions alive in this process (for /health; a closed tab's session leaves once collected)
 LIVE: weakref.WeakSet = weakref.WeakSet()
@@ -297,8 +299,9 @@ class Explorer:
         """A slider drag.  The n are split into groups: the selected n alone (the first update of a
         drag comes after one solve), the others interleaved (similar costs), LIVE_GROUPS_PER_WORKER
         groups per worker.  The others start after the selected n's first solve (at most
-        LIVE_HEAD_START_S later): on this 2-core machine they slowed it and the field a release
-        starts (bench_app, key press -> field: median 371-376 -> 308-316 ms).  Each group, one
+        LIVE_HEAD_START_S later) and, after a release there, after its field (at most
+        LIVE_FIELD_FIRST_S): on this 2-core machine they slowed both (bench_app, key press ->
+        field: median 371-376 -> 188-251 ms; the other n ~80 ms later).  Each group, one
         engine task at a time, solves the drag's newest position
         as soon as its previous solve is done.  The spectrum is redrawn whenever a group has new
         roots (at most every LIVE_REDRAW_S), the other n keeping the roots of the position their
@@ -343,6 +346,8 @@ class Explorer:
                 except TimeoutError:
                     pass
                 await self.jobs.flush()
+                if field_started:   # a release where the selected n is solved: its field next
+                    await self.jobs.settled("field", LIVE_FIELD_FIRST_S)
             done_for = None
             while True:
                 req = self._live_req
