@@ -669,10 +669,17 @@ def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
         def __init__(self):
             super().__init__()
             self.submitted: list[tuple[tuple[int, ...], float]] = []
+            self.fields: list[tuple[str, float]] = []      # (task, time done)
             self.head = asyncio.Event()
 
+        async def compute(self, key, fn, *args, priority=BACKGROUND):
+            await asyncio.sleep(0.1)                        # a field takes a while on a worker
+            out = await super().compute(key, fn, *args, priority=priority)
+            self.fields.append((fn.__name__, time.perf_counter()))
+            return out
+
         async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None, tasks=None):
-            if abs(params.a1 - 5.2e-6) < 1e-12:
+            if params.a1 > 5.15e-6:                     # the test's positions
                 self.submitted.append((tuple(ns), time.perf_counter()))
                 if len(ns) == 1:
                     await self.head.wait()
@@ -705,6 +712,22 @@ def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
         assert len(engine.submitted) > 1
         assert engine.submitted[1][1] - engine.submitted[0][1] >= 0.9 * session.LIVE_HEAD_START_S
         engine.head.set()
+        # a key press (its value, then its release there): the selected mode's field before the others
+        await asyncio.sleep(0.3)
+        engine.submitted.clear()
+        engine.head.clear()
+        ex.state.a1_um = 5.25
+        await asyncio.sleep(0.03)
+        ex.state.param.trigger("commit")               # released before the selected n is solved
+        await asyncio.sleep(0.02)
+        engine.head.set()
+        for _ in range(300):
+            await asyncio.sleep(0.01)
+            if len(engine.submitted) > 1:
+                break
+        field = [t for name, t in engine.fields if t > engine.submitted[0][1]]
+        assert field and len(engine.submitted) > 1
+        assert field[0] <= engine.submitted[1][1]          # the field was done before the others began
         ex._destroyed(None)
 
     run(main)
