@@ -280,9 +280,12 @@ class Engine:
     def cached(self, key: str) -> Any:
         return self.cache.get(key)
 
-    async def compute(self, key: str, fn: Callable, *args: Any, priority: int = BACKGROUND) -> Any:
+    async def compute(self, key: str, fn: Callable, *args: Any, priority: int = BACKGROUND,
+                      worker: str | None = None) -> Any:
         """The result of ``fn(*args)`` (run on a worker), shared by key across sessions.  Cancelling
         the awaiting task gives the request up; the computation is dropped when nobody waits.
+        ``worker``: the address of the worker to prefer (one whose caches hold what ``fn`` needs;
+        another runs it if that one is gone or busy).
 
         Requests wait on the entry's fetch task through ``asyncio.shield``: a cancelled request must
         never cancel a coroutine inside Dask's gather, which other gathers may have attached to
@@ -292,7 +295,7 @@ class Engine:
         if hit is not None:
             return hit
         for attempt in range(3):
-            entry, slot = await self._entry(key, fn, args, priority)
+            entry, slot = await self._entry(key, fn, args, priority, worker)
             entry.refs += 1
             try:
                 return await asyncio.shield(entry.fetch)
@@ -309,7 +312,8 @@ class Engine:
                     asyncio.get_running_loop().call_later(RELEASE_DELAY, self._release, slot, entry)
         raise AssertionError("unreachable")  # pragma: no cover
 
-    async def _entry(self, key: str, fn: Callable, args: tuple, priority: int) -> tuple[_InFlight, str]:
+    async def _entry(self, key: str, fn: Callable, args: tuple, priority: int,
+                     worker: str | None = None) -> tuple[_InFlight, str]:
         """The in-flight computation of ``key`` (submitted now if there is none).  Queued at a lower
         priority than asked, a second copy is submitted at the higher one.  Every submission gets a
         Dask key of its own: a key released moments ago is never reused (the scheduler may still be
@@ -322,7 +326,9 @@ class Engine:
             entry = self._inflight.get(slot)
         if entry is None:
             self.submitted += 1
-            future = client.submit(fn, *args, key=f"{slot}-{self.submitted}", priority=priority, pure=False)
+            where = {"workers": [worker], "allow_other_workers": True} if worker else {}
+            future = client.submit(fn, *args, key=f"{slot}-{self.submitted}", priority=priority, pure=False,
+                                   **where)
             fetch = asyncio.ensure_future(self._fetch(key, future))
             fetch.add_done_callback(_retrieved)
             entry = self._inflight[slot] = _InFlight(future, priority, fetch)

@@ -146,6 +146,7 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
             "phase": ph,
             "arrows": None,
             "stream_xy": None,    # not asked for (stream_data computes them on their own)
+            "worker": worker_address(),   # where the mode shape is cached (for stream_data)
         }
         if arrows:
             gx = shape.grid("velocity_x", ARROW_SIZE, ph, member=member)
@@ -157,6 +158,16 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
         trace(f"  field on the worker: shape {1e3 * (t1 - t0):.0f} ms, grid and arrows "
               f"{1e3 * (t2 - t1):.0f} ms, streamlines {1e3 * (time.perf_counter() - t2):.0f} ms")
     return out
+
+
+def worker_address() -> str | None:
+    """The address of the Dask worker running this unit of work (None outside a worker)."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None
 
 
 def stream_data(params: Parameters, case: str, vessel: str, mode: Mode, phase: float, seconds: float | None,

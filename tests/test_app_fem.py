@@ -107,7 +107,7 @@ def test_fem_tab_says_why_a_run_failed(monkeypatch):
     """A failing run (here: the engine raises) is said in md-status, the buttons come back."""
 
     class Failing(GatedEngine):
-        async def compute(self, key, fn, *args, priority=0):
+        async def compute(self, key, fn, *args, priority=0, worker=None):
             if key.startswith("fem-"):
                 raise ValueError("eccentricity must be in (-1, 1)")
             return await super().compute(key, fn, *args, priority=priority)

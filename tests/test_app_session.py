@@ -59,7 +59,7 @@ class GatedEngine:
                                        return_exceptions=True)
         return dict(zip(ns, results))
 
-    async def compute(self, key, fn, *args, priority=BACKGROUND):
+    async def compute(self, key, fn, *args, priority=BACKGROUND, worker=None):
         self.calls.append((key, priority))
         try:
             await self.gate.wait()
@@ -337,6 +337,26 @@ async def _close(engine) -> None:
     await _settled(engine)
     await engine.client.close()
     engine.client = engine._connecting = None
+
+
+def test_engine_runs_a_task_on_the_worker_asked_for_or_on_another(engine):
+    """``compute(..., worker=address)``: the streamlines go to the worker whose caches hold the field's
+    mode shape (the address a field task reports); an address that is gone does not block the task."""
+    from app import tasks
+
+    async def main():
+        await engine.connect()
+        here = await engine.compute("where-1", tasks.worker_address, priority=FOREGROUND)
+        assert here is not None and here.startswith("tcp://")
+        again = await engine.compute("where-2", tasks.worker_address, priority=FOREGROUND, worker=here)
+        assert again == here
+        gone = await asyncio.wait_for(engine.compute("where-3", tasks.worker_address, priority=FOREGROUND,
+                                                     worker="tcp://127.0.0.1:9"), 30)
+        assert gone == here                  # the only worker there is
+        assert tasks.worker_address() is None   # outside a worker
+        await _close(engine)
+
+    run(main)
 
 
 def test_engine_solves_many_n_in_one_task_per_worker_and_caches_each(engine):
@@ -672,9 +692,9 @@ def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
             self.fields: list[tuple[str, float]] = []      # (task, time done)
             self.head = asyncio.Event()
 
-        async def compute(self, key, fn, *args, priority=BACKGROUND):
+        async def compute(self, key, fn, *args, priority=BACKGROUND, worker=None):
             await asyncio.sleep(0.1)                        # a field takes a while on a worker
-            out = await super().compute(key, fn, *args, priority=priority)
+            out = await super().compute(key, fn, *args, priority=priority, worker=worker)
             self.fields.append((fn.__name__, time.perf_counter()))
             return out
 
@@ -747,7 +767,7 @@ def test_the_field_is_shown_before_its_streamlines(monkeypatch):
             self.streams = asyncio.Event()
             self.release()
 
-        async def compute(self, key, fn, *args, priority=BACKGROUND):
+        async def compute(self, key, fn, *args, priority=BACKGROUND, worker=None):
             self.calls.append((fn.__name__, priority))
             if fn is tasks.stream_data:
                 await self.streams.wait()

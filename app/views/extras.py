@@ -130,9 +130,10 @@ class Extras:
 
     async def _field_work(self, req) -> None:
         """The visible field of the selected mode, computed on the engine (foreground), in two steps:
-        the field (with arrows and outlines), then its streamlines (~2/3 of the time), so the field is
-        shown without waiting for them.  Streamlines of another mode are cleared at once; those of the
-        same mode at another phase stay until the new ones arrive; the same ones are not recomputed."""
+        the field (with arrows and outlines), then its streamlines (~2/3 of the time) on the field's
+        worker (its mode shape is cached there), so the field is shown without waiting for them.
+        Streamlines of another mode are cleared at once; those of the same mode at another phase
+        stay until the new ones arrive; the same ones are not recomputed."""
         ctx, (quantity, phase, arrows, stream, member) = req
         params, case, vessel, mode = ctx.params, ctx.case, ctx.vessel, ctx.mode
         gen = self.ex.jobs.current("field")
@@ -154,7 +155,7 @@ class Extras:
         t0 = time.perf_counter()
         xy = await self.ex.engine.compute(
             work_key("streamlines", *wanted), tasks.stream_data, params, case, vessel, mode, phase,
-            self.ex.limits.time_limit_s, member, priority=FOREGROUND,
+            self.ex.limits.time_limit_s, member, priority=FOREGROUND, worker=data.get("worker"),
         )
         trace(f"streamlines: {1e3 * (time.perf_counter() - t0):.0f} ms")
         self.ex.jobs.apply("field", gen, self._streamlines_apply, wanted, xy)
