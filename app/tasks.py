@@ -123,7 +123,7 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
         t0 = time.perf_counter()
         shape = mode_shape(params, case, vessel, mode)
         t1 = time.perf_counter()
-        ph = phase if shape.oscillates else 0.0
+        ph = _drawn_phase(shape, phase)
         g = shape.grid(quantity, size, ph, member=member)
         reference = g if member == "cos" else shape.grid(quantity, size, ph)
         finite = np.abs(reference.values[np.isfinite(reference.values)])
@@ -177,9 +177,14 @@ def stream_data(params: Parameters, case: str, vessel: str, mode: Mode, phase: f
     with time_limit(seconds):
         t0 = time.perf_counter()
         shape = mode_shape(params, case, vessel, mode)
-        xy = _stream_xy(shape, phase if shape.oscillates else 0.0, member)
+        xy = _stream_xy(shape, _drawn_phase(shape, phase), member)
         trace(f"  streamlines on the worker: {1e3 * (time.perf_counter() - t0):.0f} ms")
     return xy
+
+
+def _drawn_phase(shape, phase: float) -> float:
+    """The phase (rad) a field is drawn at: ``phase`` for an oscillating mode, 0 for an overdamped one."""
+    return phase if shape.oscillates else 0.0
 
 
 def _stream_xy(shape, phase: float, member: str) -> tuple[np.ndarray, np.ndarray]:

@@ -27,7 +27,7 @@ class Extras:
                                  explorer.state, self.refresh)
         self.fields = fields_module
         self._last: dict[str, Any] = {}
-        #: what the field view's streamlines are of: (params, case, vessel, n, index, Omega, member,
+        #: what the field view's streamlines are of: ((params, case, vessel, n, index, Omega, member),
         #: phase), None when it shows none
         self._streamlines: tuple | None = None
         if fields_module is None:
@@ -146,15 +146,15 @@ class Extras:
             self.ex.limits.time_limit_s, member, priority=FOREGROUND,
         )
         trace(f"field: {1e3 * (time.perf_counter() - t0):.0f} ms")
-        wanted = (params, case, vessel, mode.n, mode.index, mode.Omega, member, phase) if stream else None
+        wanted = ((params, case, vessel, mode.n, mode.index, mode.Omega, member), phase) if stream else None
         shown = self._streamlines
-        keep = wanted is not None and shown is not None and shown[:7] == wanted[:7]
+        keep = wanted is not None and shown is not None and shown[0] == wanted[0]   # the same mode
         self.ex.jobs.apply("field", gen, self._field_apply, req, data, keep)
         if wanted is None or wanted == shown:
             return
         t0 = time.perf_counter()
         xy = await self.ex.engine.compute(
-            work_key("streamlines", *wanted), tasks.stream_data, params, case, vessel, mode, phase,
+            work_key("streamlines", *wanted[0], phase), tasks.stream_data, params, case, vessel, mode, phase,
             self.ex.limits.time_limit_s, member, priority=FOREGROUND, worker=data.get("worker"),
         )
         trace(f"streamlines: {1e3 * (time.perf_counter() - t0):.0f} ms")
