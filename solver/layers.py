@@ -29,7 +29,9 @@ them carried in a complex log-scale per column:
 
 * series: |ks r_out|^2 <= 4(n+1): all four columns from the power series (no cancellation);
 * direct: SciPy's exponentially scaled Bessel functions, columns phi[Jt(kp)], psi[Jt(ks)],
-  phi[Yt(kp)], psi[Yt(ks)]; det_series = det_direct / ks^4 (n >= 1);
+  phi[Yt(kp)], psi[Yt(ks)]; det_series = det_direct / ks^4 (n >= 1).  Evaluated in one compiled
+  loop (:func:`solver.kernels.direct_block`); :func:`_direct_block`, in NumPy, is its reference
+  and gives the term magnitudes of the error bound;
 * hankel: for a wavenumber with |Im k| r_out > 1 in an annulus, (Jt, Yt) -> (Jt, H) with H
   the Hankel function decaying outwards and det(Jt, Yt) = gamma (-+j) det(Jt, H), so the
   decaying solution is kept (Jt and H stay independent at small and at large |k r|).
@@ -661,6 +663,54 @@ def _potential_pair(n, k2, r, r_c, r_in, r_out, regular, magnitudes=False):
     return out
 
 
+_ORDERS = np.arange(2)   # orders n, n + 1 of one Bessel call
+
+
+def _bessel_pairs(fn, n: int, k: np.ndarray, r: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """fn(n, k r), fn(n + 1, k r) at the points ``rows`` (bool, P), shape (P, R, 2), C order
+    (zeros elsewhere; all points in one call when every point is wanted)."""
+    if rows.all():
+        return fn(n + _ORDERS, (k[:, None] * r[None, :])[..., None])
+    out = np.zeros((k.shape[0], r.shape[0], 2), complex)
+    out[rows] = fn(n + _ORDERS, (k[rows, None] * r[None, :])[..., None])
+    return out
+
+
+_KERNELS = None
+
+
+def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
+    """:func:`_direct_block` without magnitudes, in one compiled loop
+    (:func:`solver.kernels.direct_block`): here only the Bessel functions, one SciPy call per
+    function and wavenumber (orders n and n + 1 together), at the points not summed from the
+    series."""
+    global _KERNELS
+    if _KERNELS is None:
+        from . import kernels as _KERNELS
+    limit = series_limit(n)
+    _, r_max, series = _series_plan(n, (_J,) if regular else (_J, _Y), tuple(r.tolist()), r_c)
+    inputs = []
+    for k2 in (st.kp2, st.ks2):
+        k = np.sqrt(k2)
+        direct = np.abs(k2) * (r_out**2) > limit
+        if not direct.any():
+            inputs += [k, _NO_PAIRS, _NO_PAIRS]
+            continue
+        # hankel2e(z) = conj(hankel1e(conj z)): one call, conjugated in the kernel where Im k <= 0
+        inputs += [k, _bessel_pairs(special.jve, n, k, r, direct),
+                   _NO_PAIRS if regular else
+                   _bessel_pairs(special.hankel1e, n, np.where(k.imag > 0, k, k.conj()), r, direct)]
+    kp, j_p, h_p, ks, j_s, h_s = inputs
+    log_j = complex(n * math.log(2) + math.lgamma(n + 1))   # of Jt_n (direct_potential), but n log k
+    log_y = complex(_log_gamma(n, np.ones(1, complex))[0])    # of Yt_n, but n log k
+    return _KERNELS.direct_block(n, r, r_c, r_in, r_out, regular, st.kp2, st.ks2, kp, ks, st.mu, st.lam_kp2,
+                                 st.rho_om2, j_p, h_p, j_s, h_s, float(limit), series, r_max, log_j, log_y,
+                                 HANKEL_LIMIT)
+
+
+_NO_PAIRS = np.zeros((0, 0, 2), complex)   # Bessel values of a wavenumber summed from the series
+
+
 def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False):
     """Columns phi[Jt(kp)], psi[Jt(ks)] (, phi[Yt(kp)], psi[Yt(ks)]) with log-scales that make the
     determinant equal to that of the series basis; with ``magnitudes`` also the sums of the
@@ -695,6 +745,13 @@ def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=F
     return (vals, logs, np.stack(mags, axis=-1)) if magnitudes else (vals, logs)
 
 
+def _bessel_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False):
+    """The Bessel-function block: compiled without magnitudes, the NumPy reference with them."""
+    if magnitudes:
+        return _direct_block(n, st, r, r_c, r_in, r_out, regular, True)
+    return _compiled_direct_block(n, st, r, r_c, r_in, r_out, regular)
+
+
 def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: float, regular: bool,
                 magnitudes: bool = False):
     """Basis columns of one layer at radii ``r`` (nondimensional).
@@ -711,14 +768,14 @@ def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: floa
     if small.all():
         return _series_block(n, st, r, r_c, regular, magnitudes)
     if not small.any():
-        return _direct_block(n, st, r, r_c, r_in, r_out, regular, magnitudes)
+        return _bessel_block(n, st, r, r_c, r_in, r_out, regular, magnitudes)
     P = st.ks2.shape[0]
     C = 2 if regular else 4
     vals = np.zeros((P, len(r), 4, C), complex)
     logs = np.zeros((P, C), complex)
     mags = np.zeros((P, len(r), 4, C))
     series = _series_block(n, _sub_state(st, small), r, r_c, regular, magnitudes)
-    direct = _direct_block(n, _sub_state(st, ~small), r, r_c, r_in, r_out, regular, magnitudes)
+    direct = _bessel_block(n, _sub_state(st, ~small), r, r_c, r_in, r_out, regular, magnitudes)
     vals[small], logs[small] = series[:2]
     vals[~small], logs[~small] = direct[:2]
     if not magnitudes:

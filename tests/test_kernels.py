@@ -1,0 +1,69 @@
+"""The compiled kernels (:mod:`solver.kernels`) against their NumPy references in
+:mod:`solver.layers`: the same numbers to rounding, on every evaluation path."""
+
+import numpy as np
+import pytest
+
+from solver import layers, media, system
+from solver.params import PAPER, PRESETS
+
+EPS = np.finfo(float).eps
+
+
+def _bessel_layers(params, case, vessel, n, scale, rng, points=24):
+    """(layer, state at the points whose shear wave is evaluated from Bessel functions) for
+    frequencies of modulus ~``scale`` in every direction of the complex plane."""
+    stack = system.build_stack(params, case, vessel)
+    Omega = scale * rng.uniform(0.5, 2.0, points) * np.exp(2j * np.pi * rng.uniform(0, 1, points))
+    omega = stack.omega(Omega)
+    for layer in stack.layers:
+        st = media.state(layer.medium, omega, stack.length, stack.stress)
+        bessel = np.abs(st.ks2) * layer.r_out**2 > layers.series_limit(n)
+        if bessel.any():
+            yield layer, layers._sub_state(st, bessel)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 5, 12, 40])
+@pytest.mark.parametrize(("case", "vessel"), [("both", "rigid"), ("outer", "rigid"), ("both", "elastic")])
+def test_compiled_bessel_block_equals_the_numpy_reference(case, vessel, n):
+    """Every entry within a few eps of the sum of the magnitudes of its terms (the running
+    rounding bound of the reference), every log-scale within a few eps of its size: the series,
+    direct and Hankel branches (|Omega| from 0.1 to 10^4, fluids and solids, cores and annuli)."""
+    rng = np.random.default_rng(n)
+    seen = set()
+    for params in (PAPER, PRESETS["water"]):
+        for scale in (0.1, 1.0, 10.0, 100.0, 1e3, 1e4):
+            for layer, st in _bessel_layers(params, case, vessel, n, scale, rng):
+                r = system.layer_radii(layer)
+                r_c = layers.basis_centre(layer.r_in, layer.r_out)
+                ref, ref_logs, mags = layers._direct_block(n, st, r, r_c, layer.r_in, layer.r_out,
+                                                           layer.regular, magnitudes=True)
+                vals, logs = layers._compiled_direct_block(n, st, r, r_c, layer.r_in, layer.r_out,
+                                                           layer.regular)
+                assert vals.shape == ref.shape and logs.shape == ref_logs.shape
+                assert np.all(np.abs(vals - ref) <= 16 * EPS * mags + 1e-300)
+                assert np.all(np.abs(logs - ref_logs) <= 16 * EPS * (np.abs(ref_logs) + 10))
+                hankel = np.abs(np.sqrt(st.ks2).imag) * layer.r_out > layers.HANKEL_LIMIT
+                seen |= {("hankel", layer.regular)} if hankel.any() else set()
+                seen |= {("direct", layer.regular)} if not hankel.all() else set()
+    if case == "both":   # the inner fluid: a core
+        assert ("direct", True) in seen and ("hankel", True) in seen
+    assert ("hankel", False) in seen and ("direct", False) in seen
+
+
+def test_compiled_bessel_block_with_some_points_from_the_series():
+    """A batch whose compressional wavenumber is small at some points and not at others (a
+    compressible fluid at high frequency): both branches in one call."""
+    stack = system.build_stack(PRESETS["water"].replace(c2=30.0), "both", "rigid")
+    layer = stack.layers[-1]
+    n = 2
+    Omega = np.geomspace(1.0, 1e6, 40) * np.exp(0.3j)
+    st = media.state(layer.medium, stack.omega(Omega), stack.length, stack.stress)
+    small = np.abs(st.kp2) * layer.r_out**2 <= layers.series_limit(n)
+    assert small.any() and not small.all()
+    r = system.layer_radii(layer)
+    r_c = layers.basis_centre(layer.r_in, layer.r_out)
+    ref, ref_logs, mags = layers._direct_block(n, st, r, r_c, layer.r_in, layer.r_out, False, True)
+    vals, logs = layers._compiled_direct_block(n, st, r, r_c, layer.r_in, layer.r_out, False)
+    assert np.all(np.abs(vals - ref) <= 16 * EPS * mags + 1e-300)
+    assert np.all(np.abs(logs - ref_logs) <= 16 * EPS * (np.abs(ref_logs) + 10))
