@@ -13,9 +13,12 @@ fresh install takes a few seconds, later processes load the machine code in ~0.1
 from __future__ import annotations
 
 import cmath
+import math
 
 import numpy as np
 from numba import njit
+
+_LN2 = math.log(2.0)
 
 
 @njit(cache=True, nogil=True)
@@ -141,3 +144,85 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
             logs[p, 0] -= cmath.log(rho_om2[p])
             logs[p, 1] -= cmath.log(ks2[p])
     return vals, logs
+
+
+@njit(cache=True, nogil=True)
+def equilibrated_log_det(M, logscale):
+    """log det of each M[p] (P, N, N) plus ``logscale[p]``: the columns, then the rows, scaled
+    by the power of two that brings their largest |re| + |im| into [0.5, 1) (exact: no rounding;
+    ``system.Assembler`` divides by the largest modulus instead), then an LU factorisation with
+    partial pivoting (the pivot of largest |re| + |im|, as LAPACK's zgetrf).  Imaginary part
+    defined up to 2 pi; real part -inf where a pivot is exactly 0.  M is overwritten."""
+    P, N = M.shape[0], M.shape[1]
+    out = np.empty(P, np.complex128)
+    for p in range(P):
+        A = M[p]
+        acc = logscale[p]
+        for j in range(N):
+            s = 0.0
+            for i in range(N):
+                s = max(s, abs(A[i, j].real) + abs(A[i, j].imag))
+            if s > 0.0:
+                e = math.frexp(s)[1]
+                t = math.ldexp(1.0, -e)
+                for i in range(N):
+                    A[i, j] = A[i, j] * t
+                acc += e * _LN2
+        for i in range(N):
+            s = 0.0
+            for j in range(N):
+                s = max(s, abs(A[i, j].real) + abs(A[i, j].imag))
+            if s > 0.0:
+                e = math.frexp(s)[1]
+                t = math.ldexp(1.0, -e)
+                for j in range(N):
+                    A[i, j] = A[i, j] * t
+                acc += e * _LN2
+        for c in range(N):
+            best, piv = -1.0, c
+            for i in range(c, N):
+                size = abs(A[i, c].real) + abs(A[i, c].imag)
+                if size > best:
+                    best, piv = size, i
+            if best == 0.0:
+                acc = complex(-np.inf, acc.imag)
+                break
+            if piv != c:
+                for j in range(N):
+                    A[c, j], A[piv, j] = A[piv, j], A[c, j]
+                acc += 1j * np.pi
+            d = A[c, c]
+            acc += cmath.log(d)
+            for i in range(c + 1, N):
+                f = A[i, c] / d
+                if f != 0:
+                    for j in range(c + 1, N):
+                        A[i, j] -= f * A[c, j]
+        out[p] = acc
+    return out
+
+
+@njit(cache=True, nogil=True)
+def series_entries(y, w, weight, source, power, top, B, dst, M):
+    """M[p, dst] = features[p] @ B for a layer summed from its power series
+    (``layers._SeriesBlockPlan``: features[p, f] = w[p, weight[f]] y[p, source[f]]^power[f],
+    the powers by repeated multiplication), for every point p.  B (F, E) real; M (P, N * N)."""
+    P = y.shape[0]
+    F, E = B.shape
+    pw = np.empty((2, top), np.complex128)
+    re = np.empty(E)
+    im = np.empty(E)
+    for p in range(P):
+        for s in range(2):
+            pw[s, 0] = 1.0
+            for e in range(1, top):
+                pw[s, e] = pw[s, e - 1] * y[p, s]
+        re[:] = 0.0
+        im[:] = 0.0
+        for f in range(F):
+            c = w[p, weight[f]] * pw[source[f], power[f]]
+            for e in range(E):
+                re[e] += c.real * B[f, e]
+                im[e] += c.imag * B[f, e]
+        for e in range(E):
+            M[p, dst[e]] = complex(re[e], im[e])

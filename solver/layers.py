@@ -46,6 +46,7 @@ import mpmath as mp
 import numpy as np
 from scipy import special
 
+from . import kernels
 from .media import MediumState
 
 SERIES_TERMS = 30
@@ -533,22 +534,30 @@ class _SeriesBlockPlan:
         y *= self.r_max**2
         return y, (np.abs(y).max(axis=0) if y.shape[0] else np.zeros(2))
 
+    def terms(self, st: MediumState, arguments: tuple[np.ndarray, np.ndarray] | None = None):
+        """What the features are made of: y (P, 2), the weights w (P, W), the layout (grid
+        indices of ln max|y|), the number of powers ``top`` and per feature its weight (index
+        into w), source (0: y_p, 1: y_s) and power.  ``arguments``: :meth:`arguments` of ``st`` if
+        already computed."""
+        y, y_max = self.arguments(st) if arguments is None else arguments
+        layout = (self._grid_index(float(y_max[0])), self._grid_index(float(y_max[1])))
+        top, _, _, (weight, source, power) = self._layout(*layout)
+        w = np.empty((y.shape[0], len(self.weights)), complex)
+        for j, name in enumerate(self.weights):
+            w[:, j] = _weight(st, name)
+        return y, w, layout, top, weight, source, power
+
     def features(self, st: MediumState, arguments: tuple[np.ndarray, np.ndarray] | None = None
                  ) -> tuple[np.ndarray, tuple[int, int]]:
         """The weighted powers [w_g(omega) y_src^e] (P, F) the block is ``features @
         coefficients(layout)`` of, and the layout (grid indices of ln max|y|) they belong to.
         ``arguments``: :meth:`arguments` of ``st`` if already computed."""
-        y, y_max = self.arguments(st) if arguments is None else arguments
-        layout = (self._grid_index(float(y_max[0])), self._grid_index(float(y_max[1])))
-        top, _, _, (weight, source, power) = self._layout(*layout)
+        y, w, layout, top, weight, source, power = self.terms(st, arguments)
         # y^0 .. y^(top-1) of both sources by repeated multiplication
         pw = np.empty((y.shape[0], 2, top), complex)
         pw[:, :, 0] = 1.0
         pw[:, :, 1:] = y[:, :, None]
         np.multiply.accumulate(pw, axis=2, out=pw)
-        w = np.empty((y.shape[0], len(self.weights)), complex)
-        for j, name in enumerate(self.weights):
-            w[:, j] = _weight(st, name)
         return w[:, weight] * pw[:, source, power], layout
 
     def coefficients(self, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -676,17 +685,11 @@ def _bessel_pairs(fn, n: int, k: np.ndarray, r: np.ndarray, rows: np.ndarray) ->
     return out
 
 
-_KERNELS = None
-
-
 def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
     """:func:`_direct_block` without magnitudes, in one compiled loop
     (:func:`solver.kernels.direct_block`): here only the Bessel functions, one SciPy call per
     function and wavenumber (orders n and n + 1 together), at the points not summed from the
     series."""
-    global _KERNELS
-    if _KERNELS is None:
-        from . import kernels as _KERNELS
     limit = series_limit(n)
     _, r_max, series = _series_plan(n, (_J,) if regular else (_J, _Y), tuple(r.tolist()), r_c)
     inputs = []
@@ -703,9 +706,9 @@ def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
     kp, j_p, h_p, ks, j_s, h_s = inputs
     log_j = complex(n * math.log(2) + math.lgamma(n + 1))   # of Jt_n (direct_potential), but n log k
     log_y = complex(_log_gamma(n, np.ones(1, complex))[0])    # of Yt_n, but n log k
-    return _KERNELS.direct_block(n, r, r_c, r_in, r_out, regular, st.kp2, st.ks2, kp, ks, st.mu, st.lam_kp2,
-                                 st.rho_om2, j_p, h_p, j_s, h_s, float(limit), series, r_max, log_j, log_y,
-                                 HANKEL_LIMIT)
+    return kernels.direct_block(n, r, r_c, r_in, r_out, regular, st.kp2, st.ks2, kp, ks, st.mu, st.lam_kp2,
+                                st.rho_om2, j_p, h_p, j_s, h_s, float(limit), series, r_max, log_j, log_y,
+                                HANKEL_LIMIT)
 
 
 _NO_PAIRS = np.zeros((0, 0, 2), complex)   # Bessel values of a wavenumber summed from the series

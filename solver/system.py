@@ -24,7 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import budget, media
+from . import budget, kernels, media
 from .layers import basis_centre, layer_block, series_block_plan, series_limit
 from .params import Parameters
 from .stack import Stack, paper
@@ -196,7 +196,9 @@ class Assembler:
             self._placed[key] = np.ascontiguousarray(sign * Bk[:, src]), np.ascontiguousarray(absB[:, src])
         return self._placed[key]
 
-    def __call__(self, Omega, magnitudes: bool = False):
+    def raw(self, Omega, magnitudes: bool = False):
+        """M before the equilibration (P, N, N), its log-scale (P,) and (with ``magnitudes``)
+        the term magnitudes (P, N * N), for frequencies ``Omega`` (nondimensional)."""
         stack, N = self.stack, self.N
         Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
         omega = stack.omega(Omega)
@@ -209,11 +211,15 @@ class Assembler:
             dst = self.places[i][1]
             arguments = plan.arguments(st)
             if arguments[1][1] <= self.limit:          # max |ks r_out|^2 (r_max = r_out)
-                F, layout = plan.features(st, arguments)
-                B, absB = self._coefficients(i, layout)
-                M[:, dst] = F.real @ B + 1j * (F.imag @ B)
                 if magnitudes:
+                    F, layout = plan.features(st, arguments)
+                    B, absB = self._coefficients(i, layout)
+                    M[:, dst] = F.real @ B + 1j * (F.imag @ B)
                     mags[:, dst] = (np.abs(F.real) + np.abs(F.imag)) @ absB
+                else:   # the same product in a compiled loop, without forming the features
+                    y, w, layout, top, weight, source, power = plan.terms(st, arguments)
+                    kernels.series_entries(y, w, weight, source, power, top,
+                                           self._coefficients(i, layout)[0], dst, M)
                 continue
             out = layer_block(self.n, st, layer_radii(layer), layer.r_in, layer.r_out, layer.regular,
                               magnitudes)
@@ -222,7 +228,11 @@ class Assembler:
             logscale += out[1].sum(axis=1)
             if magnitudes:
                 mags[:, dst] = out[2].reshape(P, -1)[:, src]
-        M = M.reshape(P, N, N)
+        return M.reshape(P, N, N), logscale, mags
+
+    def __call__(self, Omega, magnitudes: bool = False):
+        M, logscale, mags = self.raw(Omega, magnitudes)
+        P, N = M.shape[0], self.N
         # exact positive equilibration: columns, then rows
         cs = np.abs(M).max(axis=1)
         cs[cs == 0] = 1.0
@@ -235,6 +245,12 @@ class Assembler:
             mags = mags.reshape(P, N, N) / (cs[:, None, :] * rs[:, :, None])
             return M, logscale, cs, mags
         return M, logscale, cs
+
+    def log_det(self, Omega) -> np.ndarray:
+        """log D at ``Omega``: :meth:`raw`, then the equilibration and an LU factorisation in
+        one compiled loop (:func:`solver.kernels.equilibrated_log_det`)."""
+        M, logscale, _ = self.raw(Omega)
+        return kernels.equilibrated_log_det(M, logscale)
 
 
 def null_vector(stack: Model, n: int, Omega: complex) -> tuple[list[np.ndarray], float]:
@@ -255,6 +271,12 @@ def log_det(stack: Model, n: int, Omega) -> np.ndarray:
     """log D(Omega) (complex, defined up to 2 pi j); -inf real part where M is exactly singular.
     Raises :class:`solver.budget.ComputationTimeout` past the caller's time limit."""
     budget.check()
+    return assembler(stack, n).log_det(Omega)
+
+
+def log_det_reference(stack: Model, n: int, Omega) -> np.ndarray:
+    """:func:`log_det` from the equilibrated M of :func:`assemble` and LAPACK (NumPy's slogdet):
+    the reference of the compiled factorisation."""
     M, logscale = assemble(stack, n, Omega)
     sign, logabs = np.linalg.slogdet(M)
     with np.errstate(divide="ignore"):

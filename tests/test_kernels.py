@@ -67,3 +67,63 @@ def test_compiled_bessel_block_with_some_points_from_the_series():
     vals, logs = layers._compiled_direct_block(n, st, r, r_c, layer.r_in, layer.r_out, False)
     assert np.all(np.abs(vals - ref) <= 16 * EPS * mags + 1e-300)
     assert np.all(np.abs(logs - ref_logs) <= 16 * EPS * (np.abs(ref_logs) + 10))
+
+
+@pytest.mark.parametrize("n", [0, 1, 3, 20])
+def test_compiled_series_entries_equal_the_features_product(n):
+    """The entries of every series layer of the paper's stacks: the compiled loop against
+    ``features @ B`` (NumPy, the reference that also gives the magnitudes)."""
+    from solver import kernels
+
+    rng = np.random.default_rng(7 + n)
+    for case, vessel in (("both", "elastic"), ("outer", "rigid"), ("vacuum", "rigid")):
+        stack = system.build_stack(PAPER, case, vessel)
+        asm = system.assembler(stack, n)
+        for scale in (1e-4, 0.1, 1.0, 3.0):
+            Omega = scale * np.exp(2j * np.pi * rng.uniform(0, 1, 17))
+            omega = stack.omega(Omega)
+            for i, layer in enumerate(stack.layers):
+                st = media.state(layer.medium, omega, stack.length, stack.stress)
+                plan = asm.plans[i]
+                arguments = plan.arguments(st)
+                if arguments[1][1] > asm.limit:
+                    continue
+                F, layout = plan.features(st, arguments)
+                B, absB = asm._coefficients(i, layout)
+                dst = asm.places[i][1]
+                ref = F.real @ B + 1j * (F.imag @ B)
+                mags = (np.abs(F.real) + np.abs(F.imag)) @ absB
+                M = np.zeros((Omega.size, asm.N**2), complex)
+                y, w, layout2, top, weight, source, power = plan.terms(st, arguments)
+                assert layout2 == layout
+                kernels.series_entries(y, w, weight, source, power, top, B, dst, M)
+                assert np.all(np.abs(M[:, dst] - ref) <= 4 * B.shape[0] * EPS * mags + 1e-300)
+
+
+def test_compiled_log_det_equals_lapack():
+    """log D from the compiled equilibration and LU against NumPy's equilibration and LAPACK's
+    slogdet, where D is well conditioned (away from Omega = 0, where D vanishes and both are
+    round-off), on every configuration and evaluation path; exact scalings; an exact zero."""
+    from solver import kernels
+
+    rng = np.random.default_rng(11)
+    for case, vessel in (("vacuum", "rigid"), ("outer", "rigid"), ("both", "rigid"), ("both", "elastic")):
+        for params in (PAPER, PRESETS["water"]):
+            stack = system.build_stack(params, case, vessel)
+            for n in (0, 1, 2, 7, 30):
+                Omega = np.geomspace(1e-2, 1e4, 60) * np.exp(2j * np.pi * rng.uniform(0, 1, 60))
+                a = system.log_det(stack, n, Omega)
+                b = system.log_det_reference(stack, n, Omega)
+                assert np.max(np.abs(np.exp(a - b) - 1)) < 1e-9
+                assert np.max(np.abs(a.real - b.real)) < 1e-9
+    M = rng.normal(size=(3, 6, 6)) + 1j * rng.normal(size=(3, 6, 6))
+    ref = np.linalg.slogdet(M)
+    rows, cols = rng.integers(-200, 200, size=(3, 6, 1)), rng.integers(-200, 200, size=(3, 1, 6))
+    scaled = M * 2.0**rows * 2.0**cols
+    exact = ref[1] + np.log(ref[0]) + (rows.sum(axis=(1, 2)) + cols.sum(axis=(1, 2))) * np.log(2.0)
+    out = kernels.equilibrated_log_det(scaled.copy(), np.zeros(3, complex))
+    assert np.max(np.abs(np.exp(out - exact) - 1)) < 1e-12
+    singular = M.copy()
+    singular[1, :, 2] = 0.0   # exactly singular (a duplicated column is singular only to rounding)
+    out = kernels.equilibrated_log_det(singular, np.zeros(3, complex))
+    assert out[1].real == -np.inf and np.isfinite(out[[0, 2]]).all()
