@@ -86,7 +86,7 @@ def run(out: Path | None = None, collocation_points=(12, 16, 24, 32, 40), mp_dig
         rows.append((label, "reference", f"{agree} agreeing digits", math.nan, 0.0))
     # Table 2 as a whole
     t_cold, sets = _timed(lambda: [find_modes(PAPER, c, "rigid", n, 1, high_precision=False)
-                                   for c, d in TABLE2.items() for n in d], 1)
+                                   for c, d in TABLE2.items() for n in d], 3)
     t_warm, _ = _timed(lambda: [find_modes(PAPER, s.case, "rigid", s.n, 1, guesses=s.guesses(),
                                            high_precision=False) for s in sets], 3)
     table = [("Table 2, 33 roots", "production (cold)", "", t_cold, math.nan),
