@@ -11,7 +11,8 @@ ENV PYTHONUNBUFFERED=1 \
     VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow \
     MICRODISK_ALLOW_WEBSOCKET_ORIGIN=localhost:5006 \
     MICRODISK_SCHEDULER= \
-    MICRODISK_PROCS=
+    MICRODISK_PROCS= \
+    NUMBA_CACHE_DIR=/home/microdisk/.cache/numba
 
 RUN useradd --create-home --uid 1000 microdisk
 WORKDIR /home/microdisk/src
@@ -21,6 +22,9 @@ COPY --chown=microdisk app ./app
 RUN pip install ".[app]"
 
 USER microdisk
+# compile the solver's numba kernels once, into NUMBA_CACHE_DIR (site-packages is
+# read-only for this user), so that the first solve of a container does not wait ~5 s for them
+RUN python -m solver modes --case outer --vessel rigid --n 5 --count 1 > /dev/null
 EXPOSE 5006
 # Solver work runs on Dask distributed: an embedded LocalCluster (one worker process per core of the
 # container) unless MICRODISK_SCHEDULER names an existing scheduler, e.g. tcp://dask-scheduler:8786

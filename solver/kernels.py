@@ -1,13 +1,16 @@
 """Compiled loops (numba) for the hot paths of the assembly: numerics only, no physics of its own.
 
-Each kernel is the loop form of a NumPy reference in :mod:`solver.layers`, which stays the
-reference (and the evaluation wherever the term magnitudes of the running error bound are
-wanted); ``tests/test_kernels.py`` compares the two.  Why a compiled kernel: a Bessel layer
-block at P points costs ~0.5-0.8 ms of NumPy calls on arrays of a few dozen entries (about
-150 array operations of ~4 us each, independent of P), against a few microseconds of arithmetic.
+Each kernel is the loop form of a NumPy reference that stays in the code: the Bessel layer block
+(:func:`solver.layers._direct_block`, which also gives the term magnitudes of the running error
+bound), the entries of a power-series layer (``features @ B`` of
+:class:`solver.layers._SeriesBlockPlan`) and the LU factorisation of log D
+(:func:`solver.system.log_det_reference`, LAPACK); ``tests/test_kernels.py`` compares them.  Why
+compiled: NumPy spends ~4 us per array operation whatever the size, and at the few dozen points
+of a contour's batch the Bessel block alone was ~150 operations (0.5-0.8 ms a call) for a few
+microseconds of arithmetic.
 
-Compiled on first use and cached on disk beside this file (``cache=True``): the first call of a
-fresh install takes a few seconds, later processes load the machine code in ~0.1 s.
+Compiled on first use (~5 s for all of them) and cached on disk (beside this file, else in the
+user's cache): later processes load the machine code in ~0.1 s (numba's import: ~0.4 s).
 """
 
 from __future__ import annotations
@@ -21,7 +24,16 @@ from numba import njit
 _LN2 = math.log(2.0)
 
 
-@njit(cache=True, nogil=True)
+def _compiled(fn):
+    """njit with the machine code cached on disk (beside this file, else in the user's cache or
+    NUMBA_CACHE_DIR); compiled in every process where no cache directory is writable."""
+    try:
+        return njit(cache=True, nogil=True)(fn)
+    except RuntimeError:   # numba: "cannot cache function ...: no locator available"
+        return njit(nogil=True)(fn)
+
+
+@_compiled
 def _potential(n, k, r, zn, zn1, scale, r_ref_log, log_norm, with_log_k, sign_log_k):
     """f, f', f'' (times exp(-logscale)) of a cylinder function Z_n(k r) at one radius from
     Z_n(k r) and Z_(n+1)(k r) (exponentially scaled by ``scale``), and the log-scale
@@ -36,7 +48,7 @@ def _potential(n, k, r, zn, zn1, scale, r_ref_log, log_norm, with_log_k, sign_lo
     return f, f1, f2, lg
 
 
-@njit(cache=True, nogil=True)
+@_compiled
 def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2, rho_om2,
                  j_p, h_p, j_s, h_s, series_limit, series, r_max, log_j, log_y, hankel_limit):
     """The Bessel layer block of ``layers._direct_block`` (no magnitudes) in one loop.
@@ -146,7 +158,7 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
     return vals, logs
 
 
-@njit(cache=True, nogil=True)
+@_compiled
 def equilibrated_log_det(M, logscale):
     """log det of each M[p] (P, N, N) plus ``logscale[p]``: the columns, then the rows, scaled
     by the power of two that brings their largest |re| + |im| into [0.5, 1) (exact: no rounding;
@@ -202,7 +214,7 @@ def equilibrated_log_det(M, logscale):
     return out
 
 
-@njit(cache=True, nogil=True)
+@_compiled
 def series_entries(y, w, weight, source, power, top, B, dst, M):
     """M[p, dst] = features[p] @ B for a layer summed from its power series
     (``layers._SeriesBlockPlan``: features[p, f] = w[p, weight[f]] y[p, source[f]]^power[f],
