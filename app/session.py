@@ -19,6 +19,7 @@ from .limits import Limits
 from .sidebar import build_sidebar
 from .state import TABS, ExplorerState, apply_parameters, from_query, to_query
 from .trace import trace
+from .views.complex_plane import HEIGHT as PLANE_HEIGHT
 from .views.complex_plane import ComplexPlaneView
 from .views.extras import TAB_TITLES
 from .views.readout import ReadoutView, StatusView
@@ -144,15 +145,18 @@ class Explorer:
 
         self.extras = extras.Extras(self, _fields, gl_message)
         # the hidden tabs' views are built, and join the page, when first shown: a new session builds
-        # and sends about a quarter fewer Bokeh models (page creation runs on the server's event loop)
+        # and sends about a quarter fewer Bokeh models (page creation runs on the server's event loop).
+        # The visible tab's view and the complex plane join it after the first spectrum
+        # (_complete_page): the first readout waits for 40 % fewer models (320 -> ~190)
         self._tab_slots = {name: pn.Column(sizing_mode="stretch_width") for name in TABS}
-        self._tab_slots["field"].objects = [self.extras.panel("field")]
+        self._page_complete = False
+        self._waiting = pn.pane.HTML("<i>the view of the selected root follows its spectrum…</i>",
+                                     styles={"color": "#666"})
+        self._tab_slots[self.state.tab].objects = [self._waiting]
         self.tabs = pn.Tabs(*((TAB_TITLES[name], slot) for name, slot in self._tab_slots.items()),
-                            dynamic=False, sizing_mode="stretch_width")
+                            dynamic=False, sizing_mode="stretch_width", active=TABS.index(self.state.tab))
         self.tabs.param.watch(lambda e: setattr(self.state, "tab", TABS[e.new]), "active")
         self.state.param.watch(self._tab_changed, "tab")
-        if self.state.tab != "field":  # from the URL
-            self._tab_changed()
         st = self.state
         st.param.watch(self._live, [p for p in SPECTRUM_INPUTS if p not in DISCRETE])
         st.param.watch(self._committed, DISCRETE)
@@ -164,13 +168,17 @@ class Explorer:
         self._bind_url(st)
         self.sidebar = build_sidebar(st, self.limits)
         top = pn.Column(self.readout.panel, self.status.panel, sizing_mode="stretch_width")
+        self._plane_slot: pn.Column | None = None
         if st.present:  # a projector: the spectrum beside the view, the complex plane in none
             self.main = [top, pn.Row(pn.Column(self.spectrum.panel, width=400), self.tabs,
                                      sizing_mode="stretch_width")]
         else:  # side by side where there is room, one under the other in a narrow window
-            plots = [pn.Column(p.panel, min_width=380, sizing_mode="stretch_width",
+            plots = [pn.Column(min_width=380, sizing_mode="stretch_width",
                                styles={"flex": "1 1 420px"})   # two in a row from 2 x 420 px
-                     for p in (self.spectrum, self.plane)]
+                     for _ in range(2)]
+            plots[0].objects = [self.spectrum.panel]
+            self._plane_slot = plots[1]
+            self._plane_slot.objects = [pn.pane.HTML("", height=PLANE_HEIGHT)]
             self.main = [top, pn.FlexBox(*plots, flex_wrap="wrap", sizing_mode="stretch_width"), self.tabs]
         self.request_spectrum(live=False)  # waits in self.jobs until the browser connects
         pn.state.onload(self._connected)
@@ -223,6 +231,7 @@ class Explorer:
     def request_spectrum(self, live: bool) -> None:
         p = self.params()
         if p is None:
+            self._complete_page()   # no spectrum is coming
             if self._url_dirty:
                 self.update_url()
             return
@@ -459,6 +468,8 @@ class Explorer:
     def _after_apply(self) -> None:
         """After a committed spectrum has gone to the browser (a separate tick, so the field job does
         not compete with sending the spectrum): the visible extra view and the URL."""
+        if not self._page_complete:
+            self.jobs.apply("page", None, self._complete_page)   # after the field job has started
         self.extras.refresh()
         if self._url_dirty:
             self.update_url()
@@ -548,12 +559,25 @@ class Explorer:
         return bool(ms and ms.certified)
 
     # ---- events --------------------------------------------------------------------------------
+    def _complete_page(self) -> None:
+        """The complex plane and the visible tab's view join the page: after its first spectrum, or
+        when none is coming (invalid parameters, a failed solve)."""
+        if self._page_complete:
+            return
+        self._page_complete = True
+        if self._plane_slot is not None:
+            self._plane_slot.objects = [self.plane.panel]
+        self._fill_tab(self.state.tab)
+
+    def _fill_tab(self, tab: str) -> None:
+        slot = self._tab_slots[tab]
+        if not slot.objects or slot.objects[0] is self._waiting:
+            slot.objects = [self._roots_view().panel if tab == "roots" else self.extras.panel(tab)]
+
     def _tab_changed(self, *_) -> None:
         tab = self.state.tab
         self.tabs.active = TABS.index(tab)
-        slot = self._tab_slots[tab]
-        if not slot.objects:
-            slot.objects = [self._roots_view().panel if tab == "roots" else self.extras.panel(tab)]
+        self._fill_tab(tab)
         if tab == "roots" and self.roots.stale and self._roots_args is not None:
             self.roots.update(*self._roots_args)
         self.extras.refresh()
@@ -621,4 +645,5 @@ class Explorer:
         """A job raised (reported on the page; the log has the details)."""
         if name == "spectrum":
             self.status.set("busy")
+            self._complete_page()
         self.status.set(name, f"{name} failed: {message}", "error")

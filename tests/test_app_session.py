@@ -815,3 +815,41 @@ def test_the_field_is_shown_before_its_streamlines(monkeypatch):
         ex.jobs.close()
 
     run(main)
+
+
+def test_the_complex_plane_and_the_field_join_the_page_after_its_first_spectrum(monkeypatch):
+    """A new session's first page holds the readout, the spectrum and the sidebar; the complex
+    plane and the visible tab's view (~40 % of the page's models) follow its first spectrum, or
+    come when the solves fail as well."""
+
+    class FailingEngine(GatedEngine):
+        async def modes(self, *args, **kwargs):
+            raise RuntimeError("no workers")
+
+    async def main():
+        engine = GatedEngine()
+        ex, onload = explorer(engine, {}, monkeypatch)
+        field_slot = ex._tab_slots["field"]
+        assert ex.plane.panel not in ex._plane_slot.objects and field_slot.objects == [ex._waiting]
+        onload[0]()
+        await asyncio.sleep(0.1)
+        assert not ex._page_complete                                   # the solves wait at the gate
+        engine.release()
+        for _ in range(200):
+            if ex._page_complete:
+                break
+            await asyncio.sleep(0.05)
+        assert ex.shown is not None
+        assert ex._plane_slot.objects == [ex.plane.panel] and field_slot.objects == [ex.extras.panel("field")]
+        ex._destroyed(None)
+
+        ex, onload = explorer(FailingEngine(), {}, monkeypatch)
+        onload[0]()
+        for _ in range(100):
+            if ex._page_complete:
+                break
+            await asyncio.sleep(0.05)
+        assert ex._plane_slot.objects == [ex.plane.panel] and "no workers" in ex.status.panel.object
+        ex._destroyed(None)
+
+    run(main)

@@ -112,10 +112,14 @@ def test_url_messages_clear_at_the_users_first_change_and_the_tab_comes_from_the
         engine = GatedEngine()
         engine.release()
         ex, onload = explorer(engine, {"n": "abc", "tab": "profiles", "arrows": "0"}, monkeypatch)
-        assert ex.tabs.active == 4 and ex.extras._profiles is not None      # built: its tab is shown
+        assert ex.tabs.active == 4 and ex.extras._profiles is None          # its tab is shown, and
         assert ex.extras.field.arrows.value == []                           # unticked
         onload[0]()
-        await asyncio.sleep(0.05)
+        for _ in range(200):                                                # its view is built once
+            if ex.extras._profiles is not None:                             # the first spectrum is
+                break                                                       # shown
+            await asyncio.sleep(0.05)
+        assert ex.extras._profiles is not None and ex.shown is not None
         assert "n must be an integer" in ex.status.panel.object             # still shown after connecting
         ex.extras.field.quantity.value = "pressure"                          # the user's first change
         assert "n must be an integer" not in ex.status.panel.object

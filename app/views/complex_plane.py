@@ -33,11 +33,15 @@ LABELS = {
 }
 
 
+#: px: the figure's height (330 for the plot, 40 for the colour key below it)
+HEIGHT = 370
+
+
 class ComplexPlaneView:
     def __init__(self, on_select: Callable[[int, int], None]) -> None:
         self.on_select = on_select
         self.fig = figure(
-            height=370,  # 330 for the plot, 40 for the colour key below it
+            height=HEIGHT,
             sizing_mode="stretch_width",
             tools="pan,wheel_zoom,box_zoom,reset,save,tap",
             title=Title(text="Roots in the complex ω plane (Im ω > 0 decays)"),
