@@ -159,6 +159,23 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
 
 
 @_compiled
+def _scale_columns(A, log_factor):
+    """Scale each column of A by the power of two that brings its largest |re| + |im| into
+    [0.5, 1) (exact); returns ``log_factor`` plus the log of each factor divided out."""
+    for j in range(A.shape[1]):
+        s = 0.0
+        for i in range(A.shape[0]):
+            s = max(s, abs(A[i, j].real) + abs(A[i, j].imag))
+        if s > 0.0:
+            e = math.frexp(s)[1]
+            t = math.ldexp(1.0, -e)
+            for i in range(A.shape[0]):
+                A[i, j] = A[i, j] * t
+            log_factor += e * _LN2
+    return log_factor
+
+
+@_compiled
 def equilibrated_log_det(M, logscale):
     """log det of each M[p] (P, N, N) plus ``logscale[p]``: the columns, then the rows, scaled
     by the power of two that brings their largest |re| + |im| into [0.5, 1) (exact: no rounding;
@@ -169,27 +186,7 @@ def equilibrated_log_det(M, logscale):
     out = np.empty(P, np.complex128)
     for p in range(P):
         A = M[p]
-        acc = logscale[p]
-        for j in range(N):
-            s = 0.0
-            for i in range(N):
-                s = max(s, abs(A[i, j].real) + abs(A[i, j].imag))
-            if s > 0.0:
-                e = math.frexp(s)[1]
-                t = math.ldexp(1.0, -e)
-                for i in range(N):
-                    A[i, j] = A[i, j] * t
-                acc += e * _LN2
-        for i in range(N):
-            s = 0.0
-            for j in range(N):
-                s = max(s, abs(A[i, j].real) + abs(A[i, j].imag))
-            if s > 0.0:
-                e = math.frexp(s)[1]
-                t = math.ldexp(1.0, -e)
-                for j in range(N):
-                    A[i, j] = A[i, j] * t
-                acc += e * _LN2
+        acc = _scale_columns(A.T, _scale_columns(A, logscale[p]))   # columns, then rows
         for c in range(N):
             best, piv = -1.0, c
             for i in range(c, N):
