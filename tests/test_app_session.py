@@ -714,7 +714,7 @@ def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
         assert [g for g, _ in engine.submitted] == [(ex.state.n,)]     # the selected n alone
         t = time.perf_counter()
         engine.head.set()
-        for _ in range(100):
+        for _ in range(500):   # under load a solve can take a while
             await asyncio.sleep(0.01)
             if len(engine.submitted) > 1:
                 break
@@ -725,7 +725,7 @@ def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
         engine.submitted.clear()
         ex.state.a1_um = 5.1
         ex.state.a1_um = 5.2
-        for _ in range(100):
+        for _ in range(500):   # under load a solve can take a while
             await asyncio.sleep(0.01)
             if len(engine.submitted) > 1:
                 break

@@ -47,10 +47,20 @@ def styled_page():
 
 @pytest.fixture(scope="module")
 def styles_url():
+    import socket
+    import time
+
     import panel as pn
 
     port = free_port()
     thread = pn.serve({"styles": styled_page}, port=port, threaded=True, show=False)
+    deadline = time.time() + 60   # the thread binds the port some time after pn.serve returns
+    while time.time() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            break
+        except OSError:
+            time.sleep(0.1)
     yield f"http://127.0.0.1:{port}/styles"
     thread.stop()
 
