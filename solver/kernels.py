@@ -2,9 +2,10 @@
 
 Each kernel is the loop form of a NumPy reference that stays in the code: the Bessel layer block
 (:func:`solver.layers._direct_block`, which also gives the term magnitudes of the running error
-bound), the entries of a power-series layer (``features @ B`` of
-:class:`solver.layers._SeriesBlockPlan`) and the LU factorisation of log D
-(:func:`solver.system.log_det_reference`, LAPACK); ``tests/test_kernels.py`` compares them.  Why
+bound) and the entries of a power-series layer (``features @ B`` of
+:class:`solver.layers._SeriesBlockPlan`); ``tests/test_kernels.py`` compares them.  (A compiled
+LU of log D was tried and removed: on stress sample 969 of seed 905 its rounding moved a root by
+7e-14, 35x LAPACK's, smoothly, so that the noise measurement of the error estimate missed it.)  Why
 compiled: NumPy spends ~4 us per array operation whatever the size, and at the few dozen points
 of a contour's batch the Bessel block alone was ~150 operations (0.5-0.8 ms a call) for a few
 microseconds of arithmetic.
@@ -16,12 +17,9 @@ user's cache): later processes load the machine code in ~0.1 s (numba's import: 
 from __future__ import annotations
 
 import cmath
-import math
 
 import numpy as np
 from numba import njit
-
-_LN2 = math.log(2.0)
 
 
 def _compiled(fn):
@@ -156,59 +154,6 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
             logs[p, 0] -= cmath.log(rho_om2[p])
             logs[p, 1] -= cmath.log(ks2[p])
     return vals, logs
-
-
-@_compiled
-def _scale_columns(A, log_factor):
-    """Scale each column of A by the power of two that brings its largest |re| + |im| into
-    [0.5, 1) (exact); returns ``log_factor`` plus the log of each factor divided out."""
-    for j in range(A.shape[1]):
-        s = 0.0
-        for i in range(A.shape[0]):
-            s = max(s, abs(A[i, j].real) + abs(A[i, j].imag))
-        if s > 0.0:
-            e = math.frexp(s)[1]
-            t = math.ldexp(1.0, -e)
-            for i in range(A.shape[0]):
-                A[i, j] = A[i, j] * t
-            log_factor += e * _LN2
-    return log_factor
-
-
-@_compiled
-def equilibrated_log_det(M, logscale):
-    """log det of each M[p] (P, N, N) plus ``logscale[p]``: the columns, then the rows, scaled
-    by the power of two that brings their largest |re| + |im| into [0.5, 1) (exact: no rounding;
-    ``system.Assembler`` divides by the largest modulus instead), then an LU factorisation with
-    partial pivoting (the pivot of largest |re| + |im|, as LAPACK's zgetrf).  Imaginary part
-    defined up to 2 pi; real part -inf where a pivot is exactly 0.  M is overwritten."""
-    P, N = M.shape[0], M.shape[1]
-    out = np.empty(P, np.complex128)
-    for p in range(P):
-        A = M[p]
-        acc = _scale_columns(A.T, _scale_columns(A, logscale[p]))   # columns, then rows
-        for c in range(N):
-            best, piv = -1.0, c
-            for i in range(c, N):
-                size = abs(A[i, c].real) + abs(A[i, c].imag)
-                if size > best:
-                    best, piv = size, i
-            if best == 0.0:
-                acc = complex(-np.inf, acc.imag)
-                break
-            if piv != c:
-                for j in range(N):
-                    A[c, j], A[piv, j] = A[piv, j], A[c, j]
-                acc += 1j * np.pi
-            d = A[c, c]
-            acc += cmath.log(d)
-            for i in range(c + 1, N):
-                f = A[i, c] / d
-                if f != 0:
-                    for j in range(c + 1, N):
-                        A[i, j] -= f * A[c, j]
-        out[p] = acc
-    return out
 
 
 @_compiled

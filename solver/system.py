@@ -246,13 +246,6 @@ class Assembler:
             return M, logscale, cs, mags
         return M, logscale, cs
 
-    def log_det(self, Omega) -> np.ndarray:
-        """log D at ``Omega``: :meth:`raw`, then the equilibration and an LU factorisation in
-        one compiled loop (:func:`solver.kernels.equilibrated_log_det`)."""
-        M, logscale, _ = self.raw(Omega)
-        return kernels.equilibrated_log_det(M, logscale)
-
-
 def null_vector(stack: Model, n: int, Omega: complex) -> tuple[list[np.ndarray], float]:
     """Coefficients of the mode at a root Omega in each layer's basis (:func:`layer_block`
     columns), from the right singular vector of the smallest singular value; returns
@@ -271,12 +264,6 @@ def log_det(stack: Model, n: int, Omega) -> np.ndarray:
     """log D(Omega) (complex, defined up to 2 pi j); -inf real part where M is exactly singular.
     Raises :class:`solver.budget.ComputationTimeout` past the caller's time limit."""
     budget.check()
-    return assembler(stack, n).log_det(Omega)
-
-
-def log_det_reference(stack: Model, n: int, Omega) -> np.ndarray:
-    """:func:`log_det` from the equilibrated M of :func:`assemble` and LAPACK (NumPy's slogdet):
-    the reference of the compiled factorisation."""
     M, logscale = assemble(stack, n, Omega)
     sign, logabs = np.linalg.slogdet(M)
     with np.errstate(divide="ignore"):

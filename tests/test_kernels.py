@@ -98,32 +98,3 @@ def test_compiled_series_entries_equal_the_features_product(n):
                 assert layout2 == layout
                 kernels.series_entries(y, w, weight, source, power, top, B, dst, M)
                 assert np.all(np.abs(M[:, dst] - ref) <= 4 * B.shape[0] * EPS * mags + 1e-300)
-
-
-def test_compiled_log_det_equals_lapack():
-    """log D from the compiled equilibration and LU against NumPy's equilibration and LAPACK's
-    slogdet, where D is well conditioned (away from Omega = 0, where D vanishes and both are
-    round-off), on every configuration and evaluation path; exact scalings; an exact zero."""
-    from solver import kernels
-
-    rng = np.random.default_rng(11)
-    for case, vessel in (("vacuum", "rigid"), ("outer", "rigid"), ("both", "rigid"), ("both", "elastic")):
-        for params in (PAPER, PRESETS["water"]):
-            stack = system.build_stack(params, case, vessel)
-            for n in (0, 1, 2, 7, 30):
-                Omega = np.geomspace(1e-2, 1e4, 60) * np.exp(2j * np.pi * rng.uniform(0, 1, 60))
-                a = system.log_det(stack, n, Omega)
-                b = system.log_det_reference(stack, n, Omega)
-                assert np.max(np.abs(np.exp(a - b) - 1)) < 1e-9
-                assert np.max(np.abs(a.real - b.real)) < 1e-9
-    M = rng.normal(size=(3, 6, 6)) + 1j * rng.normal(size=(3, 6, 6))
-    ref = np.linalg.slogdet(M)
-    rows, cols = rng.integers(-200, 200, size=(3, 6, 1)), rng.integers(-200, 200, size=(3, 1, 6))
-    scaled = M * 2.0**rows * 2.0**cols
-    exact = ref[1] + np.log(ref[0]) + (rows.sum(axis=(1, 2)) + cols.sum(axis=(1, 2))) * np.log(2.0)
-    out = kernels.equilibrated_log_det(scaled.copy(), np.zeros(3, complex))
-    assert np.max(np.abs(np.exp(out - exact) - 1)) < 1e-12
-    singular = M.copy()
-    singular[1, :, 2] = 0.0   # exactly singular (a duplicated column is singular only to rounding)
-    out = kernels.equilibrated_log_det(singular, np.zeros(3, complex))
-    assert out[1].real == -np.inf and np.isfinite(out[[0, 2]]).all()
