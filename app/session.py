@@ -147,7 +147,7 @@ class Explorer:
         # the hidden tabs' views are built, and join the page, when first shown: a new session builds
         # and sends about a quarter fewer Bokeh models (page creation runs on the server's event loop).
         # The visible tab's view and the complex plane join it after the first spectrum
-        # (_complete_page): the first readout waits for 40 % fewer models (320 -> ~190)
+        # (_complete_page): the first readout waits for 197 Bokeh models instead of 320
         self._tab_slots = {name: pn.Column(sizing_mode="stretch_width") for name in TABS}
         self._page_complete = False
         self._waiting = pn.pane.HTML("<i>the view of the selected root follows its spectrum…</i>",

@@ -196,9 +196,7 @@ class Assembler:
             self._placed[key] = np.ascontiguousarray(sign * Bk[:, src]), np.ascontiguousarray(absB[:, src])
         return self._placed[key]
 
-    def raw(self, Omega, magnitudes: bool = False):
-        """M before the equilibration (P, N, N), its log-scale (P,) and (with ``magnitudes``)
-        the term magnitudes (P, N * N), for frequencies ``Omega`` (nondimensional)."""
+    def __call__(self, Omega, magnitudes: bool = False):
         stack, N = self.stack, self.N
         Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
         omega = stack.omega(Omega)
@@ -228,11 +226,7 @@ class Assembler:
             logscale += out[1].sum(axis=1)
             if magnitudes:
                 mags[:, dst] = out[2].reshape(P, -1)[:, src]
-        return M.reshape(P, N, N), logscale, mags
-
-    def __call__(self, Omega, magnitudes: bool = False):
-        M, logscale, mags = self.raw(Omega, magnitudes)
-        P, N = M.shape[0], self.N
+        M = M.reshape(P, N, N)
         # exact positive equilibration: columns, then rows
         cs = np.abs(M).max(axis=1)
         cs[cs == 0] = 1.0
