@@ -169,7 +169,7 @@ def _error_estimate(z: complex, x: np.ndarray, y: np.ndarray, sens: float, log_d
 
 def _mirrored(found: list[complex]) -> list[complex]:
     """The distinct roots with Re >= 0 (a root and its mirror -conj(z) are one), by |z|."""
-    return sorted(rootfind._distinct([complex(abs(z.real), z.imag) for z in found], 1e-8), key=abs)
+    return sorted(rootfind.distinct([complex(abs(z.real), z.imag) for z in found], 1e-8), key=abs)
 
 
 def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vacuum: bool):
@@ -318,6 +318,11 @@ def _origin_circle(logf, scale: float, zeros: int):
 
 #: decades below a circle's radius searched for the roots inside it that double precision hides
 _HIDDEN_DECADES = 12
+#: at most this many roots in an annulus are looked for on the imaginary axis in mpmath: the
+#: round-off zone near Omega = 0 holds a few overdamped roots (1-3 in the stress samples), and a
+#: scan costs ~30 s - 2 min per precision at 100+ points (stress seed 905, sample 300: an annulus
+#: of 88 roots, mostly oscillatory, that double precision did not all locate, took 41 min)
+_HIDDEN_MAX_ROOTS = 6
 
 
 def _hidden_axis_roots(stack: system.Model, n: int, radius: float, expected: int,
@@ -326,15 +331,21 @@ def _hidden_axis_roots(stack: system.Model, n: int, radius: float, expected: int
     resolve (a circle's winding counts them), located on the imaginary axis with the mpmath
     determinant: sign changes on a log grid down to 10^-decades of the radius, at rising precision
     (30 .. 340 digits) until two precisions give the same roots to 8 digits.  None when they
-    are not all on the axis (or not found)."""
+    are not all on the axis (two precisions agree on fewer or more) or not found.  Work: at most
+    six scans of ``8 decades`` mpmath determinants."""
     from .mp import axis_roots_mp, polish_root_mp
 
     previous = None
     for dps in (30, 40, 60, 100, 180, 340):
         ts = axis_roots_mp(stack, n, radius * 10.0**-decades, radius, dps, points=8 * decades)
         roots = sorted(float(t) for t in ts)
-        if (previous is not None and len(roots) == len(previous) == expected
-                and all(abs(a - b) <= 1e-8 * abs(a) for a, b in zip(roots, previous))):
+        agree = (previous is not None and len(roots) == len(previous)
+                 and all(abs(a - b) <= 1e-8 * abs(a) for a, b in zip(roots, previous)))
+        if agree and len(roots) != expected:
+            # two precisions give the same roots on the axis, not as many as the winding
+            # counts: the others are not on the axis (higher precision would not change that)
+            return None
+        if agree:
             # and each is a zero of D that the secant iteration converges to from there (a
             # bracket's findroot alone stops where the grid puts it, at every precision)
             confirmed = []
@@ -473,7 +484,8 @@ def find_modes(config, *args, n=None, count=None, guesses=None, high_precision=N
         found, certified, radius, in_disk, evals, more, complete_to = _cold(
             logf, scale, count, key, limit,
             hidden_roots=lambda radius, k, decades=_HIDDEN_DECADES: _hidden_axis_roots(
-                stack, n, radius, k, decades))
+                stack, n, radius, k, decades),
+            axis=1.0 if vacuum else 1j)
         positive, quality, more2 = _finalize(stack, n, found, count, vacuum)
         certified &= not more2 and _count_with_mirrors(positive) == in_disk
         if more2:
@@ -608,10 +620,12 @@ _NUDGES = (1.25, 0.8, 1.6)
 _GROWTH = 4.0
 
 
-def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_roots=None):
+def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_roots=None,
+          axis: complex = 1j):
     """Expanding circles from the origin until ``count`` roots (Re >= 0) are found, within
     ``limit`` (nondimensional radius).  ``hidden_roots(radius, count, decades)``: locates the
-    roots in the ``decades`` below ``radius`` that double precision cannot (or returns None).  Returns (roots,
+    roots in the ``decades`` below ``radius`` that double precision cannot (or returns None).
+    ``axis``: the direction on which D has a constant phase (1j damped, 1 undamped).  Returns (roots,
     certified, radius, count in the disk, evaluations, notes, radius below which every root is
     located even when not all are)."""
     notes: list[str] = []
@@ -673,14 +687,22 @@ def _cold(logf, scale: float, count: int, key, limit: float = math.inf, hidden_r
         skipped = 0
         new, cert, ev = rootfind.roots_in_annulus(logf, inner, outer)
         evals += ev
-        if not cert and hidden_roots is not None and R <= 1e-2 * scale:
+        k = outer.winding - inner.winding
+        if not cert:
+            # a root the moments did not locate may sit in a valley of |D| along the axis
+            on_axis, ev = rootfind.roots_on_ray(logf, axis, inner.radius, outer.radius,
+                                                points=max(64, 8 * k))
+            evals += ev
+            merged = rootfind.distinct(new + on_axis, 1e-8)
+            if len(merged) == k:
+                new, cert = merged, True
+        if not cert and hidden_roots is not None and R <= 1e-2 * scale and k <= _HIDDEN_MAX_ROOTS:
             # close to Omega = 0 double precision may resolve the circles (the count) and not the
             # roots between them (D is round-off there): they lie on the imaginary axis
-            k = outer.winding - inner.winding
             decades = max(1, math.ceil(math.log10(outer.radius / inner.radius)))
-            axis = hidden_roots(outer.radius, k, decades)
-            if axis is not None and all(abs(w) >= inner.radius for w in axis):
-                new, cert = axis, True
+            mp_roots = hidden_roots(outer.radius, k, decades)
+            if mp_roots is not None and all(abs(w) >= inner.radius for w in mp_roots):
+                new, cert = mp_roots, True
                 notes.append(f"{k} root(s) in {inner.radius:.3g} <= |Omega| < {R:.3g}, where the "
                              "double-precision determinant is round-off, located on the imaginary "
                              "axis by the mpmath determinant")
@@ -757,12 +779,12 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
         start = _moment_starts(circle, inside)
         if start.size >= count:
             z, conv, evals = rootfind.polish(batch, start)
-    if z is None or not conv.all() or len(rootfind._distinct([complex(v) for v in z], 1e-8)) < count:
+    if z is None or not conv.all() or len(rootfind.distinct([complex(v) for v in z], 1e-8)) < count:
         z, conv, ev = rootfind.polish(batch, g)
         evals += ev
     if not conv.all():
         return None
-    found = [w for w in rootfind._distinct([complex(v) for v in z], 1e-8) if abs(w) < R]
+    found = [w for w in rootfind.distinct([complex(v) for v in z], 1e-8) if abs(w) < R]
     if len(found) < count:
         return None
     ev = 0
@@ -777,6 +799,6 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
         z, conv, ev2 = rootfind.polish(batch, _moment_starts(circle, inside))
         ev += ev2
         if conv.all():
-            found = [w for w in rootfind._distinct(found + [complex(v) for v in z], 1e-8)
+            found = [w for w in rootfind.distinct(found + [complex(v) for v in z], 1e-8)
                      if abs(w) < circle.radius]
     return found, circle.radius, inside, evals + ev

@@ -143,11 +143,15 @@ def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int =
         theta = 2 * np.pi * np.arange(points) / points
 
 
+#: a circle's radius times these, in turn, until it is resolved (a root too close to it)
+_NUDGE_FACTORS = (1.0, 1.031, 0.967, 1.093, 0.91)
+
+
 def resolved_circle(logf: LogF, radius: float, max_moment: int = 12, max_points: int = 2048,
                     tail_tol: float | None = 1e-6) -> tuple[Circle, int]:
     """:func:`sample_circle`, nudging the radius (a root too close) until the circle is resolved."""
     evals = 0
-    for factor in (1.0, 1.031, 0.967, 1.093, 0.91):
+    for factor in _NUDGE_FACTORS:
         circle, ev = sample_circle(logf, radius * factor, max_moment, max_points=max_points,
                                    tail_tol=tail_tol)
         evals += ev
@@ -229,12 +233,72 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
     return z, converged, evals
 
 
-def _distinct(roots: list[complex], tol: float) -> list[complex]:
+def distinct(roots: list[complex], tol: float) -> list[complex]:
+    """``roots`` without those within relative ``tol`` of an earlier one."""
     out: list[complex] = []
     for r in roots:
         if all(abs(r - o) > tol * max(abs(r), abs(o)) for o in out):
             out.append(r)
     return out
+
+
+def roots_on_ray(logf: LogF, direction: complex, r_in: float, r_out: float,
+                 points: int = 64) -> tuple[list[complex], int]:
+    """Zeros of D on the ray z = direction t, r_in < t < r_out, where D is a constant phase
+    times a real function (the imaginary axis of a damped problem, the real axis of an undamped
+    one): sign changes of the rotated D on a log grid of ``points``, each polished from the
+    linear interpolation inside its bracket and kept if it converges inside the annulus.  The
+    phase is that of the largest |D| on the grid; a bracket counts only where the rotated D is
+    real to 1e-3 at both ends (else its sign is round-off).  Returns (roots, evaluations).
+    For the roots that the moments of two circles do not locate: a valley of |D| along the
+    axis makes the circles near such a root hard to resolve (stress seed 905, sample 300)."""
+    t = r_in * (r_out / r_in) ** ((np.arange(points) + 0.5) / points)
+    logd = logf(direction * t)
+    finite = np.isfinite(logd)
+    if not finite.any():
+        return [], points
+    ref = logd[finite][np.argmax(logd[finite].real)]
+    angle = np.where(finite, logd.imag - ref.imag, 0.0)
+    real = finite & (np.abs(np.sin(angle)) <= 1e-3)
+    sign = np.sign(np.cos(angle))
+    size = np.where(finite, np.exp(np.minimum(logd.real - ref.real, 0.0)), 0.0)
+    guesses = []
+    for i in np.flatnonzero(real[:-1] & real[1:] & (sign[:-1] * sign[1:] < 0)):
+        fa, fb = size[i], size[i + 1]
+        u = fa / (fa + fb) if fa + fb > 0 else 0.5
+        guesses.append(direction * (t[i] + u * (t[i + 1] - t[i])))
+    if not guesses:
+        return [], points
+    z, conv, ev = polish(logf, np.array(guesses))
+    found = [complex(v) for v, c in zip(z, conv) if c and np.isfinite(v) and r_in <= abs(v) < r_out]
+    return distinct(found, 1e-8), points + ev
+
+
+#: radii of the circle that splits an annulus r_in < |z| < r_out, tried in turn until one is
+#: resolved: the geometric mean times :data:`_NUDGE_FACTORS` (a root too close to it), then
+#: these fractions of the annulus in log |z|; only those strictly inside the annulus
+_SPLIT_FRACTIONS = (0.3, 0.7, 0.15, 0.85)
+
+
+def _splitting_circle(logf: LogF, r_in: float, r_out: float, depth: int,
+                      max_moment: int) -> tuple[Circle | None, int]:
+    """A circle strictly between radii ``r_in`` and ``r_out``, resolved if one of the first five
+    candidates inside is (else the last one tried; None for an annulus too thin for any), and the
+    evaluations spent.  A circle outside the annulus would hand the same roots to both halves."""
+    if r_in > 0:
+        centre = math.sqrt(r_in * r_out) * (1.0 + 0.0137 * (depth % 3))
+        radii = [centre * f for f in _NUDGE_FACTORS] + [r_in * (r_out / r_in) ** t for t in _SPLIT_FRACTIONS]
+    else:
+        radii = [0.5 * r_out * (1.0 + 0.0137 * (depth % 3)) * f for f in _NUDGE_FACTORS]
+    inside = [r for r in radii if r_in < r < r_out][:len(_NUDGE_FACTORS)]
+    evals = 0
+    circle = None
+    for radius in inside:
+        circle, ev = sample_circle(logf, radius, max_moment, max_points=2048, tail_tol=1e-6)
+        evals += ev
+        if circle.resolved:
+            break
+    return circle, evals
 
 
 def roots_in_annulus(logf: LogF, inner: Circle, outer: Circle, depth: int = 0,
@@ -254,15 +318,15 @@ def roots_in_annulus(logf: LogF, inner: Circle, outer: Circle, depth: int = 0,
         evals += ev
         found = [complex(v) for v, c in zip(z, conv)
                  if c and inner.radius <= abs(v) < outer.radius and np.isfinite(v)]
-        found = _distinct(found, 1e-8)
+        found = distinct(found, 1e-8)
         if len(found) == n_roots:
             return found, True, evals
     if depth > 12:
         return [], False, evals
-    mid_r = np.sqrt(inner.radius * outer.radius) if inner.radius > 0 else 0.5 * outer.radius
-    mid_r *= 1.0 + 0.0137 * (depth % 3)
-    mid, ev = resolved_circle(logf, mid_r, max_moment=len(outer.moments) - 1)
+    mid, ev = _splitting_circle(logf, inner.radius, outer.radius, depth, len(outer.moments) - 1)
     evals += ev
+    if mid is None:
+        return [], False, evals
     a, ca, ea = roots_in_annulus(logf, inner, mid, depth + 1, max_per_solve)
     b, cb, eb = roots_in_annulus(logf, mid, outer, depth + 1, max_per_solve)
     return a + b, ca and cb, evals + ea + eb

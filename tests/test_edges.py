@@ -177,3 +177,46 @@ def test_a_hidden_root_bracket_is_refined_not_returned_at_its_end():
 def _det_on_axis(stack, n, t, dps):
     with mp.workdps(dps):
         return mp.det(matrix_mp(stack, n, mp.mpc(0, t)))
+
+
+def test_a_root_in_a_valley_of_the_determinant_along_the_axis_is_located_in_bounded_work():
+    """Stress seed 905, sample 300 (outer/elastic n = 4: a 100 GPa ring in a 38 kPa vessel, 3 %
+    thick): the first circle holds 89 roots.  One, 4217.85j, sits in a valley of |D| along the
+    imaginary axis (log |D| is 200 below its neighbours'), so the circles next to it are not
+    resolved and the moments of the annulus never located it; the split circle could even fall
+    outside its annulus.  The mpmath axis scan then ran over 88 roots at rising precision:
+    41 minutes.  Now the split circles stay inside their annulus and a sign-change scan of D on the
+    axis finds the root; the search is certified in a bounded number of evaluations."""
+    rng = np.random.default_rng(905)
+    p, case, vessel, n = [random_case(rng) for _ in range(301)][300]
+    ms = find_modes(p, case, vessel, n, 1)
+    # the disk's winding counts a complex root and its mirror -conj(z) apart
+    assert ms.certified and ms.roots_in_disk == 89
+    assert sum(1 if z.real == 0 else 2 for z in ms.roots) == 89
+    assert ms.evaluations < 200_000
+    stack = system.build_stack(p, case, vessel)
+    valley = min(ms.roots, key=lambda z: abs(z - 4217.85j))
+    assert valley.real == 0
+    ref = float(_reference_on_axis(stack, n, valley.imag, 40))
+    assert abs(valley.imag - ref) <= 1e-11 * ref
+    lowest = ms.modes[0]
+    ref = float(_reference_on_axis(stack, n, lowest.Omega.imag, 40))
+    assert abs(lowest.Omega.imag - ref) / ref <= lowest.error_estimate
+
+
+def test_the_circle_splitting_an_annulus_lies_inside_it():
+    """Where no candidate circle is resolved, the one returned still lies strictly inside the
+    annulus (once it fell outside, at the nudge 1.031, and handed the same roots to both halves);
+    an annulus too thin for any candidate gives None."""
+    from solver.roots import _splitting_circle
+
+    rng = np.random.default_rng(0)
+
+    def noise(z):  # a determinant no circle resolves: its phase jumps between neighbours
+        return rng.normal(size=np.shape(z)) + 1j * rng.uniform(-np.pi, np.pi, size=np.shape(z))
+
+    for r_in, r_out in ((4230.0, 4448.0), (1.0, 1.0001), (0.0, 3.0), (1e-3, 10.0)):
+        circle, evals = _splitting_circle(noise, r_in, r_out, 0, 6)
+        assert circle is not None and not circle.resolved and evals > 0
+        assert r_in < circle.radius < r_out
+    assert _splitting_circle(noise, 1.0, np.nextafter(1.0, 2.0), 0, 6)[0] is None
