@@ -164,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--count", type=int, default=2, help="roots per sample")
     s.add_argument("--out", default="stress-out")
+    s.add_argument("--rereference", action="store_true",
+                   help="no new samples: reference the roots of OUT/stress.csv that have none, at "
+                        "higher precision, and rewrite it and its summary")
     _engine(s)
     w = subs.add_parser("sweep", help="follow roots through a parameter range by continuation (Figs 3, 4)")
     w.add_argument("--case", default="both", choices=CASES)
@@ -431,6 +434,12 @@ def cmd_stress(args) -> int:
         if i % max(1, total // 20) == 0 or i == total:
             print(f"  {i}/{total}", file=sys.stderr, flush=True)
 
+    if args.rereference:
+        if not (Path(args.out) / "stress.csv").is_file():
+            raise UsageError(f"--rereference needs a stress.csv in --out (no {args.out}/stress.csv)")
+        summary = stress.rereference(Path(args.out))
+        print(stress.format_summary(summary), end="")
+        return 0 if summary["silent_failures"] == 0 else 1
     client = _client(args)
     try:
         _, summary = stress.run(args.samples, args.seed, args.count, Path(args.out), progress, client)

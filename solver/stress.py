@@ -42,8 +42,11 @@ RANGES: dict[str, tuple[float, float, bool]] = {
     "poisson1": (0.0, 0.49, False), "poisson2": (0.0, 0.49, False),
 }
 TOLERANCE = 1e-10
-#: precision of the second try of the mpmath reference where 30 digits fail
-REFERENCE_DIGITS_RETRY = 120
+#: precisions of the mpmath reference, each tried where the one before fails (up to twice its
+#: digits): the plain-Bessel determinant can lose 60-220 digits to cancellation (oscillatory roots
+#: with |Omega| 1e4-1e5; seed 905, sample 62: |D| ~ 1e-215 of its entries, 0 at 120 and 190 digits,
+#: resolved at 240); 10 s - 5 min a root at 120 digits, ~2-4 min at 360
+REFERENCE_DIGITS = (30, 120, 360)
 
 
 def random_case(rng: np.random.Generator, corner_fraction: float = 0.25):
@@ -104,13 +107,7 @@ def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: i
         col = _collocation_count(p, case, vessel, n, ms.search_radius / p.time_scale)
         zs = [m.Omega for m in ms.modes]
         for m in ms.modes:
-            ref, digits = polish_root_mp(stack, n, m.Omega, 30)
-            if ref is None:
-                # the plain-Bessel determinant can lose 60+ digits (oscillatory roots with |Omega|
-                # 1e4-1e5: D is 0 or noise at 30 and 60 digits); 10 s - 5 min a root, 10 in the
-                # 2,000 samples of seed 905 (6 of them then referenced)
-                ref, digits = polish_root_mp(stack, n, m.Omega, REFERENCE_DIGITS_RETRY,
-                                             max_digits=2 * REFERENCE_DIGITS_RETRY)
+            ref, digits = reference_root(stack, n, m.Omega)
             err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
             flagged = (not m.certified) or m.error_estimate > TOLERANCE
             dup = sum(abs(z - m.Omega) <= 1e-8 * abs(m.Omega) for z in zs) > 1
@@ -131,6 +128,39 @@ def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: i
                         True, False, False, -1, -1, time.perf_counter() - t0,
                         traceback.format_exception_only(exc)[-1].strip()[:300], params))
     return rows
+
+
+def reference_root(stack, n: int, z: complex) -> tuple[complex | None, int]:
+    """The mpmath root next to the double-precision root ``z`` and the digits two precisions agree
+    on, at the first of :data:`REFERENCE_DIGITS` that succeeds; (None, 0) if none does."""
+    for i, dps in enumerate(REFERENCE_DIGITS):
+        ref, digits = polish_root_mp(stack, n, z, dps, max_digits=None if i == 0 else 2 * dps)
+        if ref is not None:
+            return ref, digits
+    return None, 0
+
+
+def rereference(out: Path) -> dict:
+    """Recompute the reference of every root of ``out``/stress.csv that has none (a run made with
+    fewer :data:`REFERENCE_DIGITS`), rewrite the CSV and ``summary.txt``; returns the summary."""
+    rows = load_rows(out / "stress.csv")
+    for r in rows:
+        if r.index < 0 or r.exception or math.isfinite(r.true_error):
+            continue
+        values = {k: float(v) for k, v in (item.split("=") for item in r.parameters.split(";"))}
+        stack = build_stack(Parameters(**values), r.case, r.vessel)
+        z = complex(r.omega_nd_re, r.omega_nd_im)
+        ref, r.reference_digits = reference_root(stack, r.n, z)
+        r.true_error = abs(ref - z) / abs(ref) if ref is not None else math.inf
+        r.silent_failure = (not r.flagged) and not r.true_error <= TOLERANCE
+    with open(out / "stress.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(Row.__dataclass_fields__))
+        writer.writeheader()
+        for r in rows:
+            writer.writerow(asdict(r))
+    summary = summarize(rows, len({r.sample for r in rows}))
+    (out / "summary.txt").write_text(format_summary(summary))
+    return summary
 
 
 def _results(samples: list[tuple], count: int, client: Any) -> Iterator[list[Row]]:
