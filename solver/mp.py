@@ -5,7 +5,10 @@ Independent of the double-precision basis of :mod:`solver.layers`: plain J_n and
 absorbed by the working precision.  Its determinant differs from the double-precision D(omega) by
 a nonzero factor away from omega = 0, so the zeros are the same.  About 100x slower than numpy:
 used to polish roots whose double-precision error estimate is too large, and as the truth in
-tests, the stress test and the benchmarks.
+tests, the stress test and the benchmarks.  mpmath does its integer arithmetic in GMP when gmpy2
+is installed (a dependency): the polish of a root at 34 + 44 digits 2.3-2.7 s -> ~1 s, the
+determinants bitwise the same (54 of them at 50 digits compared, three configurations, both
+presets).
 """
 
 from __future__ import annotations
