@@ -6,13 +6,19 @@ the engine drops computations nobody waits for).  Results reach the document onl
 :meth:`SessionJobs.apply`, on the document's next tick with its lock held (one message to the
 browser), and only while the job is current and the session open.  Nothing starts before the
 browser has connected (:meth:`SessionJobs.connected`), and :meth:`SessionJobs.close` (the session
-was destroyed: tab closed, reload, a plain GET whose page never connected) cancels every job."""
+was destroyed: tab closed, reload, a plain GET whose page never connected) cancels every job.
+
+Work on the document that no input waits for (a fresh page's remaining views) goes through
+:meth:`SessionJobs.apply_deferred`: one process-wide queue runs it one session at a time, with a
+pause between, so that the inputs of every session reach the event loop in between."""
 
 from __future__ import annotations
 
 import asyncio
 import logging
 import traceback
+import weakref
+from collections import deque
 from collections.abc import Awaitable, Callable
 from typing import Any
 
@@ -21,6 +27,11 @@ from panel.io.state import set_curdoc
 from .trace import trace
 
 log = logging.getLogger("app")
+
+#: pause (s) of the deferred queue after each item: a fresh page's remaining views cost the event
+#: loop ~150 ms; thirty pages opened at once would otherwise hold it ~4.5 s in one stretch, and a
+#: key press in any session then waits behind them all
+DEFERRED_PAUSE = 0.05
 
 
 class SessionJobs:
@@ -74,6 +85,26 @@ class SessionJobs:
     def running(self, name: str) -> bool:
         task = self._tasks.get(name)
         return (task is not None and not task.done()) or name in self._waiting
+
+    def apply_deferred(self, name: str, fn: Callable, *args: Any) -> None:
+        """:meth:`apply` ``fn(*args)`` (never stale) through the process-wide deferred queue: after
+        the deferred work of the sessions before this one, each followed by :data:`DEFERRED_PAUSE`.
+        Called on the event loop (a document callback); at once when there is no server session."""
+        doc = self.doc
+        if self.closed:
+            return
+        if doc is None or doc.session_context is None:
+            self.apply(name, None, fn, *args)
+            return
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:   # not on the event loop: no queue to join
+            self.apply(name, None, fn, *args)
+            return
+        queue = _DEFERRED.setdefault(loop, _DeferredQueue())
+        queue.items.append((self, name, fn, args))
+        if queue.task is None or queue.task.done():
+            queue.task = loop.create_task(queue.drain())
 
     async def flush(self, timeout: float = 2.0) -> None:
         """Wait until the document updates scheduled so far (:meth:`apply`) have run."""
@@ -145,3 +176,28 @@ class SessionJobs:
             doc.add_next_tick_callback(run)
         except Exception:  # noqa: BLE001 - the session is being destroyed
             self.close()
+
+
+class _DeferredQueue:
+    """The deferred items of one event loop (one server process), applied one at a time."""
+
+    def __init__(self) -> None:
+        self.items: deque[tuple[SessionJobs, str, Callable, tuple]] = deque()
+        self.task: asyncio.Task | None = None
+
+    async def drain(self) -> None:
+        """Each item on its document's next tick, then :data:`DEFERRED_PAUSE`."""
+        while self.items:
+            jobs, name, fn, args = self.items.popleft()
+            if jobs.closed:
+                continue
+            try:
+                jobs.apply(name, None, fn, *args)
+                await jobs.flush()
+            except Exception:  # noqa: BLE001 - one session's failure must not stop the queue
+                log.warning("deferred update failed: %s", traceback.format_exc())
+            await asyncio.sleep(DEFERRED_PAUSE)
+
+
+#: per event loop (a test may run several, one after another)
+_DEFERRED: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, _DeferredQueue] = weakref.WeakKeyDictionary()

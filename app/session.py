@@ -469,7 +469,8 @@ class Explorer:
         """After a committed spectrum has gone to the browser (a separate tick, so the field job does
         not compete with sending the spectrum): the visible extra view and the URL."""
         if not self._page_complete:
-            self.jobs.apply("page", None, self._complete_page)   # after the field job has started
+            # after the field job has started, and after the other sessions' pages (one at a time)
+            self.jobs.apply_deferred("page", self._complete_page)
         self.extras.refresh()
         if self._url_dirty:
             self.update_url()

@@ -853,3 +853,55 @@ def test_the_complex_plane_and_the_field_join_the_page_after_its_first_spectrum(
         ex._destroyed(None)
 
     run(main)
+
+
+def test_deferred_page_work_runs_one_session_at_a_time_with_pauses_between():
+    """Thirty pages completing at once held the event loop ~4.5 s in one stretch and a key press
+    in any session waited behind them (light classroom step p95 2.2 s): the deferred work of all
+    sessions goes through one queue, one item per tick with a pause after it, so other callbacks
+    run in between; a closed session's item is skipped and a failing one does not stop the queue."""
+    from bokeh.document import Document
+
+    import app.jobs as jobs_module
+
+    class Doc(Document):  # a server document: next-tick callbacks on the running loop
+        session_context = object()
+
+        def add_next_tick_callback(self, cb):
+            asyncio.get_running_loop().call_soon(cb)
+
+    async def main():
+        loop = asyncio.get_running_loop()
+        ran: list[tuple[str, float]] = []
+        others: list[float] = []
+
+        def item(label):
+            def fn():
+                if label == "fails":
+                    raise RuntimeError("a view failed")
+                t = time.perf_counter()
+                while time.perf_counter() - t < 0.05:   # ~a third of a page's views on the loop
+                    pass
+                ran.append((label, t))
+            return fn
+
+        sessions = [SessionJobs(Doc()) for _ in range(5)]
+        for jobs, label in zip(sessions, ("a", "fails", "closed", "b", "c")):
+            jobs.apply_deferred("page", item(label))
+        sessions[2].close()
+
+        async def key_presses():   # another session's input, every 10 ms
+            for _ in range(40):
+                others.append(time.perf_counter())
+                await asyncio.sleep(0.01)
+
+        await asyncio.gather(key_presses(), asyncio.sleep(0.7))
+        assert [label for label, _ in ran] == ["a", "b", "c"]
+        starts = [t for _, t in ran]
+        assert all(b - a >= 0.05 + jobs_module.DEFERRED_PAUSE * 0.9 for a, b in zip(starts, starts[1:]))
+        # the other session's callbacks ran between the items, never waiting for more than one
+        # (three items back to back would hold them 0.15 s)
+        assert max(b - a for a, b in zip(others, others[1:])) < 0.05 + 0.04
+        assert loop.is_running()
+
+    run(main)
