@@ -46,8 +46,17 @@ import mpmath as mp
 import numpy as np
 from scipy import special
 
-from . import kernels
 from .media import MediumState
+
+
+def compiled():
+    """:mod:`solver.kernels`, imported on first use: numba and the machine code cost ~80 MB in
+    each process, which a process that never assembles M (the explorer's server, whose workers
+    compute) need not pay."""
+    from . import kernels
+
+    return kernels
+
 
 SERIES_TERMS = 30
 HANKEL_LIMIT = 1.0  # |Im k| r_out above which an annulus uses a Hankel function
@@ -706,7 +715,7 @@ def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
     kp, j_p, h_p, ks, j_s, h_s = inputs
     log_j = complex(n * math.log(2) + math.lgamma(n + 1))   # of Jt_n (direct_potential), but n log k
     log_y = complex(_log_gamma(n, np.ones(1, complex))[0])    # of Yt_n, but n log k
-    return kernels.direct_block(n, r, r_c, r_in, r_out, regular, st.kp2, st.ks2, kp, ks, st.mu, st.lam_kp2,
+    return compiled().direct_block(n, r, r_c, r_in, r_out, regular, st.kp2, st.ks2, kp, ks, st.mu, st.lam_kp2,
                                 st.rho_om2, j_p, h_p, j_s, h_s, float(limit), series, r_max, log_j, log_y,
                                 HANKEL_LIMIT)
 

@@ -24,8 +24,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import budget, kernels, media
-from .layers import basis_centre, layer_block, series_block_plan, series_limit
+from . import budget, media
+from .layers import basis_centre, compiled, layer_block, series_block_plan, series_limit
 from .params import Parameters
 from .stack import Stack, paper
 
@@ -216,7 +216,7 @@ class Assembler:
                     mags[:, dst] = (np.abs(F.real) + np.abs(F.imag)) @ absB
                 else:   # the same product in a compiled loop, without forming the features
                     y, w, layout, top, weight, source, power = plan.terms(st, arguments)
-                    kernels.series_entries(y, w, weight, source, power, top,
+                    compiled().series_entries(y, w, weight, source, power, top,
                                            self._coefficients(i, layout)[0], dst, M)
                 continue
             out = layer_block(self.n, st, layer_radii(layer), layer.r_in, layer.r_out, layer.regular,
