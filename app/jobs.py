@@ -9,13 +9,16 @@ browser has connected (:meth:`SessionJobs.connected`), and :meth:`SessionJobs.cl
 was destroyed: tab closed, reload, a plain GET whose page never connected) cancels every job.
 
 Work on the document that no input waits for (a fresh page's remaining views) goes through
-:meth:`SessionJobs.apply_deferred`: one process-wide queue runs it one session at a time, with a
-pause between, so that the inputs of every session reach the event loop in between."""
+:meth:`SessionJobs.apply_deferred`: one queue per server process runs it one session at a time,
+while no session's input is being served (:func:`note_input`), so that inputs never wait behind
+it for more than one item."""
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import math
+import time
 import traceback
 import weakref
 from collections import deque
@@ -32,6 +35,18 @@ log = logging.getLogger("app")
 #: loop ~150 ms; thirty pages opened at once would otherwise hold it ~4.5 s in one stretch, and a
 #: key press in any session then waits behind them all
 DEFERRED_PAUSE = 0.05
+#: the queue waits until no session has had an input for this long (s) ...
+DEFERRED_QUIET = 0.4
+#: ... but an item waits at most this long (s) after it was queued
+DEFERRED_MAX_WAIT = 10.0
+
+_last_input = -math.inf
+
+
+def note_input() -> None:
+    """A session received an input (a slider, a key): deferred work waits for a quiet moment."""
+    global _last_input
+    _last_input = time.monotonic()
 
 
 class SessionJobs:
@@ -102,7 +117,7 @@ class SessionJobs:
             self.apply(name, None, fn, *args)
             return
         queue = _DEFERRED.setdefault(loop, _DeferredQueue())
-        queue.items.append((self, name, fn, args))
+        queue.items.append((self, name, fn, args, time.monotonic()))
         if queue.task is None or queue.task.done():
             queue.task = loop.create_task(queue.drain())
 
@@ -182,13 +197,19 @@ class _DeferredQueue:
     """The deferred items of one event loop (one server process), applied one at a time."""
 
     def __init__(self) -> None:
-        self.items: deque[tuple[SessionJobs, str, Callable, tuple]] = deque()
+        self.items: deque[tuple[SessionJobs, str, Callable, tuple, float]] = deque()
         self.task: asyncio.Task | None = None
 
     async def drain(self) -> None:
-        """Each item on its document's next tick, then :data:`DEFERRED_PAUSE`."""
+        """Each item on its document's next tick, once no input came for :data:`DEFERRED_QUIET`
+        (or it has waited :data:`DEFERRED_MAX_WAIT`), then :data:`DEFERRED_PAUSE`."""
         while self.items:
-            jobs, name, fn, args = self.items.popleft()
+            jobs, name, fn, args, queued = self.items[0]
+            now = time.monotonic()
+            if now - _last_input < DEFERRED_QUIET and now - queued < DEFERRED_MAX_WAIT:
+                await asyncio.sleep(DEFERRED_PAUSE)
+                continue
+            self.items.popleft()
             if jobs.closed:
                 continue
             try:

@@ -14,7 +14,7 @@ from solver.params import PRESETS, ParameterError, Parameters
 
 from . import tasks
 from .engine import BACKGROUND, FOREGROUND, Engine, work_key
-from .jobs import SessionJobs
+from .jobs import SessionJobs, note_input
 from .limits import Limits
 from .sidebar import build_sidebar
 from .state import TABS, ExplorerState, apply_parameters, from_query, to_query
@@ -588,10 +588,12 @@ class Explorer:
 
     def _live(self, *events) -> None:
         trace(f"live input {[e.name for e in events]}")
+        note_input()
         self._queue_spectrum(live=True)
 
     def _committed(self, *events) -> None:
         trace(f"committed input {[e.name for e in events]}")
+        note_input()
         self._url_dirty = True  # written once the lowest roots are shown (not on the critical path)
         self._queue_spectrum(live=False)
 

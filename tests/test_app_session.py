@@ -905,3 +905,44 @@ def test_deferred_page_work_runs_one_session_at_a_time_with_pauses_between():
         assert loop.is_running()
 
     run(main)
+
+
+def test_deferred_page_work_waits_while_sessions_have_input(monkeypatch):
+    """While any session receives inputs (30 students stepping a slider), the queue holds the
+    remaining pages back (they cost the loop ~150 ms each and every step would wait behind one),
+    and completes them once inputs pause, or after DEFERRED_MAX_WAIT at the latest."""
+    from bokeh.document import Document
+
+    import app.jobs as jobs_module
+
+    monkeypatch.setattr(jobs_module, "DEFERRED_QUIET", 0.15)
+
+    class Doc(Document):
+        session_context = object()
+
+        def add_next_tick_callback(self, cb):
+            asyncio.get_running_loop().call_soon(cb)
+
+    async def main():
+        ran: list[float] = []
+        jobs = SessionJobs(Doc())
+        jobs_module.note_input()
+        jobs.apply_deferred("page", lambda: ran.append(time.perf_counter()))
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < 0.4:   # inputs every 50 ms for 0.4 s
+            jobs_module.note_input()
+            last = time.perf_counter()
+            await asyncio.sleep(0.05)
+        assert ran == []
+        await asyncio.sleep(0.4)
+        assert len(ran) == 1 and ran[0] - last >= 0.15 * 0.9
+
+        monkeypatch.setattr(jobs_module, "DEFERRED_MAX_WAIT", 0.2)
+        jobs.apply_deferred("page", lambda: ran.append(time.perf_counter()))
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < 0.5:   # inputs that never pause
+            jobs_module.note_input()
+            await asyncio.sleep(0.02)
+        assert len(ran) == 2 and 0.2 * 0.9 <= ran[1] - t0 < 0.45
+
+    run(main)
