@@ -6,9 +6,9 @@ absorbed by the working precision.  Its determinant differs from the double-prec
 a nonzero factor away from omega = 0, so the zeros are the same.  About 100x slower than numpy:
 used to polish roots whose double-precision error estimate is too large, and as the truth in
 tests, the stress test and the benchmarks.  mpmath does its integer arithmetic in GMP when gmpy2
-is installed (a dependency): the polish of a root at 34 + 44 digits 2.3-2.7 s -> ~1 s, the
-determinants bitwise the same (54 of them at 50 digits compared, three configurations, both
-presets).
+is installed (a dependency): a 30-digit determinant 37.7 -> 25.7 ms, the elastic spectra at
+table precision 4.7 -> 2.3-2.6 s (docs/bench_solver.txt), the determinants bitwise the same (54 of
+them at 50 digits compared, three configurations, both presets).
 """
 
 from __future__ import annotations
