@@ -346,7 +346,7 @@ def main(argv: list[str] | None = None) -> None:
     pn.config.reuse_sessions = True
     pn.config.session_key_func = page_key
     skip_mathjax()
-    pn.extension("tabulator")  # the roots table joins the page later (lazy tabs): load its JS up front
+    pn.extension()
     pn.config.raw_css = [*pn.config.raw_css, PAGE_CSS]   # the page around the widgets (app.style)
     parent = os.getpid()
     print(

@@ -255,9 +255,28 @@ class Explorer:
             # solves are the committed request's first phase; it follows them in the same job
             self._commit_after_live = req
             return
+        if self.shown is None and not live:
+            self._show_cached(req)
         self._live_in_flight = live
         self.jobs.run("spectrum", self._spectrum_work, req)
         self.status.set("busy", "computing roots…")
+
+    def _show_cached(self, req: SpectrumRequest) -> None:
+        """The page's first roots, readout included, drawn into the document the browser first
+        receives when the engine's cache holds them all (the default page, for every student after
+        the first): the readout then shows with the page instead of ~0.3 s after it has rendered
+        and connected.  The job started on connection finds the same roots and goes on from there
+        (field, higher roots)."""
+        lowest = min(max(1, req.index + 1), req.count)
+        quick = {}
+        for n in req.ns:
+            ms = self.engine.cached_modes(req.params, req.case, req.vessel, n, lowest)
+            if ms is None:
+                return
+            quick[n] = ms
+        final = lowest >= req.count and len(req.cases) == 1
+        self._spectrum_apply(req if final else replace(req, count=lowest, cases=(req.case,), partial=True),
+                             {req.case: quick}, {})
 
     async def _roots(self, params: Parameters, case: str, vessel: str, ns, count: int,
                      priority: int, ranked: bool, tasks: int | None = None) -> tuple[dict, dict[int, str]]:

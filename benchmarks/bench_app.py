@@ -23,7 +23,13 @@ came late) and the longest wait from a move to the next update.
 
 Then *fresh page*: a new browser context opens the page and the time from ``goto`` until the readout
 shows a root is taken, three times with the default URL (its roots are in the server's cache, as
-for every student after the first) and three times with a ``?eta2=`` of its own (computed).
+for every student after the first) and three times with a ``?eta2=`` of its own (computed).  The
+readout's arrival is taken in the page, as the others: a requestAnimationFrame watcher (installed
+before the page's own scripts) notes the first frame in which the readout's |ω| is laid out,
+visible and not empty, on the page's clock (``performance.timeOrigin``), against the wall-clock
+time of ``goto``.  Playwright's own wait for the same element returns 0.5-1.2 s later (it polls
+at growing intervals, up to 1 s, and its round trips wait while the page renders); that time is
+printed too.
 
 Targets (issue 9): slider -> spectrum p95 <= 100 ms, slider -> field p95 <= 250 ms, fresh page
 <= 2 s.  ``--trace FILE``: the server's per-job timings (``MICRODISK_TRACE``) with the
@@ -186,6 +192,31 @@ def drag(page, moves: int = 24, step_px: float = 10.0,
     return len(times), max(gaps), duration - start, max(move_gaps), max(lags)
 
 
+# Installed before the page's scripts: window.__md_readout = the page time (ms) of the first frame
+# in which the readout's |ω| is laid out, visible and not empty.
+FRESH_JS = """
+(() => {
+  const find = (root, cls) => {
+    const hit = root.querySelector('.' + cls);
+    if (hit) return hit;
+    for (const el of root.querySelectorAll('*')) {
+      if (el.shadowRoot) { const h = find(el.shadowRoot, cls); if (h) return h; }
+    }
+    return null;
+  };
+  const tick = () => {
+    const el = document.body ? find(document, 'md-abs-nd') : null;
+    if (el && el.getBoundingClientRect().width > 0 && el.checkVisibility() && el.textContent.trim()) {
+      window.__md_readout = performance.now();
+    } else {
+      requestAnimationFrame(tick);
+    }
+  };
+  requestAnimationFrame(tick);
+})();
+"""
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=6)
@@ -237,12 +268,16 @@ def main() -> None:
                 page.wait_for_timeout(2000)
             for i in range(6):
                 context = browser.new_context(viewport={"width": 1500, "height": 1100})
+                context.add_init_script(FRESH_JS)
                 fresh = context.new_page()
                 query = "" if i < 3 else f"?eta2={0.00700 + 1e-5 * i:.5f}"
-                t0 = time.perf_counter()
+                t0, wall = time.perf_counter(), time.time()
                 fresh.goto(f"http://127.0.0.1:{port}/{query}")
                 fresh.locator(".md-readout .md-abs-nd").wait_for(timeout=60_000)
-                pages["default URL" if i < 3 else "own ?eta2="].append(time.perf_counter() - t0)
+                waited = time.perf_counter() - t0
+                fresh.wait_for_function("() => window.__md_readout !== undefined", timeout=60_000)
+                shown = fresh.evaluate("performance.timeOrigin + window.__md_readout") / 1e3 - wall
+                pages["default URL" if i < 3 else "own ?eta2="].append((shown, waited))
                 context.close()
             browser.close()
     finally:
@@ -260,7 +295,8 @@ def main() -> None:
               f"{gap:.0f} ms (target: an update at least every 150 ms); longest interval between two "
               f"moves {move_gap:.0f} ms, longest wait from a move to the next update {lag:.0f} ms")
     for name, xs in pages.items():
-        print(f"fresh page ({name}) -> readout: {', '.join(f'{x:.2f}' for x in xs)} s (target 2 s)")
+        print(f"fresh page ({name}) -> readout shown: {', '.join(f'{x:.2f}' for x, _ in xs)} s (target 2 s; "
+              f"Playwright's wait returned after {', '.join(f'{w:.2f}' for _, w in xs)} s)")
 
 
 if __name__ == "__main__":

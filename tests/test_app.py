@@ -207,6 +207,9 @@ def test_downloads_and_tap_selection(server, page):
     page.goto(server)
     wait_readout(page, 2)
     page.get_by_text("Roots table", exact=True).click()
+    # the table itself: rows of roots, the selected n = 2's lowest to 10 digits
+    page.locator(".md-roots-table .slick-cell", has_text="overdamped").first.wait_for(timeout=30_000)
+    page.locator(".md-roots-table .slick-cell", has_text="0.0406664571").first.wait_for(timeout=5_000)
     with page.expect_download() as d:
         page.locator(".md-roots a", has_text="Download CSV").click()
     text = Path(d.value.path()).read_text()

@@ -39,6 +39,9 @@ class GatedEngine:
     def cached(self, key):
         return None
 
+    def cached_modes(self, params, case, vessel, n, count):
+        return None
+
     def session_ended(self) -> None:
         self.ended = True
 
@@ -133,6 +136,39 @@ def test_no_work_before_the_browser_connects(monkeypatch):
         assert ex.selected_mode() is not None
         assert abs(ex.selected_mode().abs_nd - 0.0406665) < 1e-6  # Table 2, both fluids, n = 2
         assert "0.0406665" in ex.readout.panel.object
+
+    run(main)
+
+
+def test_cached_roots_are_in_the_first_document(monkeypatch):
+    """When the engine's cache holds the page's lowest roots (the default page, for every student
+    after the first), the readout and the spectrum are drawn while the page is built, before the
+    browser connects; the job started on connection goes on from there."""
+
+    class CachedEngine(GatedEngine):
+        def __init__(self) -> None:
+            super().__init__()
+            self.store = {n: find_modes(PRESETS["paper"], "both", "rigid", n, 1, high_precision=False)
+                          for n in range(4)}
+
+        def cached_modes(self, params, case, vessel, n, count):
+            default = abs(params.eta2 / PRESETS["paper"].eta2 - 1) < 1e-9
+            return self.store.get(n) if default and (case, vessel, count) == ("both", "rigid", 1) else None
+
+    async def main():
+        engine = CachedEngine()
+        ex, onload = explorer(engine, monkeypatch=monkeypatch)
+        assert "0.0406665" in ex.readout.panel.object        # before any computation or connection
+        assert ex.shown is not None and ex.shown.partial and engine.calls == []
+        onload[0]()
+        engine.release()
+        for _ in range(200):
+            await asyncio.sleep(0.01)
+            if not ex.shown.partial:
+                break
+        assert not ex.shown.partial and ex.shown.count == 3  # the higher roots followed
+        ex, _ = explorer(engine, {"eta2": "0.007"}, monkeypatch)   # not in the cache: drawn later
+        assert ex.shown is None and "0.0406665" not in ex.readout.panel.object
 
     run(main)
 

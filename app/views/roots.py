@@ -7,6 +7,7 @@ import json
 
 import pandas as pd
 import panel as pn
+from bokeh.models import ScientificFormatter
 
 from solver.modes import ModeSet
 from solver.params import Parameters
@@ -29,18 +30,39 @@ COLUMNS = [
 ]
 
 
+def _scientific(digits: int) -> ScientificFormatter:
+    """Plain decimals from 1e-4 to 1e6, powers of ten outside, ``digits`` after the point."""
+    return ScientificFormatter(precision=digits, power_limit_low=-4, power_limit_high=6)
+
+
+#: the float columns to the digits a root has (error_estimate: its order of magnitude)
+FORMATTERS = {**{c: _scientific(10) for c in ("abs_nd", "omega_nd_re", "omega_nd_im", "omega_re", "omega_im",
+                                              "frequency_hz", "damping_ratio")},
+              "error_estimate": _scientific(1)}
+
+
+#: column widths (px) that fit the formatted values; the table scrolls sideways in a narrow window
+WIDTHS = {"n": 40, "index": 50, "kind": 95, "certified": 75, "error_estimate": 105,
+          **{c: 130 for c in FORMATTERS if c != "error_estimate"}}
+
+
 class RootsView:
     def __init__(self) -> None:
         self._records: list[dict] = []
         self._meta: dict = {}
         self.stale = False  # the table is refreshed when its tab is shown
-        self.table = pn.widgets.Tabulator(
+        # Bokeh's DataTable (its script is on every page anyway), not Tabulator: Tabulator's
+        # 0.54 MB of script and style sheet would load with every page for a tab few open
+        self.table = pn.widgets.DataFrame(
             pd.DataFrame(columns=COLUMNS),
             disabled=True,
             show_index=False,
             height=300,
             sizing_mode="stretch_width",
-            layout="fit_data_table",
+            autosize_mode="none",     # "fit_columns" fails in BokehJS 3.x (bokeh#14204: row is not defined)
+            widths=WIDTHS,
+            reorderable=False,   # needs jquery-ui, which the page does not load
+            formatters=FORMATTERS,
             css_classes=["md-roots-table"],
         )
         self.csv = pn.widgets.FileDownload(
