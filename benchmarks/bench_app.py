@@ -221,6 +221,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=6)
     ap.add_argument("--trace", metavar="FILE", help="write the server's per-job timings to FILE")
+    ap.add_argument("--fresh", type=int, default=3, help="fresh pages of each kind")
+    ap.add_argument("--fresh-only", action="store_true", help="only the fresh pages")
     a = ap.parse_args()
     if a.trace:
         Path(a.trace).write_text("")
@@ -240,7 +242,7 @@ def main() -> None:
             page.locator(".md-field-caption div", has_text="|ω| a1²/ν").wait_for(timeout=60_000)
             page.wait_for_timeout(3000)
             handle = page.locator(".md-slider-gap_um .noUi-handle").first
-            for _ in range(a.repeat):
+            for _ in range(0 if a.fresh_only else a.repeat):
                 handle.focus()
                 page.evaluate(WATCH_JS)
                 t0 = time.perf_counter()
@@ -260,30 +262,32 @@ def main() -> None:
                             f.write(f"[trace {t0 + w[k] / 1e3:.3f}] BENCH {k} shown\n")
                 page.wait_for_timeout(1500)  # let the higher roots finish (not measured)
             drags = []
-            for _ in range(3):  # each from the default page
+            for _ in range(0 if a.fresh_only else 3):  # each from the default page
                 page.goto(f"http://127.0.0.1:{port}/")
                 page.locator(".md-field-caption div", has_text="|ω| a1²/ν").wait_for(timeout=60_000)
                 page.wait_for_timeout(3000)
                 drags.append(drag(page))
                 page.wait_for_timeout(2000)
-            for i in range(6):
+            for i in range(2 * a.fresh):
                 context = browser.new_context(viewport={"width": 1500, "height": 1100})
                 context.add_init_script(FRESH_JS)
                 fresh = context.new_page()
-                query = "" if i < 3 else f"?eta2={0.00700 + 1e-5 * i:.5f}"
+                query = "" if i < a.fresh else f"?eta2={0.00700 + 1e-5 * i:.5f}"
                 t0, wall = time.perf_counter(), time.time()
                 fresh.goto(f"http://127.0.0.1:{port}/{query}")
                 fresh.locator(".md-readout .md-abs-nd").wait_for(timeout=60_000)
                 waited = time.perf_counter() - t0
                 fresh.wait_for_function("() => window.__md_readout !== undefined", timeout=60_000)
                 shown = fresh.evaluate("performance.timeOrigin + window.__md_readout") / 1e3 - wall
-                pages["default URL" if i < 3 else "own ?eta2="].append((shown, waited))
+                pages["default URL" if i < a.fresh else "own ?eta2="].append((shown, waited))
                 context.close()
             browser.close()
     finally:
         stop_server(proc)
     for name, target in (("readout", 0.100), ("spectrum", 0.100), ("field", 0.250), ("streamlines", None)):
         xs = times[name]
+        if not xs:
+            continue
         p95 = statistics.quantiles(xs, n=20, method="inclusive")[-1] if len(xs) > 1 else xs[0]
         print(
             f"slider -> {name}: median {1e3 * statistics.median(xs):.0f} ms, p95 {1e3 * p95:.0f} ms, "
@@ -295,8 +299,10 @@ def main() -> None:
               f"{gap:.0f} ms (target: an update at least every 150 ms); longest interval between two "
               f"moves {move_gap:.0f} ms, longest wait from a move to the next update {lag:.0f} ms")
     for name, xs in pages.items():
-        print(f"fresh page ({name}) -> readout shown: {', '.join(f'{x:.2f}' for x, _ in xs)} s (target 2 s; "
-              f"Playwright's wait returned after {', '.join(f'{w:.2f}' for _, w in xs)} s)")
+        shown = [x for x, _ in xs]
+        print(f"fresh page ({name}) -> readout shown: {', '.join(f'{x:.2f}' for x in shown)} s, median "
+              f"{statistics.median(shown):.2f} s (target 2 s; Playwright's wait returned after "
+              f"{', '.join(f'{w:.2f}' for _, w in xs)} s)")
 
 
 if __name__ == "__main__":
