@@ -31,19 +31,19 @@ COLUMNS = [
 
 
 def _scientific(digits: int) -> ScientificFormatter:
-    """Plain decimals from 1e-4 to 1e6, powers of ten outside, ``digits`` after the point."""
-    return ScientificFormatter(precision=digits, power_limit_low=-4, power_limit_high=6)
+    """Plain decimals from 1e-4 to 1e4 (``digits`` after the point), powers of ten outside (``digits``
+    after the mantissa's point)."""
+    return ScientificFormatter(precision=digits, power_limit_low=-4, power_limit_high=4)
 
 
-#: the float columns to the digits a root has (error_estimate: its order of magnitude)
-FORMATTERS = {**{c: _scientific(10) for c in ("abs_nd", "omega_nd_re", "omega_nd_im", "omega_re", "omega_im",
-                                              "frequency_hz", "damping_ratio")},
-              "error_estimate": _scientific(1)}
-
-
+#: digits shown of the float columns: nondimensional roots 10, the dimensional ones and the damping
+#: ratio 6, the error bound its order of magnitude (the CSV and JSON have every digit)
+DIGITS = {**dict.fromkeys(("abs_nd", "omega_nd_re", "omega_nd_im"), 10),
+          **dict.fromkeys(("omega_re", "omega_im", "frequency_hz", "damping_ratio"), 6),
+          "error_estimate": 1}
 #: column widths (px) that fit the formatted values; the table scrolls sideways in a narrow window
 WIDTHS = {"n": 40, "index": 50, "kind": 95, "certified": 75, "error_estimate": 105,
-          **{c: 130 for c in FORMATTERS if c != "error_estimate"}}
+          **{c: 145 if d == 10 else 115 for c, d in DIGITS.items() if c != "error_estimate"}}
 
 
 class RootsView:
@@ -62,7 +62,7 @@ class RootsView:
             autosize_mode="none",     # "fit_columns" fails in BokehJS 3.x (bokeh#14204: row is not defined)
             widths=WIDTHS,
             reorderable=False,   # needs jquery-ui, which the page does not load
-            formatters=FORMATTERS,
+            formatters={c: _scientific(d) for c, d in DIGITS.items()},   # Bokeh models: one set per page
             css_classes=["md-roots-table"],
         )
         self.csv = pn.widgets.FileDownload(
