@@ -105,7 +105,8 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     stacks = pn.widgets.Select(name="or a stack of layers", options=_options(), value=state.stack,
                                css_classes=["md-stack"])
     stacks.param.watch(lambda e: setattr(state, "stack", e.new), "value")
-    upload = pn.widgets.FileInput(accept=".json", multiple=False, css_classes=["md-stack-upload"])
+    upload = pn.widgets.FileInput(accept=".json", multiple=False, css_classes=["md-stack-upload"],
+                                  sizing_mode="stretch_width")
     stack_note = pn.pane.HTML("", styles={"font-size": "0.8em"})
 
     def _uploaded(event) -> None:
@@ -196,7 +197,8 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
         case,
         vessel,
         stacks,
-        pn.Row(pn.pane.HTML("<small>or upload one (JSON)</small>"), upload),
+        pn.pane.HTML("<small>or upload one (JSON)</small>", margin=(0, 10)),
+        upload,
         stack_note,
         pn.pane.HTML("<small>frequency unit</small>"),
         units,
