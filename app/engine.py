@@ -398,7 +398,7 @@ class Engine:
         results = await asyncio.gather(*(
             self.compute(work_key("modes-many", params, case, vessel, g, count), solve_modes_many,
                          params, case, vessel, g, count,
-                         [given.get(n) or self.guesses.get((case, vessel, n, count)) for n in g],
+                         [given.get(n) or self.shared_guesses(case, vessel, n, count) for n in g],
                          self.limits.time_limit_s, priority=priority)
             for g in groups))
         trace(f"  modes n={','.join(map(str, todo))} count={count} in {chunks} task(s) "
@@ -412,6 +412,17 @@ class Engine:
                 if ms.certified:
                     self._remember(case, vessel, n, count, ms)
         return out
+
+    def shared_guesses(self, case: str, vessel: str, n: int, count: int) -> list[complex] | None:
+        """The warm start of (case, vessel, n) for ``count`` roots from any session's last certified
+        solve: of the same count, else of a few more roots (their lowest are the same roots; the
+        default page's roots are solved 3 per n at start-up, and a page's first request asks for 1,
+        which then started cold: 11 n in 144 ms against ~30 ms warm)."""
+        for c in range(count, count + 4):
+            hit = self.guesses.get((case, vessel, n, c))
+            if hit is not None:
+                return hit
+        return None
 
     def _remember(self, case: str, vessel: str, n: int, count: int, ms) -> None:
         """The last certified roots of a configuration: any session's next warm start."""
@@ -431,8 +442,7 @@ class Engine:
         hit = self.cached_modes(params, case, vessel, n, count)
         if hit is not None:
             return hit
-        config = (case, vessel, n, count)
-        guesses = guesses or self.guesses.get(config)
+        guesses = guesses or self.shared_guesses(case, vessel, n, count)
         t0 = time.perf_counter()
         ms = await self.compute(self.modes_key(params, case, vessel, n, count), solve_modes, params, case,
                                 vessel, n, count, guesses, self.limits.time_limit_s, priority=priority)

@@ -395,6 +395,27 @@ def test_engine_runs_a_task_on_the_worker_asked_for_or_on_another(engine):
     run(main)
 
 
+def test_a_first_request_for_fewer_roots_is_warm_started_from_more(engine):
+    """The default page's roots are solved 3 per n at start-up and a page's first request asks for
+    1: any session's last certified solve with more roots is the warm start (it was a cold search)."""
+    async def main():
+        ns = [4, 6]
+        assert all(engine.shared_guesses("outer", "elastic", n, 1) is None for n in ns)
+        p = PRESETS["paper"].replace(eta2=0.0131)
+        more = await engine.modes_many(p, "outer", "elastic", ns, 3, FOREGROUND)
+        assert all(engine.shared_guesses("outer", "elastic", n, 1) == more[n].guesses() for n in ns)
+        q = p.replace(eta2=0.01311)
+        out = await engine.modes_many(q, "outer", "elastic", ns, 1, FOREGROUND)
+        for n in ns:
+            cold = find_modes(q, "outer", "elastic", n, 1, high_precision=False)
+            assert out[n].certified and out[n].evaluations < cold.evaluations / 10   # a circle, a polish
+            z, ref = out[n].modes[0].Omega, cold.modes[0].Omega
+            assert abs(z - ref) <= 1e-12 * abs(ref)
+        await _close(engine)
+
+    run(main)
+
+
 def test_engine_solves_many_n_in_one_task_per_worker_and_caches_each(engine):
     async def main():
         p = PRESETS["paper"].replace(eta2=0.0123)   # nothing cached
