@@ -417,7 +417,7 @@ class Engine:
         """The warm start of (case, vessel, n) for ``count`` roots from any session's last certified
         solve: of the same count, else of a few more roots (their lowest are the same roots; the
         default page's roots are solved 3 per n at start-up, and a page's first request asks for 1,
-        which then started cold: 11 n in 144 ms against ~30 ms warm)."""
+        which then searched cold: 11 n in 170 ms against 74 ms warm, one worker)."""
         for c in range(count, count + 4):
             hit = self.guesses.get((case, vessel, n, c))
             if hit is not None:
