@@ -167,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rereference", action="store_true",
                    help="no new samples: reference the roots of OUT/stress.csv that have none, at "
                         "higher precision, and rewrite it and its summary")
+    s.add_argument("--reuse", metavar="DIR",
+                   help="an earlier run of the same seed: its references and collocation counts are "
+                        "kept for roots (disks) that are the same to the last bit")
     _engine(s)
     w = subs.add_parser("sweep", help="follow roots through a parameter range by continuation (Figs 3, 4)")
     w.add_argument("--case", default="both", choices=CASES)
@@ -442,7 +445,12 @@ def cmd_stress(args) -> int:
         return 0 if summary["silent_failures"] == 0 else 1
     client = _client(args)
     try:
-        _, summary = stress.run(args.samples, args.seed, args.count, Path(args.out), progress, client)
+        if args.reuse and not (Path(args.reuse) / "stress.csv").is_file():
+            raise UsageError(f"--reuse needs a stress.csv in that directory (no {args.reuse}/stress.csv)")
+        if args.reuse and Path(args.reuse).resolve() == Path(args.out).resolve():
+            raise UsageError("--reuse and --out must be different directories (the run rewrites --out)")
+        _, summary = stress.run(args.samples, args.seed, args.count, Path(args.out), progress, client,
+                                reuse=Path(args.reuse) if args.reuse else None)
     finally:
         if client is not None:
             from .cluster import close

@@ -90,35 +90,53 @@ class Row:
     seconds: float
     exception: str
     parameters: str
+    search_radius: float = math.nan   # nondimensional radius of the disk counted (not in old CSVs)
+    reused: bool = False              # true error and reference digits kept from ``run(reuse=...)``
 
 
-def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: int) -> list[Row]:
+def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: int,
+                 previous: list[Row] | None = None) -> list[Row]:
     """The rows of sample ``s``: each double-precision root against the mpmath reference, the
-    root count against the collocation (pure: runs on a cluster worker as well as here)."""
+    root count against the collocation (pure: runs on a cluster worker as well as here).
+
+    ``previous``: this sample's rows of an earlier run (:func:`run` ``reuse``).  A root whose
+    parameters and double-precision value are the same to the last bit keeps that run's true error
+    and reference digits (the reference is the same mpmath polish from the same start, so it would
+    come out the same); the collocation count is kept where the disk's radius is the same to the
+    last bit.  Anything else is computed."""
     rows: list[Row] = []
     # every digit: a root can be recomputed from the CSV (at 6 digits, sample 142's root moved
     # by 5e-6 and looked wrong against a 180-digit reference)
     params = ";".join(f"{k}={float(v)!r}" for k, v in p.as_dict().items())
+    old = {r.index: r for r in previous or () if r.parameters == params and r.index >= 0}
     t0 = time.perf_counter()
     try:
         ms = find_modes(p, case, vessel, n, count, high_precision=False)
         dt = time.perf_counter() - t0
         stack = build_stack(p, case, vessel)
-        col = _collocation_count(p, case, vessel, n, ms.search_radius / p.time_scale)
+        same_disk = [r for r in old.values() if r.search_radius == ms.search_radius]
+        col = same_disk[0].collocation_in_disk if same_disk else \
+            _collocation_count(p, case, vessel, n, ms.search_radius / p.time_scale)
         zs = [m.Omega for m in ms.modes]
         for m in ms.modes:
-            ref, digits = reference_root(stack, n, m.Omega)
-            err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
+            was = old.get(m.index)
+            reused = was is not None and complex(was.omega_nd_re, was.omega_nd_im) == m.Omega \
+                and math.isfinite(was.true_error)
+            if reused:
+                err, digits = was.true_error, was.reference_digits
+            else:
+                ref, digits = reference_root(stack, n, m.Omega)
+                err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
             flagged = (not m.certified) or m.error_estimate > TOLERANCE
             dup = sum(abs(z - m.Omega) <= 1e-8 * abs(m.Omega) for z in zs) > 1
             rows.append(Row(s, case, vessel, n, m.index, m.Omega.real, m.Omega.imag, m.kind,
                             m.certified, m.error_estimate, err, digits, flagged,
                             (not flagged) and not err <= TOLERANCE, dup, ms.roots_in_disk, col,
-                            dt / max(len(zs), 1), "", params))
+                            dt / max(len(zs), 1), "", params, ms.search_radius, reused))
         if len(ms.modes) < count:
             rows.append(Row(s, case, vessel, n, len(ms.modes), math.nan, math.nan, "", False, math.nan,
                             math.nan, 0, True, False, False, ms.roots_in_disk, col, dt,
-                            "fewer roots than asked", params))
+                            "fewer roots than asked", params, ms.search_radius))
     except (ParameterError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         rows.append(Row(s, case, vessel, n, -1, math.nan, math.nan, "", False, math.nan, math.nan, 0,
                         True, False, False, -1, -1, time.perf_counter() - t0,
@@ -163,31 +181,43 @@ def rereference(out: Path) -> dict:
     return summary
 
 
-def _results(samples: list[tuple], count: int, client: Any) -> Iterator[list[Row]]:
+def _results(samples: list[tuple], count: int, client: Any,
+             previous: dict[int, list[Row]]) -> Iterator[list[Row]]:
     """Rows of every sample, in order here or as they complete on the cluster (a bounded number
     of samples in flight, so 100,000 samples do not all sit in the scheduler at once)."""
     if client is None:
         for args in samples:
-            yield check_sample(*args, count)
+            yield check_sample(*args, count, previous.get(args[0]))
         return
     from distributed import as_completed
 
+    def submit(a):
+        return client.submit(check_sample, *a, count, previous.get(a[0]), pure=False)
+
     window = 4 * max(1, sum(client.nthreads().values()))
     todo = iter(samples)
-    running = as_completed([client.submit(check_sample, *a, count, pure=False) for a in islice(todo, window)])
+    running = as_completed([submit(a) for a in islice(todo, window)])
     for future in running:
         yield future.result()
         future.release()
         for a in islice(todo, 1):
-            running.add(client.submit(check_sample, *a, count, pure=False))
+            running.add(submit(a))
 
 
 def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
-        progress=None, client: Any = None) -> tuple[list[Row], dict]:
+        progress=None, client: Any = None, reuse: Path | None = None) -> tuple[list[Row], dict]:
     """Run the stress test; write ``stress.csv`` (row by row, so an interrupted run keeps what it
     did) and ``summary.txt`` to ``out`` if given.  ``client``: a Dask distributed client
     (:func:`solver.cluster.connect`) to spread the samples over its workers; None runs here.
-    The samples are drawn here from ``seed``, so both give the same rows (in another order)."""
+    The samples are drawn here from ``seed``, so both give the same rows (in another order).
+    ``reuse``: the directory of an earlier run of the same seed; its references and collocation
+    counts are kept where a root (a disk) is the same to the last bit (:func:`check_sample`): a
+    change of the solver that keeps its results is checked in minutes (the references are 85 % of
+    a run's time, the collocation 15 %), one that changes them is checked root by root."""
+    previous: dict[int, list[Row]] = {}
+    if reuse is not None:
+        for r in load_rows(Path(reuse) / "stress.csv"):
+            previous.setdefault(r.sample, []).append(r)
     rng = np.random.default_rng(seed)
     drawn = [(s, *random_case(rng)) for s in range(samples)]
     rows: list[Row] = []
@@ -197,7 +227,7 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
         fh = open(out / "stress.csv", "w", newline="")   # noqa: SIM115 - closed below
         writer = csv.DictWriter(fh, fieldnames=list(Row.__dataclass_fields__))
         writer.writeheader()
-    for done, sample_rows in enumerate(_results(drawn, count, client), 1):
+    for done, sample_rows in enumerate(_results(drawn, count, client, previous), 1):
         rows += sample_rows
         if writer is not None:
             for r in sample_rows:
@@ -258,6 +288,7 @@ def summarize(rows: list[Row], samples: int) -> dict:
         "samples_count_disagrees": len({r.sample for r in rows if r.collocation_in_disk >= 0
                                         and r.collocation_in_disk != r.in_disk}),
         "exceptions": sum(1 for r in rows if r.exception and r.exception != "fewer roots than asked"),
+        "references_reused": sum(r.reused for r in rows),
         "mean_seconds_per_root": float(np.mean([r.seconds for r in roots])) if roots else math.nan,
         "max_seconds_per_root": float(np.max([r.seconds for r in roots])) if roots else math.nan,
     }
@@ -270,7 +301,7 @@ def load_rows(path: Path) -> list[Row]:
     with open(path, newline="") as fh:
         for rec in csv.DictReader(fh):
             vals = {}
-            for k, v in rec.items():
+            for k, v in rec.items():   # a CSV of an older run may lack the newer columns
                 t = types[k]
                 vals[k] = (v == "True") if t == "bool" else int(v) if t == "int" else \
                     float(v) if t == "float" else v

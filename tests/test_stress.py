@@ -51,3 +51,37 @@ def test_rereference_fills_in_a_missing_reference(tmp_path):
     assert math.isclose(fixed.true_error, target.true_error, rel_tol=1e-6, abs_tol=1e-18)
     assert fixed.reference_digits == target.reference_digits
     assert "silent_failures                0" in (tmp_path / "summary.txt").read_text()
+
+
+def test_reuse_keeps_the_references_of_identical_roots_and_computes_the_rest(tmp_path, monkeypatch):
+    """``run(reuse=DIR)``: a root that is the same to the last bit keeps the earlier run's true
+    error and reference digits, a disk of the same radius its collocation count; a root that moved
+    (here by one ulp in the earlier CSV) is referenced again.  The rows come out as a full run's."""
+    import csv
+
+    import numpy as np
+
+    first, _ = stress.run(3, seed=11, count=1, out=tmp_path / "a")
+    path = tmp_path / "a" / "stress.csv"
+    with open(path, newline="") as fh:
+        records = list(csv.DictReader(fh))
+    moved = next(r for r in records if int(r["index"]) >= 0)
+    moved["omega_nd_im"] = repr(float(np.nextafter(float(moved["omega_nd_im"]), np.inf)))
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(records[0]))
+        writer.writeheader()
+        writer.writerows(records)
+    references, collocations = [], []
+    real_reference, real_collocation = stress.reference_root, stress._collocation_count
+    monkeypatch.setattr(stress, "reference_root", lambda *a: references.append(a) or real_reference(*a))
+    monkeypatch.setattr(stress, "_collocation_count",
+                        lambda *a: collocations.append(a) or real_collocation(*a))
+    second, summary = stress.run(3, seed=11, count=1, out=tmp_path / "b", reuse=tmp_path / "a")
+    roots = [r for r in second if r.index >= 0]
+    assert len(references) == 1 and summary["references_reused"] == len(roots) - 1
+    assert collocations == []                     # every disk had the earlier run's radius
+    key = lambda r: (r.sample, r.index)           # noqa: E731
+    for a, b in zip(sorted(first, key=key), sorted(second, key=key), strict=True):
+        assert (a.true_error, a.reference_digits, a.collocation_in_disk, a.silent_failure) == \
+               (b.true_error, b.reference_digits, b.collocation_in_disk, b.silent_failure)
+    assert next(r for r in second if key(r) == (int(moved["sample"]), int(moved["index"]))).reused is False
