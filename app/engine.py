@@ -49,6 +49,11 @@ SMALL_KEPT = 20000     # small results (root sets) kept at most
 WORKER_IDLE_S = 20.0   # s: a worker that ran nothing this long drops its mode shapes, returns memory
 
 
+#: a cached result or a warm start of up to this many more roots serves a request (their lowest
+#: are the same roots)
+MORE_ROOTS = 3
+
+
 def work_key(kind: str, *inputs: Any) -> str:
     """A Dask key for a unit of work: its kind and a digest of its inputs (their exact repr)."""
     return f"{kind}-" + hashlib.sha1(repr(inputs).encode()).hexdigest()[:20]
@@ -361,7 +366,7 @@ class Engine:
 
     def cached_modes(self, params, case: str, vessel: str, n: int, count: int):
         """A cached root set with at least ``count`` roots, or None."""
-        for c in range(count, count + 4):
+        for c in range(count, count + MORE_ROOTS + 1):
             ms = self.cache.get(self.modes_key(params, case, vessel, n, c))
             if ms is not None:
                 return ms
@@ -418,7 +423,7 @@ class Engine:
         solve: of the same count, else of a few more roots (their lowest are the same roots; the
         default page's roots are solved 3 per n at start-up, and a page's first request asks for 1,
         which then searched cold: 11 n in 170 ms against 74 ms warm, one worker)."""
-        for c in range(count, count + 4):
+        for c in range(count, count + MORE_ROOTS + 1):
             hit = self.guesses.get((case, vessel, n, c))
             if hit is not None:
                 return hit

@@ -78,6 +78,14 @@ def _inputs(req: SpectrumRequest) -> tuple:
     return req.params, req.case, req.vessel, req.ns
 
 
+def _first_phase(req: SpectrumRequest) -> tuple[SpectrumRequest, bool]:
+    """The first phase of a committed request: the roots up to the selected index (at least one
+    per n) of its own case, and whether that is the whole request."""
+    lowest = min(max(1, req.index + 1), req.count)
+    final = lowest >= req.count and len(req.cases) == 1
+    return (req if final else replace(req, count=lowest, cases=(req.case,), partial=True)), final
+
+
 #: the selected root is refined in mpmath, in the background, when its double-precision error
 #: estimate is above this (what a table needs; a plot needs far less)
 REFINE_ABOVE = 1e-11
@@ -267,16 +275,14 @@ class Explorer:
         the first): the readout then shows with the page instead of ~0.3 s after it has rendered
         and connected.  The job started on connection finds the same roots and goes on from there
         (field, higher roots)."""
-        lowest = min(max(1, req.index + 1), req.count)
+        first, _ = _first_phase(req)
         quick = {}
         for n in req.ns:
-            ms = self.engine.cached_modes(req.params, req.case, req.vessel, n, lowest)
+            ms = self.engine.cached_modes(req.params, req.case, req.vessel, n, first.count)
             if ms is None:
                 return
             quick[n] = ms
-        final = lowest >= req.count and len(req.cases) == 1
-        self._spectrum_apply(req if final else replace(req, count=lowest, cases=(req.case,), partial=True),
-                             {req.case: quick}, {})
+        self._spectrum_apply(first, {req.case: quick}, {})
 
     async def _roots(self, params: Parameters, case: str, vessel: str, ns, count: int,
                      priority: int, ranked: bool, tasks: int | None = None) -> tuple[dict, dict[int, str]]:
@@ -423,13 +429,11 @@ class Explorer:
         """The lowest roots first (foreground) and shown, then the higher roots and the overlaid
         cases (background)."""
         gen = self.jobs.current("spectrum")
-        need = max(1, req.index + 1)
-        lowest = min(need, req.count)
-        final = lowest >= req.count and len(req.cases) == 1
+        first, final = _first_phase(req)
         t0 = time.perf_counter()
-        quick, errors = await self._roots(req.params, req.case, req.vessel, req.ns, lowest, FOREGROUND, False)
+        quick, errors = await self._roots(req.params, req.case, req.vessel, req.ns, first.count, FOREGROUND,
+                                          False)
         trace(f"lowest roots (committed): {1e3 * (time.perf_counter() - t0):.0f} ms")
-        first = req if final else replace(req, count=lowest, cases=(req.case,), partial=True)
         self.jobs.apply("spectrum", gen, self._spectrum_apply, first, {req.case: quick}, errors)
         # the field of the selected mode, in the foreground, before background work
         self.jobs.apply("spectrum", gen, self._after_apply)

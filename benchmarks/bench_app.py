@@ -50,19 +50,24 @@ from conftest import CHROMIUM_ARGS as ARGS  # noqa: E402
 from test_app import CHROMIUM, free_port, start_server, stop_server  # noqa: E402
 
 # Installs window.__md: records when readout / spectrum / field first show a new root.
-WATCH_JS = """
-() => {
-  const find = (root, cls) => {          // depth-first through nested shadow roots
-    const hit = root.querySelector('.' + cls);
+# The first element matching a CSS selector, depth-first through nested shadow roots (Bokeh's views).
+FIND_JS = """
+  const find = (root, sel) => {
+    const hit = root.querySelector(sel);
     if (hit) return hit;
     for (const el of root.querySelectorAll('*')) {
-      if (el.shadowRoot) { const h = find(el.shadowRoot, cls); if (h) return h; }
+      if (el.shadowRoot) { const h = find(el.shadowRoot, sel); if (h) return h; }
     }
     return null;
   };
+"""
+
+WATCH_JS = """
+() => {
+""" + FIND_JS + """
   const hosts = {};
   const text = (cls, inner) => {
-    const h = hosts[cls] || (hosts[cls] = find(document, cls)); if (!h) return '';
+    const h = hosts[cls] || (hosts[cls] = find(document, '.' + cls)); if (!h) return '';
     const root = h.shadowRoot || h;
     const el = inner ? root.querySelector(inner) : root;
     return el ? el.textContent : '';
@@ -121,14 +126,7 @@ WATCH_JS = """
 # of the spectrum's lowest-root source.
 DRAG_JS = """
 ([moves, step, interval]) => {
-  const find = (root, sel) => {
-    const hit = root.querySelector(sel);
-    if (hit) return hit;
-    for (const el of root.querySelectorAll('*')) {
-      if (el.shadowRoot) { const h = find(el.shadowRoot, sel); if (h) return h; }
-    }
-    return null;
-  };
+""" + FIND_JS + """
   const lowest = () => {
     for (const doc of Bokeh.documents) {
       const src = doc.get_model_by_name('md-lowest');
@@ -196,16 +194,9 @@ def drag(page, moves: int = 24, step_px: float = 10.0,
 # in which the readout's |ω| is laid out, visible and not empty.
 FRESH_JS = """
 (() => {
-  const find = (root, cls) => {
-    const hit = root.querySelector('.' + cls);
-    if (hit) return hit;
-    for (const el of root.querySelectorAll('*')) {
-      if (el.shadowRoot) { const h = find(el.shadowRoot, cls); if (h) return h; }
-    }
-    return null;
-  };
+""" + FIND_JS + """
   const tick = () => {
-    const el = document.body ? find(document, 'md-abs-nd') : null;
+    const el = document.body ? find(document, '.md-abs-nd') : null;
     if (el && el.getBoundingClientRect().width > 0 && el.checkVisibility() && el.textContent.trim()) {
       window.__md_readout = performance.now();
     } else {

@@ -212,8 +212,9 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
     The samples are drawn here from ``seed``, so both give the same rows (in another order).
     ``reuse``: the directory of an earlier run of the same seed; its references and collocation
     counts are kept where a root (a disk) is the same to the last bit (:func:`check_sample`): a
-    change of the solver that keeps its results is checked in minutes (the references are 85 % of
-    a run's time, the collocation 15 %), one that changes them is checked root by root."""
+    change of the solver that keeps its results is checked in minutes (the references were 83 % of
+    the time of 25 samples, the collocation 15 %, the solver 2 %), one that changes them is checked
+    root by root."""
     previous: dict[int, list[Row]] = {}
     if reuse is not None:
         for r in load_rows(Path(reuse) / "stress.csv"):
