@@ -34,7 +34,6 @@ from functools import cached_property
 import numpy as np
 
 from . import media, system
-from .layers import layer_block
 from .params import Parameters
 from .stack import Stack, configuration
 from .threads import single_threaded
@@ -284,7 +283,7 @@ class ModeShape:
         """(U, V, S, T, e, W, lam_e, Stt, p) of layer i at nondimensional radii r: (R, 9)."""
         layer, st = self.stack.layers[i], self._states[i]
         r = np.maximum(np.asarray(r, dtype=float), 1e-12 * layer.r_out)   # the centre as a limit
-        vals, _ = layer_block(self.n, st, r, layer.r_in, layer.r_out, layer.regular)
+        vals, _ = system.basis_columns(layer, self.n, st, r)
         U, V, S, T = np.einsum("rqc,c->qr", vals[0], self._coefs[i])
         n, mu, inv_M = self.n, st.mu[0], st.inv_M[0]
         hoop = (U + n * V) / r

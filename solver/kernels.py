@@ -180,3 +180,265 @@ def series_entries(y, w, weight, source, power, top, B, dst, M):
                 im[e] += c.imag * B[f, e]
         for e in range(E):
             M[p, dst[e]] = complex(re[e], im[e])
+
+
+@_compiled
+def _matmul4(a, b, out):
+    for i in range(4):
+        for j in range(4):
+            acc = 0j
+            for m in range(4):
+                acc += a[i, m] * b[m, j]
+            out[i, j] = acc
+
+
+@_compiled
+def _taylor(G, c0, a0, ts, count, max_terms, magnitudes, tot, mtot):
+    """One step of ``transfer._step`` from the state c0 (4, 4) at t = 0: tot[e] = the state at
+    offsets ts[e] (e < count + 1, the last the step's end, the largest), mtot = the sums of the
+    magnitudes of the terms at the end, starting from the magnitudes a0 of c0 (if
+    ``magnitudes``)."""
+    c = np.zeros((3, 4, 4), np.complex128)
+    a = np.zeros((3, 4, 4))
+    nxt = np.zeros((4, 4), np.complex128)
+    anx = np.zeros((4, 4))
+    pw = np.ones(count + 1)
+    c[0] = c0
+    a[0] = a0
+    for e in range(count + 1):
+        tot[e] = c0
+    mtot[:, :] = a0
+    t_end = ts[count]
+    small = 0
+    for k in range(max_terms):
+        for i in range(4):
+            for m in range(4):
+                acc = 0j
+                am = 0.0
+                for l in range(4):
+                    g0 = G[0, i, l] - (2.0 * k if i == l else 0.0)
+                    g1 = G[1, i, l] - ((k - 1.0) if i == l else 0.0)
+                    g2 = G[2, i, l]
+                    acc += g0 * c[0, l, m] + g1 * c[1, l, m] + g2 * c[2, l, m]
+                    if magnitudes:
+                        am += abs(g0) * a[0, l, m] + abs(g1) * a[1, l, m] + abs(g2) * a[2, l, m]
+                nxt[i, m] = acc / (k + 1)
+                anx[i, m] = am / (k + 1)
+        for e in range(count + 1):
+            pw[e] *= ts[e]
+            for i in range(4):
+                for m in range(4):
+                    tot[e, i, m] += pw[e] * nxt[i, m]
+        if magnitudes:
+            for i in range(4):
+                for m in range(4):
+                    mtot[i, m] += abs(pw[count]) * anx[i, m]
+        c[2] = c[1]
+        c[1] = c[0]
+        c[0] = nxt
+        a[2] = a[1]
+        a[1] = a[0]
+        a[0] = anx
+        converged = True
+        for i in range(4):
+            size = 0.0
+            scale = 0.0
+            for m in range(4):
+                size = max(size, abs(nxt[i, m]))
+                scale = max(scale, abs(tot[count, i, m]))
+            if size * abs(t_end) ** (k + 1) > 1e-18 * scale:
+                converged = False
+        small = small + 1 if converged else 0
+        if small >= 3:
+            break
+
+
+@_compiled
+def transfer_columns(n, q_l, w, inv_M, inv_mu, rho_om2, basis, grid, r, at, magnitudes, max_terms):
+    """The transfer basis Phi(r) (``transfer.transfer_columns_reference``) in one loop: per
+    point p the state matrices P0, P1, P2 of ``transfer.state_matrices`` from q_l = lam/M,
+    w = 4 mu (1 - mu/M), inv_M, inv_mu, rho_om2; Phi(grid[0]) = ``basis``, then per step
+    [grid[j], grid[j+1]] the Taylor recurrence of ``transfer._step`` from the state at grid[j]
+    (the state is carried, not multiplied by a step matrix: a rigid motion in ``basis`` stays
+    exact at x = 0), at the radii r whose step is ``at``, to 1e-18 of each row.  With
+    ``magnitudes``, the term magnitudes of Phi(grid[-1]) (wanted at r = r_in and r_out only):
+    sum_j |S_m..S_(j+1)| L_j, L_j the sums of the term magnitudes of step j from |Phi(grid[j])|,
+    S_j the step's own matrix.  Returns vals (P, R, 4, 4), mags (P, R, 4, 4)."""
+    P = q_l.shape[0]
+    R = r.shape[0]
+    S = grid.shape[0] - 1
+    vals = np.zeros((P, R, 4, 4), np.complex128)
+    mags = np.zeros((P, R, 4, 4))
+    P0 = np.zeros((4, 4), np.complex128)
+    P1 = np.zeros((4, 4), np.complex128)
+    P2 = np.zeros((4, 4), np.complex128)
+    G = np.zeros((3, 4, 4), np.complex128)
+    tot = np.zeros((R + 1, 4, 4), np.complex128)
+    unit = np.zeros((1, 4, 4), np.complex128)
+    mtot = np.zeros((4, 4))
+    local = np.zeros((S, 4, 4))
+    steps = np.zeros((S, 4, 4), np.complex128)
+    phi = np.zeros((4, 4), np.complex128)
+    eye = np.eye(4) + 0j
+    zero = np.zeros((4, 4))
+    ts = np.zeros(R + 1)
+    sel = np.zeros(R + 1, np.int64)
+    bwd = np.zeros((4, 4), np.complex128)
+    tmp = np.zeros((4, 4), np.complex128)
+    for p in range(P):
+        P0[:, :] = 0
+        P1[:, :] = 0
+        P2[:, :] = 0
+        ww = w[p]
+        ql = q_l[p]
+        P0[2, 0], P0[2, 1], P0[3, 0], P0[3, 1] = ww, n * ww, n * ww, n * n * ww
+        P1[0, 0], P1[0, 1] = -ql, -n * ql
+        P1[1, 0], P1[1, 1] = n, 1.0
+        P1[2, 2], P1[2, 3] = ql - 1, -n
+        P1[3, 2], P1[3, 3] = n * ql, -2.0
+        P2[0, 2], P2[1, 3] = inv_M[p], inv_mu[p]
+        P2[2, 0], P2[3, 1] = -rho_om2[p], -rho_om2[p]
+        phi[:, :] = basis
+        for j in range(S):
+            r0 = grid[j]
+            for i in range(4):
+                for m in range(4):
+                    G[0, i, m] = P0[i, m] / r0 + P1[i, m] + P2[i, m] * r0
+                    G[1, i, m] = P1[i, m] + 2 * r0 * P2[i, m]
+                    G[2, i, m] = r0 * P2[i, m]
+            count = 0
+            for i in range(R):
+                if at[i] == j:
+                    sel[count] = i
+                    ts[count] = (r[i] - r0) / r0
+                    count += 1
+            ts[count] = (grid[j + 1] - r0) / r0
+            _taylor(G, phi, np.abs(phi), ts, count, max_terms, magnitudes, tot, mtot)
+            for e in range(count):
+                vals[p, sel[e]] = tot[e]
+            phi[:, :] = tot[count]
+            if magnitudes:
+                local[j] = mtot
+                _taylor(G, eye, zero, ts[count:count + 1], 0, max_terms, False, unit, mtot)
+                steps[j] = unit[0]
+        if magnitudes:
+            total = np.zeros((4, 4))
+            bwd[:, :] = eye
+            for j in range(S - 1, -1, -1):
+                for i in range(4):
+                    for m in range(4):
+                        acc = 0.0
+                        for l in range(4):
+                            acc += abs(bwd[i, l]) * local[j, l, m]
+                        total[i, m] += acc
+                _matmul4(bwd, steps[j], tmp)
+                bwd[:, :] = tmp
+            for i in range(R):
+                if r[i] == grid[S]:
+                    mags[p, i] = total
+                elif r[i] == grid[0]:
+                    mags[p, i] = np.abs(basis)
+    return vals, mags
+
+
+@_compiled
+def transfer_polynomial_step(G0, G1, G2, xE, t, c0, a0, max_terms):
+    """``transfer._PolynomialPlan._series`` in one loop: the state at the end of one step,
+    sum_k c_k t^k from the state c0 at its start, as a polynomial in x (J, 4, 4), and its term
+    magnitudes from a0 (those of c0); G0, G1, G2, xE real (4, 4)."""
+    J = c0.shape[0]
+    c = np.zeros((3, J, 4, 4))
+    a = np.zeros((3, J, 4, 4))
+    nxt = np.zeros((J, 4, 4))
+    an = np.zeros((J, 4, 4))
+    c[0] = c0
+    a[0] = a0
+    total = c[0].copy()
+    mags = a[0].copy()
+    power = 1.0
+    small = 0
+    for k in range(max_terms):
+        for j in range(J):
+            for i in range(4):
+                for m in range(4):
+                    acc = 0.0
+                    am = 0.0
+                    for l in range(4):
+                        g0 = G0[i, l] - (2.0 * k if i == l else 0.0)
+                        g1 = G1[i, l] - ((k - 1.0) if i == l else 0.0)
+                        g2 = G2[i, l]
+                        acc += g0 * c[0, j, l, m] + g1 * c[1, j, l, m] + g2 * c[2, j, l, m]
+                        am += abs(g0) * a[0, j, l, m] + abs(g1) * a[1, j, l, m] + abs(g2) * a[2, j, l, m]
+                        if j > 0:
+                            e = xE[i, l]
+                            if e != 0.0:
+                                acc += e * (c[0, j - 1, l, m] + 2 * c[1, j - 1, l, m] + c[2, j - 1, l, m])
+                                am += abs(e) * (a[0, j - 1, l, m] + 2 * a[1, j - 1, l, m] + a[2, j - 1, l, m])
+                    nxt[j, i, m] = acc / (k + 1)
+                    an[j, i, m] = am / (k + 1)
+        power *= t
+        converged = True
+        for j in range(J):
+            for i in range(4):
+                size = 0.0
+                scale = 0.0
+                for m in range(4):
+                    total[j, i, m] += power * nxt[j, i, m]
+                    mags[j, i, m] += power * an[j, i, m]
+                    size = max(size, abs(nxt[j, i, m]) * power)
+                    scale = max(scale, abs(total[j, i, m]))
+                if size > 1e-18 * scale:
+                    converged = False
+        c[2] = c[1]
+        c[1] = c[0]
+        c[0] = nxt
+        a[2] = a[1]
+        a[1] = a[0]
+        a[0] = an
+        small = small + 1 if converged else 0
+        if small >= 3:
+            break
+    return total, mags
+
+
+@_compiled
+def transfer_polynomial_block(x, flat, flat_abs, top, basis, magnitudes):
+    """``transfer._PolynomialPlan.block`` in one loop: vals (P, 2, 4, 4) = [basis, sum_j x^j A_j] at
+    r_in and r_out (``flat``: A as (J, 16), ``top[j]`` = max |A_j|), the term magnitudes alike
+    (if ``magnitudes``), and per point whether the degree-(J-1) term exceeds 1e-18 of the sum.
+    The sum stops at the first degree j >= 2 whose term is below 1e-20 of the sum so far (the
+    terms fall like (k h)^(2j)/(2j)! past |k h|)."""
+    P = x.shape[0]
+    J = flat.shape[0]
+    vals = np.zeros((P, 2, 4, 4), np.complex128)
+    mags = np.zeros((P, 2, 4, 4))
+    beyond = np.zeros(P, np.bool_)
+    acc = np.zeros(16, np.complex128)
+    am = np.zeros(16)
+    for p in range(P):
+        acc[:] = 0
+        am[:] = 0
+        power = 1.0 + 0j
+        big = 0.0
+        last = True
+        for j in range(J):
+            a = abs(power)
+            for e in range(16):
+                acc[e] += power * flat[j, e]
+                am[e] += a * flat_abs[j, e]
+                big = max(big, am[e])
+            if j >= 2 and a * top[j] <= 1e-20 * big:
+                last = False
+                break
+            if j < J - 1:
+                power = power * x[p]
+        beyond[p] = last and abs(power) * top[J - 1] > 1e-18 * big
+        for i in range(4):
+            for m in range(4):
+                vals[p, 0, i, m] = basis[i, m]
+                vals[p, 1, i, m] = acc[4 * i + m]
+            if magnitudes:
+                for m in range(4):
+                    mags[p, 0, i, m] = abs(basis[i, m])
+                    mags[p, 1, i, m] = am[4 * i + m]
+    return vals, mags, beyond

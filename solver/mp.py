@@ -255,14 +255,16 @@ def axis_roots_mp(stack: Model, n: int, t_lo: float, t_hi: float, dps: int, poin
         phase = mp.conj(big) / abs(big)
         rotated = [phase * d for d in dets]
         values = [mp.re(r) for r in rotated]
-        real = [abs(mp.im(r)) <= mp.mpf(10) ** -6 * abs(r) for r in rotated]
+        # an exact 0 is mpmath's LU failing on a numerically singular matrix (:func:`_det`), not a
+        # root: it fell on a grid point, the same at every precision whose LU fails there, so
+        # that two precisions "agreed" on it (a thin vessel's slowest root, 1.98e-15j, was
+        # confirmed at the grid point 2.19e-15j at 40 and 60 digits)
+        real = [r != 0 and abs(mp.im(r)) <= mp.mpf(10) ** -6 * abs(r) for r in rotated]
         found = []
         for a, b, fa, fb, ra, rb in zip(ts[:-1], ts[1:], values[:-1], values[1:], real[:-1], real[1:]):
             if not (ra and rb):
                 continue
-            if fa == 0:
-                found.append(a)
-            elif fa * fb < 0:
+            if fa * fb < 0:
                 f = _across_bracket(stack, n, phase, a, b, max(abs(fa), abs(fb)))
                 try:
                     u = mp.findroot(f, (mp.mpf(0), mp.mpf(1)), solver="anderson")

@@ -28,17 +28,20 @@ from . import budget, media
 from .layers import basis_centre, compiled, layer_block, series_block_plan, series_limit
 from .params import Parameters
 from .stack import Stack, paper
+from .transfer import transfer_block, transfer_columns, uses_transfer
 
 
 @dataclass(frozen=True)
 class Layer:
     """One homogeneous layer of a :class:`Model`; radii nondimensional (over the length scale),
-    r_in = 0 for a layer that holds the centre.  ``name``: for display only."""
+    r_in = 0 for a layer that holds the centre.  ``name``: for display only; ``free_outside``:
+    the layer's outer surface is the stack's traction-free outer boundary."""
 
     name: str
     medium: media.Medium
     r_in: float
     r_out: float
+    free_outside: bool = False
 
     @property
     def regular(self) -> bool:
@@ -47,6 +50,16 @@ class Layer:
     @property
     def ncols(self) -> int:
         return 2 if self.regular else 4
+
+    def transfer(self, n: int) -> bool:
+        """Whether this layer's basis at n is the transfer basis of :mod:`solver.transfer`
+        rather than the Bessel basis of :mod:`solver.layers`: a thin solid annulus
+        (:func:`solver.transfer.uses_transfer`) with a free outer surface, the paper's elastic
+        vessel.  There the Bessel basis lost digits (roots to 1e-12..5e-11, the transfer basis
+        1e-14..1e-12).  A thin ring between two fluids keeps the Bessel basis: its roots are
+        good to ~1e-13 already, and the transfer basis measured 30x worse on the slow
+        squeeze-film root of a 0.1 um gap (tests/test_numerics.py, "gap 2% of a1")."""
+        return self.free_outside and uses_transfer(self.medium, self.r_in, self.r_out, n)
 
 
 @dataclass(frozen=True)
@@ -85,7 +98,9 @@ def model(stack: Stack) -> Model:
     """The nondimensional model of a stack description."""
     L = stack.length
     labels = stack.labels()
-    layers = tuple(Layer(labels[i], layer.material, r_in / L, r_out / L)
+    last = len(stack.layers) - 1
+    free = stack.outer_boundary == "free"
+    layers = tuple(Layer(labels[i], layer.material, r_in / L, r_out / L, free and i == last)
                    for i, (layer, (r_in, r_out)) in enumerate(zip(stack.layers, stack.bounds)))
     inner = "free" if stack.inner_radius > 0 else "centre"
     return Model(layers, inner, stack.outer_boundary, L, stress_scale(stack), stack.time_scale)
@@ -125,6 +140,22 @@ def placements(stack: Model) -> list[tuple[int, int, int, int, slice, float]]:
 def layer_radii(layer: Layer) -> np.ndarray:
     """The radii at which a layer meets its neighbours (nondimensional)."""
     return np.array([layer.r_out]) if layer.regular else np.array([layer.r_in, layer.r_out])
+
+
+def basis_columns(layer: Layer, n: int, st: media.MediumState, r: np.ndarray, magnitudes: bool = False):
+    """A layer's basis columns at radii r: :func:`solver.layers.layer_block` (vals, logscale[,
+    magnitudes]), or for a transfer layer (:meth:`Layer.transfer`) Phi(r) with Phi(r_in) = I and
+    log-scales 0 (:func:`solver.transfer.transfer_columns`)."""
+    if layer.transfer(n):
+        ends = r.size == 2 and r[0] == layer.r_in and r[1] == layer.r_out
+        if magnitudes and not ends:
+            raise ValueError("the transfer basis has term magnitudes at r_in and r_out only")
+        out = (transfer_block(n, st, layer.r_in, layer.r_out, magnitudes) if ends
+               else transfer_columns(n, st, layer.r_in, r))
+        vals = out[0] if magnitudes else out
+        logs = np.zeros((vals.shape[0], 4), complex)
+        return (vals, logs, out[1]) if magnitudes else (vals, logs)
+    return layer_block(n, st, r, layer.r_in, layer.r_out, layer.regular, magnitudes)
 
 
 def assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
@@ -175,7 +206,8 @@ class Assembler:
     :func:`solver.layers.series_limit`) gives its entries of M as one product ``features @ B``
     (:func:`solver.layers.series_block_plan`), with the placement (which entries, which sign)
     folded into B once per layout.  A layer evaluated from Bessel functions
-    (:func:`solver.layers.layer_block`) is placed by index."""
+    (:func:`solver.layers.layer_block`) or in the transfer basis (:mod:`solver.transfer`) is
+    placed by index."""
 
     def __init__(self, stack: Model, n: int):
         self.stack, self.n, self.N = stack, n, stack.size
@@ -185,6 +217,10 @@ class Assembler:
         #: per layer: entries of its block (flattened (R, 4, C)) -> entries of M (flattened), sign
         self.places = _places(tuple(layer.regular for layer in stack.layers), stack.inner, stack.outer)
         self._placed: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        #: the columns of transfer layers keep their scale: O(1) by construction, and one of
+        #: them can hold a single nonzero entry (n = 0, a free inner surface: the column of U or
+        #: V at r_in reaches only the rows at r_out), whose own scale would divide out a root
+        self.unscaled = np.concatenate([np.full(layer.ncols, layer.transfer(n)) for layer in stack.layers])
 
     def _coefficients(self, i: int, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """The rows of B of series layer i for ``layout``, placed: columns in the order of the
@@ -207,8 +243,9 @@ class Assembler:
         for i, (layer, plan) in enumerate(zip(stack.layers, self.plans)):
             st = media.state(layer.medium, omega, stack.length, stack.stress)
             dst = self.places[i][1]
-            arguments = plan.arguments(st)
-            if arguments[1][1] <= self.limit:          # max |ks r_out|^2 (r_max = r_out)
+            arguments = None if layer.transfer(self.n) else plan.arguments(st)
+            # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit
+            if arguments is not None and arguments[1][1] <= self.limit:
                 if magnitudes:
                     F, layout = plan.features(st, arguments)
                     B, absB = self._coefficients(i, layout)
@@ -219,17 +256,18 @@ class Assembler:
                     compiled().series_entries(y, w, weight, source, power, top,
                                            self._coefficients(i, layout)[0], dst, M)
                 continue
-            out = layer_block(self.n, st, layer_radii(layer), layer.r_in, layer.r_out, layer.regular,
-                              magnitudes)
+            out = basis_columns(layer, self.n, st, layer_radii(layer), magnitudes)
             src, _, sign = self.places[i]
-            M[:, dst] = sign * out[0].reshape(P, -1)[:, src]
+            size = int(np.prod(out[0].shape[1:]))   # (P, R, 4, C) flattened, P may be 0
+            M[:, dst] = sign * out[0].reshape(P, size)[:, src]
             logscale += out[1].sum(axis=1)
             if magnitudes:
-                mags[:, dst] = out[2].reshape(P, -1)[:, src]
+                mags[:, dst] = out[2].reshape(P, size)[:, src]
         M = M.reshape(P, N, N)
         # exact positive equilibration: columns, then rows
         cs = np.abs(M).max(axis=1)
         cs[cs == 0] = 1.0
+        cs[:, self.unscaled] = 1.0
         M /= cs[:, None, :]
         rs = np.abs(M).max(axis=2)
         rs[rs == 0] = 1.0
@@ -241,8 +279,8 @@ class Assembler:
         return M, logscale, cs
 
 def null_vector(stack: Model, n: int, Omega: complex) -> tuple[list[np.ndarray], float]:
-    """Coefficients of the mode at a root Omega in each layer's basis (:func:`layer_block`
-    columns), from the right singular vector of the smallest singular value; returns
+    """Coefficients of the mode at a root Omega in each layer's basis (:func:`basis_columns`),
+    from the right singular vector of the smallest singular value; returns
     (coefficients per layer, sigma_min / sigma_max)."""
     M, _, cs = _assemble(stack, n, np.array([Omega]))
     _, s, vh = np.linalg.svd(M[0])

@@ -38,10 +38,11 @@ def test_modes_json_contract():
 
 def test_tolerance_decides_the_mpmath_polish():
     """Both fluids, elastic vessel, n = 2: the double-precision estimates of these roots are
-    ~1e-10, above the default 1e-11, so they are polished in mpmath ('mp24'); a plot's 1e-6 needs
-    none, and the roots agree to the estimate."""
+    ~1e-12 (the vessel's transfer basis; ~1e-10 with its Bessel basis), above a tolerance of
+    1e-14, so they are polished in mpmath; a plot's 1e-6 needs none, and the roots agree to the
+    estimate."""
     base = ["modes", "--case", "both", "--vessel", "elastic", "--n", "2", "--count", "2", "--json"]
-    code, out, _ = run(*base)
+    code, out, _ = run(*base, "--tol", "1e-14")
     strict = json.loads(out)["modes"]
     code2, out2, _ = run(*base, "--tol", "1e-6")
     loose = json.loads(out2)["modes"]
