@@ -217,6 +217,9 @@ def slider_values(p: Parameters) -> dict[str, float | bool]:
         if not s.start - 1e-9 * abs(s.start) <= v <= s.end + 1e-9 * abs(s.end):
             shown = f"{10**s.start:.3g} to {10**s.end:.3g}" if s.log else f"{s.start:g} to {s.end:g}"
             raise ParameterError(f"{s.label} is outside the explorer's range ({shown} {s.unit})")
+        # within 1e-9 of a bound is on it (a URL's a3 = 5.6e-6 past a2 = 5.5e-6 is a gap of
+        # 0.0999999999999999 um, which the slider's bound 0.1 would refuse with a traceback)
+        values[attr] = min(max(v, s.start), s.end)
     values["incompressible"] = incompressible
     values["eta_linked"] = p.eta1 == p.eta2
     return values

@@ -2,8 +2,10 @@
 
 Each kernel is the loop form of a NumPy reference that stays in the code: the Bessel layer block
 (:func:`solver.layers._direct_block`, which also gives the term magnitudes of the running error
-bound) and the entries of a power-series layer (``features @ B`` of
-:class:`solver.layers._SeriesBlockPlan`); ``tests/test_kernels.py`` compares them.  (A compiled
+bound), the entries of a power-series layer (``features @ B`` of
+:class:`solver.layers._SeriesBlockPlan`; both compared in ``tests/test_kernels.py``) and the
+transfer basis of a thin solid layer (the Taylor recurrence of :func:`solver.transfer._step` and
+the polynomial plan of :class:`solver.transfer._PolynomialPlan`; ``tests/test_transfer.py``).  (A compiled
 LU of log D was tried and removed: on stress sample 969 of seed 905 its rounding moved a root by
 7e-14, 35x LAPACK's, smoothly, so that the noise measurement of the error estimate missed it.)  Why
 compiled: NumPy spends ~4 us per array operation whatever the size, and at the few dozen points
@@ -193,6 +195,17 @@ def _matmul4(a, b, out):
 
 
 @_compiled
+def _shift(c, a, nxt, an):
+    """The recurrences' registers: (c_k, c_(k-1), c_(k-2)) <- (nxt, c_k, c_(k-1)), a alike."""
+    c[2] = c[1]
+    c[1] = c[0]
+    c[0] = nxt
+    a[2] = a[1]
+    a[1] = a[0]
+    a[0] = an
+
+
+@_compiled
 def _taylor(G, c0, a0, ts, count, max_terms, magnitudes, tot, mtot):
     """One step of ``transfer._step`` from the state c0 (4, 4) at t = 0: tot[e] = the state at
     offsets ts[e] (e < count + 1, the last the step's end, the largest), mtot = the sums of the
@@ -233,12 +246,7 @@ def _taylor(G, c0, a0, ts, count, max_terms, magnitudes, tot, mtot):
             for i in range(4):
                 for m in range(4):
                     mtot[i, m] += abs(pw[count]) * anx[i, m]
-        c[2] = c[1]
-        c[1] = c[0]
-        c[0] = nxt
-        a[2] = a[1]
-        a[1] = a[0]
-        a[0] = anx
+        _shift(c, a, nxt, anx)
         converged = True
         for i in range(4):
             size = 0.0
@@ -389,12 +397,7 @@ def transfer_polynomial_step(G0, G1, G2, xE, t, c0, a0, max_terms):
                     scale = max(scale, abs(total[j, i, m]))
                 if size > 1e-18 * scale:
                     converged = False
-        c[2] = c[1]
-        c[1] = c[0]
-        c[0] = nxt
-        a[2] = a[1]
-        a[1] = a[0]
-        a[0] = an
+        _shift(c, a, nxt, an)
         small = small + 1 if converged else 0
         if small >= 3:
             break

@@ -533,11 +533,13 @@ def test_engine_survives_requests_cancelled_while_results_arrive(engine):
 
 
 def test_selected_root_is_refined_in_the_background_when_its_estimate_needs_it(monkeypatch):
-    """Both fluids, elastic vessel, n = 2: the lowest root's double-precision estimate is ~4e-11,
-    above what a table needs; it is shown at once and then replaced by its mpmath polish."""
+    """Both fluids, elastic vessel 0.5 um thick past a 0.1 um gap, n = 2: the lowest root (the slow
+    squeeze-film mode, Omega = 7.2e-7 j) has a double-precision estimate of ~2e-10, above what a
+    table needs; it is shown at once and then replaced by its mpmath polish."""
     async def main():
         engine = GatedEngine()
-        ex, onload = explorer(engine, {"vessel": "elastic", "nmin": "2", "nmax": "2"}, monkeypatch)
+        gap = {"vessel": "elastic", "nmin": "2", "nmax": "2", "a3": "5.6e-6", "a4": "6.1e-6"}
+        ex, onload = explorer(engine, gap, monkeypatch)
         onload[0]()
         engine.release()
         for _ in range(3000):

@@ -71,6 +71,16 @@ def test_an_invalid_url_value_keeps_the_default_and_says_why(key):
     assert len(messages) == 1 and messages[0].startswith(f"URL: {key} must be ") and repr(bad) in messages[0]
 
 
+def test_a_url_radius_on_a_sliders_bound_up_to_rounding_is_taken():
+    """a3 = 5.6e-6 past the default a2 = 5.5e-6 is a gap of 0.0999999999999999 um: on the gap
+    slider's bound 0.1 up to rounding, taken as the bound (the slider refused it with a traceback)."""
+    st = ExplorerState()
+    assert from_query(st, {"a3": "5.6e-6", "a4": "6.1e-6"}) == []
+    assert st.gap_um == 0.1
+    assert st.vessel_um == pytest.approx(0.5)
+    assert st.parameters().a3 == pytest.approx(5.6e-6, rel=1e-12)
+
+
 def test_out_of_bounds_values_are_refused_by_the_parameters_bounds():
     st = ExplorerState()
     messages = from_query(st, {"map_x_points": "500", "phase": "-1", "sweep_points": "2"})
