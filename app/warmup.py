@@ -15,11 +15,16 @@ log = logging.getLogger("app")
 
 
 async def warm_cache(engine: Engine) -> None:
-    """The spectrum of the page a new session opens with (:class:`ExplorerState`'s defaults)."""
+    """The spectrum of the page a new session opens with (:class:`ExplorerState`'s defaults), then
+    one root with the other vessel: an elastic vessel's transfer basis has numba kernels of its
+    own, compiled on first use (~6 s in a fresh install; later processes load them from the disk
+    cache in ~0.1 s), which would otherwise fall on the first student to choose it."""
     st = ExplorerState()
+    other = "elastic" if st.vessel == "rigid" else "rigid"
     try:
         await asyncio.gather(*(engine.modes(PRESETS[st.preset], st.case, st.vessel, n, st.count, BACKGROUND)
                                for n in st.ns()))
+        await engine.modes(PRESETS[st.preset], st.case, other, 2, 1, BACKGROUND)
     except Exception as exc:  # noqa: BLE001 - a cold cache only costs time
         log.warning("warm-up failed: %s", exc)
 
