@@ -1,14 +1,15 @@
-"""The transfer basis of a thin solid annulus: columns Phi(r) with Phi(r_in) = I.
+"""The transfer basis of a thin solid annulus: columns Phi(r) with Phi(r_in) = B (the unit
+vectors; at n = 1 the first one is the rigid translation, :func:`initial_basis`).
 
 A thin layer's Bessel basis (:mod:`solver.layers`) carries its physics in the O(h) differences
 between its rows at r_in and at r_out = r_in + h: the roots of a stack with the paper's elastic
 vessel (h / a3 = 1/30) came out 1e-12..5e-11 in double precision, with error estimates above
 1e-11 (docs/validation.md section 8).  The state y = (U, V, S, T) of (u_r, u_theta, sigma_rr,
 sigma_rtheta) (amplitudes of cos, sin, cos, sin n theta) obeys a first-order system; its
-fundamental matrix Phi(r) with Phi(r_in) = I is the basis used here instead: the rows at r_in
-are exact, and Phi(r_out) - I is summed directly, to rounding of its own size.  Correctly rounded
-[I; Phi(r_out)] gave the paper's and water's vessel roots to 1e-14..3e-13 (scratch oracle with a
-60-digit Phi; the Bessel basis: 2e-13..5e-11).
+fundamental matrix Phi(r) with Phi(r_in) = B is the basis used here instead: the rows at r_in
+are exact, and Phi(r_out) - B is summed directly, to rounding of its own size.  Correctly rounded
+[I; Phi(r_out)] gave the paper's and water's seven worst vessel roots to 1e-14..3e-13 (an oracle
+test with a 60-digit Phi; the Bessel basis in production: 2.4e-13..4.7e-11).
 
 The system (plane strain, Lamé lam, mu, time factor exp(j omega t); M = lam + 2 mu,
 Theta = sigma_thetatheta amplitude = (lam/M) S + 4 mu (1 - mu/M) (U + n V)/r):
@@ -50,9 +51,10 @@ DEGREE = 30
 
 
 def uses_transfer(medium, r_in: float, r_out: float, n: int) -> bool:
-    """Whether a layer uses the transfer basis: a thin solid annulus, where the growth of
+    """Whether a layer may use the transfer basis: a thin solid annulus, where the growth of
     r^(+-n) across it stays small (n ln(r_out/r_in) <= GROWTH).  Depends on the layer and n
-    only, not on omega, so that one model's determinant is one analytic function."""
+    only, not on omega, so that one model's determinant is one analytic function.  The model
+    uses it only where the outer surface is free (:meth:`solver.system.Layer.transfer`)."""
     return (isinstance(medium, Solid) and r_in > 0 and r_out - r_in <= THIN * r_in
             and n * math.log(r_out / r_in) <= GROWTH)
 
