@@ -24,8 +24,8 @@ RUN pip install ".[app]"
 USER microdisk
 # compile the solver's numba kernels once, into NUMBA_CACHE_DIR (site-packages is
 # read-only for this user), so that the first solve of a container does not wait ~5 s for them:
-# the Bessel and series kernels (a rigid vessel), the transfer basis's (an elastic vessel's modes,
-# ~6 s more, and its field inside the vessel)
+# the Bessel and series kernels (a rigid vessel), the transfer basis's (an elastic vessel's modes
+# and its field inside the vessel: ~8 s more)
 RUN python -m solver modes --case outer --vessel rigid --n 5 --count 1 > /dev/null \
     && python -m solver field --case both --vessel elastic --n 2 --grid 16 --out /tmp/warm.npz > /dev/null \
     && rm -f /tmp/warm.npz

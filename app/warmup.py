@@ -17,8 +17,9 @@ log = logging.getLogger("app")
 async def warm_cache(engine: Engine) -> None:
     """The spectrum of the page a new session opens with (:class:`ExplorerState`'s defaults), then
     one root with the other vessel: an elastic vessel's transfer basis has numba kernels of its
-    own, compiled on first use (~6 s in a fresh install; later processes load them from the disk
-    cache in ~0.1 s), which would otherwise fall on the first student to choose it."""
+    own, compiled on first use (8 s measured in a fresh install, beside a CI run; later processes
+    load them from the disk cache in ~0.1 s), which would otherwise fall on the first student to
+    choose it."""
     st = ExplorerState()
     other = "elastic" if st.vessel == "rigid" else "rigid"
     try:

@@ -144,8 +144,9 @@ def layer_radii(layer: Layer) -> np.ndarray:
 
 def basis_columns(layer: Layer, n: int, st: media.MediumState, r: np.ndarray, magnitudes: bool = False):
     """A layer's basis columns at radii r: :func:`solver.layers.layer_block` (vals, logscale[,
-    magnitudes]), or for a transfer layer (:meth:`Layer.transfer`) Phi(r) with Phi(r_in) = I and
-    log-scales 0 (:func:`solver.transfer.transfer_columns`)."""
+    magnitudes]), or for a transfer layer (:meth:`Layer.transfer`) Phi(r) with Phi(r_in) the
+    initial basis and log-scales 0 (:func:`solver.transfer.transfer_block` at r_in and r_out,
+    :func:`solver.transfer.transfer_columns` elsewhere)."""
     if layer.transfer(n):
         ends = r.size == 2 and r[0] == layer.r_in and r[1] == layer.r_out
         if magnitudes and not ends:
