@@ -96,6 +96,21 @@ def test_the_sweep_info_names_the_chosen_quantity(spectrum):
     assert "gap" not in text and "E2/E1" not in text
 
 
+def test_a_sweeps_summary_stays_until_the_selection_changes(spectrum):
+    """A spectrum arriving after the run (more n, a refined root) keeps "k of m points"; another root
+    or other parameters bring back the description."""
+    view = sweep_view()
+    fake_run(view, spectrum, "gap", 2)
+    assert view.info.object.startswith("8 of 8 points")
+    ctx = context(spectrum[2].modes[0])
+    view.context_changed(ctx)
+    assert view.info.object.startswith("8 of 8 points")
+    view.context_changed(context(spectrum[3].modes[0]))
+    assert "Follows root index 0 of n = 3" in view.info.object
+    view.context_changed(ctx)
+    assert view.info.object.startswith("8 of 8 points")
+
+
 def test_an_impossible_sweep_range_is_named_not_run(spectrum):
     """A log sweep from 0 (or equal ends) is refused with the rule, in md-status; nothing runs
     (it used to turn linear silently)."""

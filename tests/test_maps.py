@@ -128,6 +128,13 @@ def test_map_tab_in_process(monkeypatch):
         fig = view.plot.object
         assert fig is not None and len(fig.renderers[0].data_source.data["value"]) == 6
         assert "2 × 3 points" in view.info.object
+        ctx = ex.extras.context()
+        view.context_changed(ctx)       # a later spectrum of the same parameters (e.g. more n arriving)
+        assert "2 × 3 points" in view.info.object           # keeps the result's summary
+        view.context_changed(ctx._replace(params=ctx.params.replace(eta1=2e-3)))
+        assert "press Run" in view.info.object and "earlier parameters" in view.info.object
+        view.context_changed(ctx)
+        assert "2 × 3 points" in view.info.object
         assert view._csv().getvalue().count("\n") == 7
         s.quantity = "damping_ratio"                      # redrawn from the result, no new computation
         assert view.plot.object is not fig

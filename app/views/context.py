@@ -24,6 +24,11 @@ class ModeContext(NamedTuple):
     mode: Mode
     units: str         # the frequency unit shown ('nondim', 'Hz', 'rad/s')
 
+    def selection(self) -> tuple:
+        """What a result made for this context depends on: parameters, configuration and root (not
+        the units, nor the root's refinement in the background)."""
+        return self.params, self.case, self.vessel, self.mode.n, self.mode.index
+
 
 @dataclass(frozen=True)
 class Services:

@@ -95,6 +95,8 @@ class MapView:
         self.npz = pn.widgets.FileDownload(callback=self._npz, filename="microdisk-map.npz",
                                            label="Download map (NPZ)", width=170, disabled=True)
         self.result = None
+        self._result_for: tuple | None = None   # ModeContext.selection() of the result
+        self._summary = ""                      # the info line of the result
         self._shown: tuple | None = None   # (x log, y log) of the result drawn
         self.plot = pn.pane.Bokeh(sizing_mode="stretch_width")
         self.panel = pn.Column(
@@ -132,12 +134,16 @@ class MapView:
                     self._axis_defaults(which)
         if self.services.jobs.running("map"):
             return
+        if self.result is not None and self._result_for == ctx.selection():
+            self.info.object = self._summary   # a later spectrum of the same parameters: the result stands
+            return
         s = self.settings
+        earlier = " The map shown is of earlier parameters." if self.result is not None else ""
         self.info.object = (
             f"Root {ctx.mode.index} of n = {ctx.mode.n} ({ctx.case}, {ctx.vessel} vessel) over "
             f"{self._labels.get(s.x, s.x)} × {self._labels.get(s.y, s.y)}, every other parameter as in the "
             "sidebar; press Run. Column 0 is followed along the rows, then each row from its first point "
-            "(continuation), rows in parallel on the server's workers."
+            "(continuation), rows in parallel on the server's workers." + earlier
         )
 
     # ---- computing -----------------------------------------------------------------------------
@@ -206,19 +212,19 @@ class MapView:
             done += 1
             jobs.apply("map", gen, setattr, self.progress, "value", int(100 * done / len(ys)))
         result = assemble(xn, xs, yn, ys, case, vessel, n, index, rows)
-        jobs.apply("map", gen, self._apply, result, (xlog, ylog), params)
+        jobs.apply("map", gen, self._apply, result, (xlog, ylog), ctx.selection())
 
     def _failed(self, message: str) -> None:
         self.services.status.set("map", f"map: {message}", "error")
         self._done()
 
-    def _apply(self, result, logs: tuple[bool, bool], params) -> None:
-        self.result, self._shown = result, logs
+    def _apply(self, result, logs: tuple[bool, bool], selection: tuple) -> None:
+        self.result, self._shown, self._result_for = result, logs, selection
         missing = len(result.errors)
         text = f"{result.shape[0]} × {result.shape[1]} points, root {result.index} of n = {result.n}"
         if missing:
             text += f"; {missing} without a root (grey): {sorted(set(result.errors.values()))[0]}"
-        self.info.object = text
+        self.info.object = self._summary = text
         self.csv.disabled = self.npz.disabled = False
         self._redraw()
         self._done()

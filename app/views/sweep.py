@@ -111,6 +111,7 @@ class SweepView:
         self._defaults_done = False
         self.key = (True, "gap", "nondim")   # (log x axis, quantity, frequency unit) of the figure
         self.runs: list[tuple[str, dict]] = []   # (legend label, source columns) of the runs drawn
+        self._summary: tuple = (None, "")   # (ModeContext.selection(), info line) of the last run
         self.plot = pn.pane.Bokeh(sizing_mode="stretch_width")
         self._draw_runs()
         self.panel = pn.Column(
@@ -197,6 +198,9 @@ class SweepView:
             self._label_range()
         if self.services.jobs.running("sweep"):
             return
+        if self._summary[0] == ctx.selection():
+            self.info.object = self._summary[1]   # a later spectrum of the same parameters: the run stands
+            return
         name = self.settings.quantity
         now = current_value(ctx.params, name)
         self.info.object = (
@@ -260,7 +264,7 @@ class SweepView:
             msg += f"; {len(bad)} impossible: {bad[0].error}"
         if len(points) < len(values):
             msg += " (cancelled)"
-        self.info.object = msg
+        self.info.object, self._summary = msg, (ctx.selection(), msg)
         self._done()
 
     def _done(self) -> None:
