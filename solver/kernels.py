@@ -50,7 +50,8 @@ def _potential(n, k, r, zn, zn1, scale, r_ref_log, log_norm, with_log_k, sign_lo
 
 @_compiled
 def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2, rho_om2,
-                 j_p, h_p, j_s, h_s, series_limit, series, r_max, log_j, log_y, hankel_limit):
+                 j_p, h_p, j_s, h_s, series_limit, series, r_max, log_j, log_y, hankel_limit,
+                 magnitudes, series_abs):
     """The Bessel layer block of ``layers._direct_block`` (no magnitudes) in one loop.
 
     Per wavenumber w (p: kp2, s: ks2, and ``kp``, ``ks`` their principal square roots): a point
@@ -61,14 +62,18 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
     hankel1e at conj(k r), whose conjugate is hankel2e at k r (annulus only; both are read only at
     those points).
     ``log_j``, ``log_y``: the constant parts of the log-normalisation of Jt_n and Yt_n.  Returns
-    vals (P, R, 4, C) and logs (P, C)."""
+    vals (P, R, 4, C), logs (P, C) and, with ``magnitudes``, the sums of the magnitudes of each
+    entry's terms as the reference computes them (each Bessel value one term, the series' from
+    ``series_abs`` = |series|), else an empty (0, R, 4, C) array."""
     P = kp2.shape[0]
     R = r.shape[0]
     C = 2 if regular else 4
     funcs = 1 if regular else 2
     vals = np.zeros((P, R, 4, C), np.complex128)
     logs = np.zeros((P, C), np.complex128)
+    mags = np.zeros((P if magnitudes else 0, R, 4, C))
     pot = np.zeros((2, 2, 3, R), np.complex128)        # (wave, function J/Y, f f' f'', radius)
+    pm = np.zeros((2, 2, 3, R))                         # their magnitudes
     lgs = np.zeros((2, 2), np.complex128)
     for p in range(P):
         for w in range(2):
@@ -82,11 +87,15 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
                         for i in range(R):
                             col = (3 * fn + d) * R + i
                             acc = series[0, col] + 0j
+                            macc = series_abs[0, col] if magnitudes else 0.0
                             power = 1.0 + 0j
                             for e in range(1, series.shape[0]):
                                 power = power * y
                                 acc += power * series[e, col]
+                                if magnitudes:
+                                    macc += abs(power) * series_abs[e, col]
                             pot[w, fn, d, i] = acc
+                            pm[w, fn, d, i] = macc
                     lgs[w, fn] = 0.0
                 continue
             k = kp[p] if w == 0 else ks[p]
@@ -101,9 +110,14 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
                 f, f1, f2, lg = _potential(n, k, rr, jn, jn1, scale, expo * r_out + 0j, log_j, True, -1.0)
                 pot[w, 0, 0, i], pot[w, 0, 1, i], pot[w, 0, 2, i] = f, f1, f2
                 lgs[w, 0] = lg
+                if magnitudes:
+                    jm, jm1 = _potential_magnitudes(n, k, rr, abs(jn), abs(jn1), abs(scale))
+                    pm[w, 0, 0, i], pm[w, 0, 1, i] = jm, jm1
+                    pm[w, 0, 2, i] = _second_magnitude(n, k, rr, jm, jm1)
                 if regular:
                     continue
                 hn, hn1 = hv[p, i, 0], hv[p, i, 1]
+                gm, gm1 = 0.0, 0.0
                 if not up:   # hankel2e(z) = conj(hankel1e(conj z)) (real order)
                     hn, hn1 = hn.conjugate(), hn1.conjugate()
                 if hankel:
@@ -112,6 +126,8 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
                     sc = cmath.exp(e * (rr - r_in))
                     sign_log = -0.5j * np.pi if up else 0.5j * np.pi
                     g, g1, g2, lg = _potential(n, k, rr, hn, hn1, sc, e * r_in, log_y + sign_log, True, 1.0)
+                    if magnitudes:
+                        gm, gm1 = _potential_magnitudes(n, k, rr, abs(hn), abs(hn1), abs(sc))
                 else:
                     # Y from the Hankel function that does not grow and J, scaled as J
                     if up:
@@ -128,8 +144,18 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
                     g = yv - shift * f
                     g1 = yd - shift * f1
                     g2 = -g1 / rr + (n * n / (rr * rr) - k * k) * g
+                    if magnitudes:
+                        # Y = +-j (H back - J): each of its values the sum |H back| + |J|
+                        ym, ym1 = _potential_magnitudes(n, k, rr, abs(hn * back) + abs(jn),
+                                                        abs(hn1 * back) + abs(jn1), abs(scale))
+                        ash = abs(shift)
+                        gm = ym + ash * pm[w, 0, 0, i]
+                        gm1 = ym1 + ash * pm[w, 0, 1, i]
                 pot[w, 1, 0, i], pot[w, 1, 1, i], pot[w, 1, 2, i] = g, g1, g2
                 lgs[w, 1] = lg
+                if magnitudes:
+                    pm[w, 1, 0, i], pm[w, 1, 1, i] = gm, gm1
+                    pm[w, 1, 2, i] = _second_magnitude(n, k, rr, gm, gm1)
         m = mu[p]
         for fn in range(funcs):
             for i in range(R):
@@ -147,6 +173,21 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
                 vals[p, i, 3, c + 1] = m * (g1 / rr - g2 - n * n * g / (rr * rr))
             logs[p, 2 * fn] = lgs[0, fn]
             logs[p, 2 * fn + 1] = lgs[1, fn]
+            if magnitudes:
+                am, alam = abs(m), abs(lam_kp2[p])
+                for i in range(R):
+                    rr = r[i]
+                    c = 2 * fn
+                    f, f1, f2 = pm[0, fn, 0, i], pm[0, fn, 1, i], pm[0, fn, 2, i]
+                    mags[p, i, 0, c] = f1
+                    mags[p, i, 1, c] = n / rr * f
+                    mags[p, i, 2, c] = alam * f + am * 2 * f2
+                    mags[p, i, 3, c] = am * (2 * n / (rr * rr) * f + 2 * n / rr * f1)
+                    g, g1, g2 = pm[1, fn, 0, i], pm[1, fn, 1, i], pm[1, fn, 2, i]
+                    mags[p, i, 0, c + 1] = n / rr * g
+                    mags[p, i, 1, c + 1] = g1
+                    mags[p, i, 2, c + 1] = am * (2 * n / rr * g1 + 2 * n / (rr * rr) * g)
+                    mags[p, i, 3, c + 1] = am * (g1 / rr + g2 + n * n / (rr * rr) * g)
         # normalisation to the series basis
         if n >= 1:
             logs[p, 1] -= cmath.log(ks2[p])
@@ -155,7 +196,20 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
         else:
             logs[p, 0] -= cmath.log(rho_om2[p])
             logs[p, 1] -= cmath.log(ks2[p])
-    return vals, logs
+    return vals, logs, mags
+
+
+@_compiled
+def _potential_magnitudes(n, k, r, zn, zn1, scale):
+    """The magnitudes of the terms of f and f' of :func:`_potential` from |Z_n|, |Z_(n+1)| and
+    |scale| (``layers._cylinder``): |Z_n| |scale| and |k| (n / |k r| |Z_n| + |Z_(n+1)|) |scale|."""
+    return zn * scale, abs(k) * (n / abs(k * r) * zn + zn1) * scale
+
+
+@_compiled
+def _second_magnitude(n, k, r, fm, fm1):
+    """That of f'' = -f'/r + (n^2/r^2 - k^2) f (``layers.direct_potential``)."""
+    return fm1 / r + (n * n / (r * r) + abs(k * k)) * fm
 
 
 @_compiled

@@ -46,7 +46,7 @@ import mpmath as mp
 import numpy as np
 from scipy import special
 
-from .media import MediumState
+from .media import MediumState, sub_state
 
 
 def compiled():
@@ -694,13 +694,21 @@ def _bessel_pairs(fn, n: int, k: np.ndarray, r: np.ndarray, rows: np.ndarray) ->
     return out
 
 
-def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
-    """:func:`_direct_block` without magnitudes, in one compiled loop
-    (:func:`solver.kernels.direct_block`): here only the Bessel functions, one SciPy call per
-    function and wavenumber (orders n and n + 1 together), at the points not summed from the
-    series."""
+@lru_cache(maxsize=1024)
+def _series_plan_abs(n: int, which: tuple, r: tuple[float, ...], r_c: float) -> np.ndarray:
+    """|A| of :func:`_series_plan` (the magnitudes of its coefficients)."""
+    return np.abs(_series_plan(n, which, r, r_c)[2])
+
+
+def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False):
+    """:func:`_direct_block` in one compiled loop (:func:`solver.kernels.direct_block`): here
+    only the Bessel functions, one SciPy call per function and wavenumber (orders n and n + 1
+    together), at the points not summed from the series.  Returns (vals, logs), with
+    ``magnitudes`` (vals, logs, magnitudes) as the reference."""
     limit = series_limit(n)
-    _, r_max, series = _series_plan(n, (_J,) if regular else (_J, _Y), tuple(r.tolist()), r_c)
+    which, radii = (_J,) if regular else (_J, _Y), tuple(r.tolist())
+    _, r_max, series = _series_plan(n, which, radii, r_c)
+    series_abs = _series_plan_abs(n, which, radii, r_c) if magnitudes else series.real[:1, :0]
     inputs = []
     for k2 in (st.kp2, st.ks2):
         k = np.sqrt(k2)
@@ -714,10 +722,18 @@ def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular):
                    _bessel_pairs(special.hankel1e, n, np.where(k.imag > 0, k, k.conj()), r, direct)]
     kp, j_p, h_p, ks, j_s, h_s = inputs
     log_j = complex(n * math.log(2) + math.lgamma(n + 1))   # of Jt_n (direct_potential), but n log k
-    log_y = complex(_log_gamma(n, np.ones(1, complex))[0])    # of Yt_n, but n log k
-    return compiled().direct_block(n, r, r_c, r_in, r_out, regular, st.kp2, st.ks2, kp, ks, st.mu, st.lam_kp2,
-                                st.rho_om2, j_p, h_p, j_s, h_s, float(limit), series, r_max, log_j, log_y,
-                                HANKEL_LIMIT)
+    log_y = _log_y_constant(n)   # of Yt_n, but n log k
+    vals, logs, mags = compiled().direct_block(
+        n, r, r_c, r_in, r_out, regular, st.kp2, st.ks2, kp, ks, st.mu, st.lam_kp2, st.rho_om2, j_p, h_p,
+        j_s, h_s, float(limit), series, r_max, log_j, log_y, HANKEL_LIMIT, magnitudes,
+        np.ascontiguousarray(series_abs))
+    return (vals, logs, mags) if magnitudes else (vals, logs)
+
+
+@lru_cache(maxsize=256)
+def _log_y_constant(n: int) -> complex:
+    """The constant part of the log-normalisation of Yt_n (:func:`_log_gamma` at k = 1)."""
+    return complex(_log_gamma(n, np.ones(1, complex))[0])
 
 
 _NO_PAIRS = np.zeros((0, 0, 2), complex)   # Bessel values of a wavenumber summed from the series
@@ -758,10 +774,8 @@ def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=F
 
 
 def _bessel_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False):
-    """The Bessel-function block: compiled without magnitudes, the NumPy reference with them."""
-    if magnitudes:
-        return _direct_block(n, st, r, r_c, r_in, r_out, regular, True)
-    return _compiled_direct_block(n, st, r, r_c, r_in, r_out, regular)
+    """The Bessel-function block, compiled (:func:`_direct_block` is its NumPy reference)."""
+    return _compiled_direct_block(n, st, r, r_c, r_in, r_out, regular, magnitudes)
 
 
 def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: float, regular: bool,
@@ -786,15 +800,11 @@ def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: floa
     vals = np.zeros((P, len(r), 4, C), complex)
     logs = np.zeros((P, C), complex)
     mags = np.zeros((P, len(r), 4, C))
-    series = _series_block(n, _sub_state(st, small), r, r_c, regular, magnitudes)
-    direct = _bessel_block(n, _sub_state(st, ~small), r, r_c, r_in, r_out, regular, magnitudes)
+    series = _series_block(n, sub_state(st, small), r, r_c, regular, magnitudes)
+    direct = _bessel_block(n, sub_state(st, ~small), r, r_c, r_in, r_out, regular, magnitudes)
     vals[small], logs[small] = series[:2]
     vals[~small], logs[~small] = direct[:2]
     if not magnitudes:
         return vals, logs
     mags[small], mags[~small] = series[2], direct[2]
     return vals, logs, mags
-
-
-def _sub_state(st: MediumState, mask: np.ndarray) -> MediumState:
-    return MediumState(**{k: getattr(st, k)[mask] for k in st.__dataclass_fields__})

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -55,9 +56,9 @@ class Fluid:
 Medium = Solid | Fluid
 
 
-@dataclass(frozen=True)
-class MediumState:
-    """A medium at a set of frequencies, nondimensional (arrays broadcast with omega).
+class MediumState(NamedTuple):
+    """A medium at a set of frequencies, nondimensional (arrays broadcast with omega); a named
+    tuple (built per layer in every assembly: ~0.3 us, a frozen dataclass ~5 us).
 
     Attributes: ``kp2``, ``ks2``: squared wavenumbers times length^2; ``mu``: shear modulus
     / stress; ``lam_kp2``: lam kp^2 length^2 / stress (= rho omega^2 lam/(lam+2mu), finite for
@@ -106,3 +107,8 @@ def state(medium: Medium, omega: np.ndarray, length: float, stress: float) -> Me
     return MediumState(kp2=kp2, ks2=ks2, mu=mu_arr, lam_kp2=rho_om2 * lam_over_M, q=q,
                        lam_q=mu_arr * lam_over_M, inv_M=inv_M, lam_over_M=lam_over_M,
                        rho_om2=rho_om2)
+
+
+def sub_state(st: MediumState, index) -> MediumState:
+    """``st`` at the frequencies ``index`` (a mask or indices) only."""
+    return MediumState(*(field[index] for field in st))

@@ -19,6 +19,7 @@ its winding number counts them.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -222,6 +223,9 @@ class Assembler:
         #: them can hold a single nonzero entry (n = 0, a free inner surface: the column of U or
         #: V at r_in reaches only the rows at r_out), whose own scale would divide out a root
         self.unscaled = np.concatenate([np.full(layer.ncols, layer.transfer(n)) for layer in stack.layers])
+        #: per layer: transfer basis?, the radii of its rows
+        self.transfer = [layer.transfer(n) for layer in stack.layers]
+        self.radii = [layer_radii(layer) for layer in stack.layers]
 
     def _coefficients(self, i: int, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """The rows of B of series layer i for ``layout``, placed: columns in the order of the
@@ -241,10 +245,11 @@ class Assembler:
         logscale = np.zeros(P, complex)
         M = np.zeros((P, N * N), complex)
         mags = np.zeros((P, N * N)) if magnitudes else None
+        kernels = compiled()
         for i, (layer, plan) in enumerate(zip(stack.layers, self.plans)):
             st = media.state(layer.medium, omega, stack.length, stack.stress)
             dst = self.places[i][1]
-            arguments = None if layer.transfer(self.n) else plan.arguments(st)
+            arguments = None if self.transfer[i] else plan.arguments(st)
             # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit
             if arguments is not None and arguments[1][1] <= self.limit:
                 if magnitudes:
@@ -254,12 +259,12 @@ class Assembler:
                     mags[:, dst] = (np.abs(F.real) + np.abs(F.imag)) @ absB
                 else:   # the same product in a compiled loop, without forming the features
                     y, w, layout, top, weight, source, power = plan.terms(st, arguments)
-                    compiled().series_entries(y, w, weight, source, power, top,
+                    kernels.series_entries(y, w, weight, source, power, top,
                                            self._coefficients(i, layout)[0], dst, M)
                 continue
-            out = basis_columns(layer, self.n, st, layer_radii(layer), magnitudes)
+            out = basis_columns(layer, self.n, st, self.radii[i], magnitudes)
             src, _, sign = self.places[i]
-            size = int(np.prod(out[0].shape[1:]))   # (P, R, 4, C) flattened, P may be 0
+            size = math.prod(out[0].shape[1:])   # (P, R, 4, C) flattened, P may be 0
             M[:, dst] = sign * out[0].reshape(P, size)[:, src]
             logscale += out[1].sum(axis=1)
             if magnitudes:

@@ -38,7 +38,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .media import MediumState, Solid
+from .media import MediumState, Solid, sub_state
 
 #: a solid annulus with h <= THIN r_in and n ln(r_out / r_in) <= GROWTH uses the transfer basis
 THIN = 0.25
@@ -263,7 +263,7 @@ def transfer_block(n: int, st: MediumState, r_in: float, r_out: float, magnitude
     vals, mags, beyond = _plan_of(n, st, r_in, r_out).block(st.rho_om2, magnitudes)
     if beyond.any():
         idx = np.flatnonzero(beyond)
-        v, m = _stepped(n, _subset(st, idx), r_in, np.array([r_in, r_out]), magnitudes)
+        v, m = _stepped(n, sub_state(st, idx), r_in, np.array([r_in, r_out]), magnitudes)
         vals[idx] = v
         mags[idx] = m
     return (vals, mags) if magnitudes else vals
@@ -285,6 +285,3 @@ def _stepped(n: int, st: MediumState, r_in: float, r: np.ndarray, magnitudes: bo
                                        st.rho_om2, initial_basis(n) + 0j, grid, r, at, magnitudes,
                                        MAX_TERMS)
 
-
-def _subset(st: MediumState, idx: np.ndarray) -> MediumState:
-    return MediumState(**{k: getattr(st, k)[idx] for k in st.__dataclass_fields__})

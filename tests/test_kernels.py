@@ -1,5 +1,6 @@
 """The compiled kernels (:mod:`solver.kernels`) against their NumPy references in
-:mod:`solver.layers`: the same numbers to rounding, on every evaluation path."""
+:mod:`solver.layers`: the same numbers to rounding, on every evaluation
+path."""
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ def _bessel_layers(params, case, vessel, n, scale, rng, points=24):
         st = media.state(layer.medium, omega, stack.length, stack.stress)
         bessel = np.abs(st.ks2) * layer.r_out**2 > layers.series_limit(n)
         if bessel.any():
-            yield layer, layers._sub_state(st, bessel)
+            yield layer, media.sub_state(st, bessel)
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 5, 12, 40])
@@ -38,10 +39,14 @@ def test_compiled_bessel_block_equals_the_numpy_reference(case, vessel, n):
                 r_c = layers.basis_centre(layer.r_in, layer.r_out)
                 ref, ref_logs, mags = layers._direct_block(n, st, r, r_c, layer.r_in, layer.r_out,
                                                            layer.regular, magnitudes=True)
-                vals, logs = layers._compiled_direct_block(n, st, r, r_c, layer.r_in, layer.r_out,
-                                                           layer.regular)
+                vals, logs, compiled_mags = layers._compiled_direct_block(
+                    n, st, r, r_c, layer.r_in, layer.r_out, layer.regular, magnitudes=True)
                 assert vals.shape == ref.shape and logs.shape == ref_logs.shape
                 assert np.all(np.abs(vals - ref) <= 16 * EPS * mags + 1e-300)
+                # the magnitudes of the error estimate: the reference's, to rounding
+                assert np.all(np.abs(compiled_mags - mags) <= 8 * EPS * mags)
+                plain = layers._compiled_direct_block(n, st, r, r_c, layer.r_in, layer.r_out, layer.regular)
+                assert len(plain) == 2 and np.array_equal(plain[0], vals)
                 assert np.all(np.abs(logs - ref_logs) <= 16 * EPS * (np.abs(ref_logs) + 10))
                 hankel = np.abs(np.sqrt(st.ks2).imag) * layer.r_out > layers.HANKEL_LIMIT
                 seen |= {("hankel", layer.regular)} if hankel.any() else set()
@@ -64,9 +69,11 @@ def test_compiled_bessel_block_with_some_points_from_the_series():
     r = system.layer_radii(layer)
     r_c = layers.basis_centre(layer.r_in, layer.r_out)
     ref, ref_logs, mags = layers._direct_block(n, st, r, r_c, layer.r_in, layer.r_out, False, True)
-    vals, logs = layers._compiled_direct_block(n, st, r, r_c, layer.r_in, layer.r_out, False)
+    vals, logs, compiled_mags = layers._compiled_direct_block(n, st, r, r_c, layer.r_in, layer.r_out, False,
+                                                              magnitudes=True)
     assert np.all(np.abs(vals - ref) <= 16 * EPS * mags + 1e-300)
     assert np.all(np.abs(logs - ref_logs) <= 16 * EPS * (np.abs(ref_logs) + 10))
+    assert np.all(np.abs(compiled_mags - mags) <= 8 * EPS * mags)
 
 
 @pytest.mark.parametrize("n", [0, 1, 3, 20])
