@@ -124,15 +124,18 @@ _AXIS_RTOL = 1e-5
 
 #: the error estimate (:func:`_error_estimate`) is the largest of ENTRIES_FACTOR x the running
 #: bound of the entries' rounding, NOISE_FACTOR x the measured noise of D and ERROR_FLOOR:
-#: calibrated on the first 1,000 samples of stress seed 905 against mpmath references (958
-#: roots: every ratio estimate / max(true error, eps) >= 1.31, median 9.4; docs/validation.md
-#: section 7)
+#: calibrated on stress seed 905 against mpmath references (2,000 samples, 1,992 roots: every
+#: ratio estimate / max(true error, eps) >= 1.32, median 9.57, with the 16-point stencil;
+#: docs/validation.md section 7)
 ENTRIES_FACTOR = 1.25
 NOISE_FACTOR = 8.0
 ERROR_FLOOR = 4 * EPS
-#: relative spacing and offsets of the stencil along which the noise of D is measured
+#: relative spacing and offsets of the stencil along which the noise of D is measured: 16 points
+#: (13 fourth differences).  With 8 (5 differences) the measured sigma scattered by ~2x from one
+#: rounding pattern to the next: compiling the Bessel block's magnitudes (the same entries to
+#: rounding) moved one estimate of seed 905 (sample 1057) below its true error, 1.6e-15
 NOISE_STEP = 1e-7
-_NOISE_OFFSETS = np.arange(8) - 3.5
+_NOISE_OFFSETS = np.arange(16) - 7.5
 
 
 def _error_estimate(z: complex, x: np.ndarray, y: np.ndarray, sens: float, log_d: np.ndarray,
@@ -145,7 +148,7 @@ def _error_estimate(z: complex, x: np.ndarray, y: np.ndarray, sens: float, log_d
       eps |y|^T |M|~ |x| / |y^H M' x| (x, y the singular vectors of the smallest singular value,
       ``sens`` = |y^H M' x|): a running bound, sharp where the entries are computed to rounding
       (most roots) and large where a series cancels;
-    * noise: the rounding noise of D measured on a stencil of 8 points around z (``log_d``,
+    * noise: the rounding noise of D measured on a stencil of 16 points around z (``log_d``,
       :func:`solver.roots.noise_level`), over |D'|: it catches the noise of Bessel functions at
       large arguments and of the LU factorisation, which the first misses.
 
