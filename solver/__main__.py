@@ -169,7 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "higher precision, and rewrite it and its summary")
     s.add_argument("--reuse", metavar="DIR",
                    help="an earlier run of the same seed: its references and collocation counts are "
-                        "kept for roots (disks) that are the same to the last bit")
+                        "kept for roots (disks) that are the same to the last bit, its stored "
+                        "references (runs since session ten) for roots that moved by rounding")
     _engine(s)
     w = subs.add_parser("sweep", help="follow roots through a parameter range by continuation (Figs 3, 4)")
     w.add_argument("--case", default="both", choices=CASES)

@@ -91,7 +91,9 @@ class Row:
     exception: str
     parameters: str
     search_radius: float = math.nan   # nondimensional radius of the disk counted (not in old CSVs)
-    reused: bool = False              # true error and reference digits kept from ``run(reuse=...)``
+    reused: bool = False              # the reference kept from ``run(reuse=...)``
+    reference_re: float = math.nan    # the mpmath reference root, rounded to a double (not in old CSVs)
+    reference_im: float = math.nan
 
 
 def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: int,
@@ -102,8 +104,11 @@ def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: i
     ``previous``: this sample's rows of an earlier run (:func:`run` ``reuse``).  A root whose
     parameters and double-precision value are the same to the last bit keeps that run's true error
     and reference digits (the reference is the same mpmath polish from the same start, so it would
-    come out the same); the collocation count is kept where the disk's radius is the same to the
-    last bit.  Anything else is computed."""
+    come out the same).  A root that moved, by at most :data:`REUSE_MOVE` of its size, keeps the
+    earlier run's reference where the CSV holds it (runs since session ten) and agrees on at
+    least :data:`REUSE_DIGITS` digits: the same zero of D, so the same mpmath root; its true
+    error is measured again against it.  The collocation count is kept where the disk's radius is
+    the same to the last bit.  Anything else is computed."""
     rows: list[Row] = []
     # every digit: a root can be recomputed from the CSV (at 6 digits, sample 142's root moved
     # by 5e-6 and looked wrong against a 180-digit reference)
@@ -120,19 +125,23 @@ def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: i
         zs = [m.Omega for m in ms.modes]
         for m in ms.modes:
             was = old.get(m.index)
-            reused = was is not None and complex(was.omega_nd_re, was.omega_nd_im) == m.Omega \
-                and math.isfinite(was.true_error)
+            ref = _kept_reference(was, m.Omega)
+            reused = ref is not None
             if reused:
-                err, digits = was.true_error, was.reference_digits
+                digits = was.reference_digits
+                same = complex(was.omega_nd_re, was.omega_nd_im) == m.Omega
+                err = was.true_error if same else abs(ref - m.Omega) / abs(ref)
             else:
                 ref, digits = reference_root(stack, n, m.Omega)
                 err = abs(ref - m.Omega) / abs(ref) if ref is not None else math.inf
+            ref_re, ref_im = (ref.real, ref.imag) if ref is not None and not math.isnan(ref.real) \
+                else (math.nan, math.nan)
             flagged = (not m.certified) or m.error_estimate > TOLERANCE
             dup = sum(abs(z - m.Omega) <= 1e-8 * abs(m.Omega) for z in zs) > 1
             rows.append(Row(s, case, vessel, n, m.index, m.Omega.real, m.Omega.imag, m.kind,
                             m.certified, m.error_estimate, err, digits, flagged,
                             (not flagged) and not err <= TOLERANCE, dup, ms.roots_in_disk, col,
-                            dt / max(len(zs), 1), "", params, ms.search_radius, reused))
+                            dt / max(len(zs), 1), "", params, ms.search_radius, reused, ref_re, ref_im))
         if len(ms.modes) < count:
             rows.append(Row(s, case, vessel, n, len(ms.modes), math.nan, math.nan, "", False, math.nan,
                             math.nan, 0, True, False, False, ms.roots_in_disk, col, dt,
@@ -146,6 +155,26 @@ def check_sample(s: int, p: Parameters, case: str, vessel: str, n: int, count: i
                         True, False, False, -1, -1, time.perf_counter() - t0,
                         traceback.format_exception_only(exc)[-1].strip()[:300], params))
     return rows
+
+
+#: a moved root keeps an earlier run's stored reference within this relative distance of it...
+REUSE_MOVE = 1e-8
+#: ... when that reference agreed on at least this many digits at two precisions
+REUSE_DIGITS = 17
+
+
+def _kept_reference(was: Row | None, z: complex) -> complex | None:
+    """The earlier run's reference for root ``z`` (:func:`check_sample`), or None: complex(nan,
+    nan) when ``z`` is that run's root to the last bit but the CSV predates stored references."""
+    if was is None or not math.isfinite(was.true_error):
+        return None
+    ref = complex(was.reference_re, was.reference_im)
+    if complex(was.omega_nd_re, was.omega_nd_im) == z:
+        return ref if math.isfinite(ref.real) else complex(math.nan, math.nan)
+    near = math.isfinite(ref.real) and abs(z - ref) <= REUSE_MOVE * abs(ref)
+    if near and was.reference_digits >= REUSE_DIGITS:
+        return ref
+    return None
 
 
 def reference_root(stack, n: int, z: complex) -> tuple[complex | None, int]:
@@ -170,6 +199,8 @@ def rereference(out: Path) -> dict:
         z = complex(r.omega_nd_re, r.omega_nd_im)
         ref, r.reference_digits = reference_root(stack, r.n, z)
         r.true_error = abs(ref - z) / abs(ref) if ref is not None else math.inf
+        if ref is not None:
+            r.reference_re, r.reference_im = ref.real, ref.imag
         r.silent_failure = (not r.flagged) and not r.true_error <= TOLERANCE
     with open(out / "stress.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(Row.__dataclass_fields__))
@@ -211,10 +242,11 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
     (:func:`solver.cluster.connect`) to spread the samples over its workers; None runs here.
     The samples are drawn here from ``seed``, so both give the same rows (in another order).
     ``reuse``: the directory of an earlier run of the same seed; its references and collocation
-    counts are kept where a root (a disk) is the same to the last bit (:func:`check_sample`): a
-    change of the solver that keeps its results is checked in minutes (the references were 83 % of
-    the time of 25 samples, the collocation 15 %, the solver 2 %), one that changes them is checked
-    root by root."""
+    counts are kept where a root (a disk) is the same to the last bit, and its stored references
+    where a root moved by rounding (:func:`check_sample`): a change of the solver that keeps its
+    results is checked in minutes (the references were 83 % of the time of 25 samples, the
+    collocation 15 %, the solver 2 %), and once a run has stored every reference, so is one that
+    moves them by rounding."""
     previous: dict[int, list[Row]] = {}
     if reuse is not None:
         for r in load_rows(Path(reuse) / "stress.csv"):

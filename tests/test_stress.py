@@ -1,5 +1,7 @@
 """A small sample of the stress test runs in the suite: no silent failure, no exception."""
 
+import pytest
+
 from solver import stress
 
 
@@ -56,7 +58,8 @@ def test_rereference_fills_in_a_missing_reference(tmp_path):
 def test_reuse_keeps_the_references_of_identical_roots_and_computes_the_rest(tmp_path, monkeypatch):
     """``run(reuse=DIR)``: a root that is the same to the last bit keeps the earlier run's true
     error and reference digits, a disk of the same radius its collocation count; a root that moved
-    (here by one ulp in the earlier CSV) is referenced again.  The rows come out as a full run's."""
+    (here by one ulp in the earlier CSV) without a stored reference (a CSV before session ten) is
+    referenced again.  The rows come out as a full run's."""
     import csv
 
     import numpy as np
@@ -67,6 +70,8 @@ def test_reuse_keeps_the_references_of_identical_roots_and_computes_the_rest(tmp
         records = list(csv.DictReader(fh))
     moved = next(r for r in records if int(r["index"]) >= 0)
     moved["omega_nd_im"] = repr(float(np.nextafter(float(moved["omega_nd_im"]), np.inf)))
+    for r in records:
+        r.pop("reference_re"), r.pop("reference_im")
     with open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(records[0]))
         writer.writeheader()
@@ -85,3 +90,35 @@ def test_reuse_keeps_the_references_of_identical_roots_and_computes_the_rest(tmp
         assert (a.true_error, a.reference_digits, a.collocation_in_disk, a.silent_failure) == \
                (b.true_error, b.reference_digits, b.collocation_in_disk, b.silent_failure)
     assert next(r for r in second if key(r) == (int(moved["sample"]), int(moved["index"]))).reused is False
+
+
+def test_a_moved_root_keeps_a_stored_reference_and_its_error_is_measured_again(tmp_path, monkeypatch):
+    """A root of the earlier run moved (by 1e-12 here: a change of the solver's rounding) keeps that
+    run's stored reference when within REUSE_MOVE of it; its true error is measured against it.
+    A stored reference 1e-6 away from the new root (another zero of D) is not taken."""
+    import csv
+
+    first, _ = stress.run(2, seed=11, count=1, out=tmp_path / "a")
+    path = tmp_path / "a" / "stress.csv"
+    with open(path, newline="") as fh:
+        records = list(csv.DictReader(fh))
+    roots = [r for r in records if int(r["index"]) >= 0]
+    assert all(float(r["reference_re"]) == float(r["reference_re"]) for r in roots)   # stored
+    near, far = roots[0], roots[1]
+    for rec, shift, what in ((near, 1e-12, "omega_nd"), (far, 1e-12, "omega_nd"), (far, 1e-6, "reference")):
+        re, im = ("omega_nd_re", "omega_nd_im") if what == "omega_nd" else ("reference_re", "reference_im")
+        z = complex(float(rec[re]), float(rec[im])) * (1 + shift)
+        rec[re], rec[im] = repr(z.real), repr(z.imag)
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(records[0]))
+        writer.writeheader()
+        writer.writerows(records)
+    references = []
+    real_reference = stress.reference_root
+    monkeypatch.setattr(stress, "reference_root", lambda *a: references.append(a) or real_reference(*a))
+    second, summary = stress.run(2, seed=11, count=1, out=tmp_path / "b", reuse=tmp_path / "a")
+    assert len(references) == 1 and summary["references_reused"] == 1
+    key = lambda r: (r.sample, r.index)           # noqa: E731
+    for a, b in zip(sorted(first, key=key), sorted(second, key=key), strict=True):
+        assert b.true_error == pytest.approx(a.true_error, rel=1e-6, abs=1e-18)
+        assert (a.reference_re, a.reference_im) == pytest.approx((b.reference_re, b.reference_im), rel=1e-15)
