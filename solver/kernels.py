@@ -5,7 +5,8 @@ Each kernel is the loop form of a NumPy reference that stays in the code: the Be
 bound), the entries of a power-series layer (``features @ B`` of
 :class:`solver.layers._SeriesBlockPlan`; both compared in ``tests/test_kernels.py``) and the
 transfer basis of a thin solid layer (the Taylor recurrence of :func:`solver.transfer._step` and
-the polynomial plan of :class:`solver.transfer._PolynomialPlan`; ``tests/test_transfer.py``).  (A compiled
+the polynomial plan of :class:`solver.transfer._PolynomialPlan`; ``tests/test_transfer.py``), a
+medium's state (:func:`solver.media.state`) and the equilibration of M (exact, by powers of two).  (A compiled
 LU of log D was tried and removed: on stress sample 969 of seed 905 its rounding moved a root by
 7e-14, 35x LAPACK's, smoothly, so that the noise measurement of the error estimate missed it.)  Why
 compiled: NumPy spends ~4 us per array operation whatever the size, and at the few dozen points
@@ -19,6 +20,7 @@ user's cache): later processes load the machine code in ~0.1 s (numba's import: 
 from __future__ import annotations
 
 import cmath
+import math
 
 import numpy as np
 from numba import njit
@@ -499,3 +501,119 @@ def transfer_polynomial_block(x, flat, flat_abs, top, basis, magnitudes):
                     mags[p, 0, i, m] = abs(basis[i, m])
                     mags[p, 1, i, m] = am[4 * i + m]
     return vals, mags, beyond
+
+
+@_compiled
+def medium_state(omega, solid, rho_c, mu_c, inv_M_c, lam_over_M_c, eta_c, rc2_c, compressible, ks_c, out):
+    """The loop form of :func:`solver.media.state` at the angular frequencies ``omega`` (P,):
+    into ``out`` (9, P) the fields of :class:`solver.media.MediumState` in order (kp2, ks2, mu,
+    lam_kp2, q, lam_q, inv_M, lam_over_M, rho_om2), from the constants of
+    :func:`solver.media.state_constants`."""
+    for p in range(omega.shape[0]):
+        w = omega[p]
+        rho_om2 = rho_c * (w * w)
+        if solid:
+            mu = complex(mu_c, 0.0)
+            inv_M = complex(inv_M_c, 0.0)
+            lam_over_M = complex(lam_over_M_c, 0.0)
+            ks2 = rho_om2 / mu_c
+        else:
+            mu = 1j * w * eta_c
+            if compressible:
+                M = rc2_c + (4.0 / 3.0) * mu
+                inv_M = 1.0 / M
+                lam_over_M = (rc2_c - (2.0 / 3.0) * mu) / M
+            else:
+                inv_M = 0j
+                lam_over_M = 1.0 + 0j
+            ks2 = -1j * w * ks_c
+        out[0, p] = rho_om2 * inv_M
+        out[1, p] = ks2
+        out[2, p] = mu
+        out[3, p] = rho_om2 * lam_over_M
+        out[4, p] = mu * inv_M
+        out[5, p] = mu * lam_over_M
+        out[6, p] = inv_M
+        out[7, p] = lam_over_M
+        out[8, p] = rho_om2
+
+
+@_compiled
+def _power_of_two(m):
+    """The exponent e of m = f 2^e, 1/2 <= f < 1 (0 for m = 0 or not finite)."""
+    if m == 0.0 or not math.isfinite(m):
+        return 0
+    return math.frexp(m)[1]
+
+
+@_compiled
+def _scaled(z, e):
+    """z / 2^e, exact (component by component where 2^-e alone would over- or underflow)."""
+    if -1000 < e < 1000:
+        return z * math.ldexp(1.0, -e)
+    return complex(math.ldexp(z.real, -e), math.ldexp(z.imag, -e))
+
+
+@_compiled
+def equilibrate(M, N, unscaled, cs, rs):
+    """Scale every N x N matrix of M (P, N N, row-major) in place by powers of two, so exactly:
+    each column but the ``unscaled`` ones, then each row, by the 2^e just above its largest entry
+    in max(|Re|, |Im|) (its entries end in (-1, 1), the largest at least 1/2).  The scales go to
+    ``cs`` and ``rs`` (P, N); returns the log of their product per matrix (P,), the exponents
+    summed as integers."""
+    P = M.shape[0]
+    logs = np.zeros(P)
+    for p in range(P):
+        total = 0
+        for j in range(N):
+            m = 0.0
+            for i in range(N):
+                z = M[p, i * N + j]
+                a = max(abs(z.real), abs(z.imag))
+                if a > m or a != a:
+                    m = a
+            e = 0 if unscaled[j] else _power_of_two(m)
+            cs[p, j] = math.ldexp(1.0, e)
+            if e != 0:
+                total += e
+                for i in range(N):
+                    M[p, i * N + j] = _scaled(M[p, i * N + j], e)
+        for i in range(N):
+            m = 0.0
+            for j in range(N):
+                z = M[p, i * N + j]
+                a = max(abs(z.real), abs(z.imag))
+                if a > m or a != a:
+                    m = a
+            e = _power_of_two(m)
+            rs[p, i] = math.ldexp(1.0, e)
+            if e != 0:
+                total += e
+                for j in range(N):
+                    M[p, i * N + j] = _scaled(M[p, i * N + j], e)
+        logs[p] = total * math.log(2.0)
+    return logs
+
+
+@_compiled
+def series_inputs(fields, r_max2, codes, y, w):
+    """The inputs of :func:`series_entries` from a medium's state ``fields`` (9, P, the rows of
+    :func:`medium_state`): y (P, 2) = (kp2, ks2) r_max^2 and the weights w (P, W), each the
+    product of the fields ``codes`` (W, 2) names (-1: 1), as ``layers._SeriesBlockPlan.terms``;
+    returns max |y| of each source (2,)."""
+    P = fields.shape[1]
+    peak = np.zeros(2)
+    for p in range(P):
+        for src in range(2):
+            v = fields[src, p] * r_max2
+            y[p, src] = v
+            a = abs(v)
+            if a > peak[src]:
+                peak[src] = a
+        for j in range(codes.shape[0]):
+            a, b = codes[j, 0], codes[j, 1]
+            v = 1.0 + 0j if a < 0 else fields[a, p]
+            if b >= 0:
+                v = v * fields[b, p]
+            w[p, j] = v
+    return peak

@@ -549,12 +549,30 @@ class _SeriesBlockPlan:
         into w), source (0: y_p, 1: y_s) and power.  ``arguments``: :meth:`arguments` of ``st`` if
         already computed."""
         y, y_max = self.arguments(st) if arguments is None else arguments
-        layout = (self._grid_index(float(y_max[0])), self._grid_index(float(y_max[1])))
-        top, _, _, (weight, source, power) = self._layout(*layout)
+        layout, top, weight, source, power = self.layout_for(y_max)
         w = np.empty((y.shape[0], len(self.weights)), complex)
         for j, name in enumerate(self.weights):
             w[:, j] = _weight(st, name)
         return y, w, layout, top, weight, source, power
+
+    def layout_for(self, y_max) -> tuple:
+        """For max |y| of each source (:meth:`arguments`): the layout (grid indices of ln max|y|),
+        the number of powers ``top`` and per feature its weight, source and power."""
+        layout = (self._grid_index(float(y_max[0])), self._grid_index(float(y_max[1])))
+        top, _, _, (weight, source, power) = self._layout(*layout)
+        return layout, top, weight, source, power
+
+    @property
+    def weight_codes(self) -> np.ndarray:
+        """Each weight of :meth:`terms` as the product of two fields of :class:`MediumState`
+        (their indices; -1: a factor 1), for the compiled :func:`solver.kernels.series_inputs`."""
+        if not hasattr(self, "_codes"):
+            index = {name: k for k, name in enumerate(MediumState._fields)}
+            pairs = {"1": (-1, -1), "q_mu": (index["q"], index["mu"]),
+                     "inv_M_mu": (index["inv_M"], index["mu"])}
+            self._codes = np.array([pairs.get(name, (index.get(name, -1), -1)) for name in self.weights],
+                                   dtype=np.int64).reshape(-1, 2)
+        return self._codes
 
     def features(self, st: MediumState, arguments: tuple[np.ndarray, np.ndarray] | None = None
                  ) -> tuple[np.ndarray, tuple[int, int]]:

@@ -112,3 +112,19 @@ def state(medium: Medium, omega: np.ndarray, length: float, stress: float) -> Me
 def sub_state(st: MediumState, index) -> MediumState:
     """``st`` at the frequencies ``index`` (a mask or indices) only."""
     return MediumState(*(field[index] for field in st))
+
+
+def state_constants(medium: Medium, length: float, stress: float) -> tuple:
+    """The frequency-independent constants of :func:`state`, for its compiled loop
+    :func:`solver.kernels.medium_state` (the arguments after ``omega``): solid?, rho length^2 /
+    stress, then for a solid mu / stress, stress / (lam + 2 mu), lam / (lam + 2 mu), for a fluid
+    eta / stress, rho c^2 / stress, compressible?, rho length^2 / eta."""
+    rho_c = medium.rho * length**2 / stress
+    if isinstance(medium, Solid):
+        lam, mu = medium.lame
+        M = lam + 2 * mu
+        return True, rho_c, mu / stress, stress / M, lam / M, 0.0, 0.0, False, 0.0
+    compressible = not math.isinf(medium.c)
+    rc2 = medium.rho * medium.c**2 / stress if compressible else 0.0
+    return (False, rho_c, 0.0, 0.0, 0.0, medium.eta / stress, rc2, compressible,
+            medium.rho / medium.eta * length**2)

@@ -11,7 +11,7 @@ At every interface (u_r, u_theta, sigma_rr, sigma_rtheta) are continuous: with t
 displacement, the kinematic condition v = j omega u (Eq. 18) and the stress condition (Eq. 19)
 are both plain continuity.  Lengths are scaled by a1, stresses by the ring's shear modulus.
 
-Every column and row is equilibrated by a positive factor that is tracked exactly, so the
+Every column and row is equilibrated by a power of two (exact) that is tracked exactly, so the
 returned log-determinant is that of one fixed analytic function D(omega) of the layer basis in
 :mod:`solver.layers` (finite at omega = 0, no branch cut): its zeros are the eigenfrequencies and
 its winding number counts them.
@@ -226,6 +226,8 @@ class Assembler:
         #: per layer: transfer basis?, the radii of its rows
         self.transfer = [layer.transfer(n) for layer in stack.layers]
         self.radii = [layer_radii(layer) for layer in stack.layers]
+        self.constants = [media.state_constants(layer.medium, stack.length, stack.stress)
+                          for layer in stack.layers]
 
     def _coefficients(self, i: int, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """The rows of B of series layer i for ``layout``, placed: columns in the order of the
@@ -247,38 +249,35 @@ class Assembler:
         mags = np.zeros((P, N * N)) if magnitudes else None
         kernels = compiled()
         for i, (layer, plan) in enumerate(zip(stack.layers, self.plans)):
-            st = media.state(layer.medium, omega, stack.length, stack.stress)
+            fields = np.empty((9, P), complex)     # media.state, compiled: its MediumState's rows
+            kernels.medium_state(omega, *self.constants[i], fields)
             dst = self.places[i][1]
-            arguments = None if self.transfer[i] else plan.arguments(st)
+            if not self.transfer[i]:
+                y, w = np.empty((P, 2), complex), np.empty((P, len(plan.weights)), complex)
+                y_max = kernels.series_inputs(fields, plan.r_max**2, plan.weight_codes, y, w)
             # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit
-            if arguments is not None and arguments[1][1] <= self.limit:
+            if not self.transfer[i] and y_max[1] <= self.limit:
                 if magnitudes:
-                    F, layout = plan.features(st, arguments)
+                    F, layout = plan.features(media.MediumState(*fields), (y, y_max))
                     B, absB = self._coefficients(i, layout)
                     M[:, dst] = F.real @ B + 1j * (F.imag @ B)
                     mags[:, dst] = (np.abs(F.real) + np.abs(F.imag)) @ absB
                 else:   # the same product in a compiled loop, without forming the features
-                    y, w, layout, top, weight, source, power = plan.terms(st, arguments)
+                    layout, top, weight, source, power = plan.layout_for(y_max)
                     kernels.series_entries(y, w, weight, source, power, top,
                                            self._coefficients(i, layout)[0], dst, M)
                 continue
-            out = basis_columns(layer, self.n, st, self.radii[i], magnitudes)
+            out = basis_columns(layer, self.n, media.MediumState(*fields), self.radii[i], magnitudes)
             src, _, sign = self.places[i]
             size = math.prod(out[0].shape[1:])   # (P, R, 4, C) flattened, P may be 0
             M[:, dst] = sign * out[0].reshape(P, size)[:, src]
             logscale += out[1].sum(axis=1)
             if magnitudes:
                 mags[:, dst] = out[2].reshape(P, size)[:, src]
+        # exact positive equilibration by powers of two: columns, then rows
+        cs, rs = np.empty((P, N)), np.empty((P, N))
+        logscale += kernels.equilibrate(M, N, self.unscaled, cs, rs)
         M = M.reshape(P, N, N)
-        # exact positive equilibration: columns, then rows
-        cs = np.abs(M).max(axis=1)
-        cs[cs == 0] = 1.0
-        cs[:, self.unscaled] = 1.0
-        M /= cs[:, None, :]
-        rs = np.abs(M).max(axis=2)
-        rs[rs == 0] = 1.0
-        M /= rs[:, :, None]
-        logscale += np.log(cs).sum(axis=1) + np.log(rs).sum(axis=1)
         if magnitudes:
             mags = mags.reshape(P, N, N) / (cs[:, None, :] * rs[:, :, None])
             return M, logscale, cs, mags

@@ -1,5 +1,5 @@
 """The compiled kernels (:mod:`solver.kernels`) against their NumPy references in
-:mod:`solver.layers`: the same numbers to rounding, on every evaluation
+:mod:`solver.layers` and :mod:`solver.media`: the same numbers to rounding, on every evaluation
 path."""
 
 import numpy as np
@@ -105,3 +105,46 @@ def test_compiled_series_entries_equal_the_features_product(n):
                 assert layout2 == layout
                 kernels.series_entries(y, w, weight, source, power, top, B, dst, M)
                 assert np.all(np.abs(M[:, dst] - ref) <= 4 * B.shape[0] * EPS * mags + 1e-300)
+
+
+@pytest.mark.parametrize("params", [PAPER, PRESETS["water"], PAPER.replace(c1=float("inf"), c2=float("inf"))])
+def test_compiled_medium_state_equals_the_numpy_reference(params):
+    """Solids, compressible and incompressible fluids, frequencies in every direction (and 0)."""
+    from solver.layers import compiled
+
+    stack = system.build_stack(params, "both", "elastic")
+    rng = np.random.default_rng(3)
+    Omega = 10.0 ** rng.uniform(-12, 4, 40) * np.exp(2j * np.pi * rng.uniform(0, 1, 40))
+    omega = stack.omega(np.concatenate([[0.0], Omega]))
+    for layer in stack.layers:
+        ref = media.state(layer.medium, omega, stack.length, stack.stress)
+        fields = np.empty((9, omega.size), complex)
+        constants = media.state_constants(layer.medium, stack.length, stack.stress)
+        compiled().medium_state(omega, *constants, fields)
+        for name, a, b in zip(ref._fields, ref, media.MediumState(*fields), strict=True):
+            assert np.all(np.abs(np.broadcast_to(a, b.shape) - b) <= 4 * EPS * np.abs(a)), name
+
+
+def test_the_equilibration_is_exact_and_scales_columns_then_rows_below_one():
+    """Powers of two only (M times the scales gives M back exactly), the largest entry of every
+    row in [1/2, 1), the unscaled columns kept, zero columns and rows left alone."""
+    from solver.layers import compiled
+
+    rng = np.random.default_rng(5)
+    P, N = 6, 7
+    M = rng.standard_normal((P, N, N)) + 1j * rng.standard_normal((P, N, N))
+    M *= 10.0 ** rng.uniform(-40, 40, (P, N, N))
+    M[0, :, 3] = 0.0
+    M[1, 2, :] = 0.0
+    unscaled = np.zeros(N, bool)
+    unscaled[5] = True
+    A = M.reshape(P, N * N).copy()
+    cs, rs = np.empty((P, N)), np.empty((P, N))
+    logs = compiled().equilibrate(A, N, unscaled, cs, rs)
+    A = A.reshape(P, N, N)
+    assert np.array_equal(A * cs[:, None, :] * rs[:, :, None], M)
+    assert np.all(np.log2(cs) == np.round(np.log2(cs))) and np.all(np.log2(rs) == np.round(np.log2(rs)))
+    assert np.all(cs[:, 5] == 1.0) and cs[0, 3] == 1.0 and rs[1, 2] == 1.0
+    big = np.maximum(np.abs(A.real), np.abs(A.imag)).max(axis=2)
+    assert np.all((big[big > 0] >= 0.5) & (big[big > 0] < 1.0))
+    assert np.allclose(logs, np.log(cs).sum(axis=1) + np.log(rs).sum(axis=1), rtol=1e-14)
