@@ -555,6 +555,25 @@ def _scaled(z, e):
 
 
 @_compiled
+def _largest(M, p, start, step, N):
+    """max(|Re|, |Im|) over the N entries M[p, start + k step] (a column or a row); NaN if any is."""
+    m = 0.0
+    for k in range(N):
+        z = M[p, start + k * step]
+        a = max(abs(z.real), abs(z.imag))
+        if a > m or a != a:
+            m = a
+    return m
+
+
+@_compiled
+def _divide_line(M, p, start, step, N, e):
+    """The N entries M[p, start + k step] divided by 2^e, exactly."""
+    for k in range(N):
+        M[p, start + k * step] = _scaled(M[p, start + k * step], e)
+
+
+@_compiled
 def equilibrate(M, N, unscaled, cs, rs):
     """Scale every N x N matrix of M (P, N N, row-major) in place by powers of two, so exactly:
     each column but the ``unscaled`` ones, then each row, by the 2^e just above its largest entry
@@ -565,32 +584,18 @@ def equilibrate(M, N, unscaled, cs, rs):
     logs = np.zeros(P)
     for p in range(P):
         total = 0
-        for j in range(N):
-            m = 0.0
-            for i in range(N):
-                z = M[p, i * N + j]
-                a = max(abs(z.real), abs(z.imag))
-                if a > m or a != a:
-                    m = a
-            e = 0 if unscaled[j] else _power_of_two(m)
+        for j in range(N):            # column j: entries j, j + N, ...
+            e = 0 if unscaled[j] else _power_of_two(_largest(M, p, j, N, N))
             cs[p, j] = math.ldexp(1.0, e)
             if e != 0:
                 total += e
-                for i in range(N):
-                    M[p, i * N + j] = _scaled(M[p, i * N + j], e)
-        for i in range(N):
-            m = 0.0
-            for j in range(N):
-                z = M[p, i * N + j]
-                a = max(abs(z.real), abs(z.imag))
-                if a > m or a != a:
-                    m = a
-            e = _power_of_two(m)
+                _divide_line(M, p, j, N, N, e)
+        for i in range(N):            # row i: entries i N, i N + 1, ...
+            e = _power_of_two(_largest(M, p, i * N, 1, N))
             rs[p, i] = math.ldexp(1.0, e)
             if e != 0:
                 total += e
-                for j in range(N):
-                    M[p, i * N + j] = _scaled(M[p, i * N + j], e)
+                _divide_line(M, p, i * N, 1, N, e)
         logs[p] = total * math.log(2.0)
     return logs
 
