@@ -501,6 +501,12 @@ class _SeriesBlockPlan:
         self._from_p = unit.source_of_group == 0
         #: the distinct weights w_g of the groups
         self.weights = unit.weights
+        #: each weight as the product of two fields of MediumState (their indices; -1: a factor 1),
+        #: for the compiled :func:`solver.kernels.series_inputs`
+        index = {name: k for k, name in enumerate(MediumState._fields)}
+        pairs = {"1": (-1, -1), "q_mu": (index["q"], index["mu"]), "inv_M_mu": (index["inv_M"], index["mu"])}
+        self.weight_codes = np.array([pairs.get(name, (index.get(name, -1), -1)) for name in self.weights],
+                                     dtype=np.int64).reshape(-1, 2)
         self._cache: dict[tuple[int, int], tuple] = {}
 
     def _needed(self, log_y_p: float, log_y_s: float) -> np.ndarray:
@@ -561,18 +567,6 @@ class _SeriesBlockPlan:
         layout = (self._grid_index(float(y_max[0])), self._grid_index(float(y_max[1])))
         top, _, _, (weight, source, power) = self._layout(*layout)
         return layout, top, weight, source, power
-
-    @property
-    def weight_codes(self) -> np.ndarray:
-        """Each weight of :meth:`terms` as the product of two fields of :class:`MediumState`
-        (their indices; -1: a factor 1), for the compiled :func:`solver.kernels.series_inputs`."""
-        if not hasattr(self, "_codes"):
-            index = {name: k for k, name in enumerate(MediumState._fields)}
-            pairs = {"1": (-1, -1), "q_mu": (index["q"], index["mu"]),
-                     "inv_M_mu": (index["inv_M"], index["mu"])}
-            self._codes = np.array([pairs.get(name, (index.get(name, -1), -1)) for name in self.weights],
-                                   dtype=np.int64).reshape(-1, 2)
-        return self._codes
 
     def features(self, st: MediumState, arguments: tuple[np.ndarray, np.ndarray] | None = None
                  ) -> tuple[np.ndarray, tuple[int, int]]:

@@ -58,7 +58,7 @@ Medium = Solid | Fluid
 
 class MediumState(NamedTuple):
     """A medium at a set of frequencies, nondimensional (arrays broadcast with omega); a named
-    tuple (built per layer in every assembly: ~0.3 us, a frozen dataclass ~5 us).
+    tuple, cheaper to build than a frozen dataclass (one per layer in every assembly).
 
     Attributes: ``kp2``, ``ks2``: squared wavenumbers times length^2; ``mu``: shear modulus
     / stress; ``lam_kp2``: lam kp^2 length^2 / stress (= rho omega^2 lam/(lam+2mu), finite for
