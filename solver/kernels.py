@@ -215,15 +215,18 @@ def _second_magnitude(n, k, r, fm, fm1):
 
 
 @_compiled
-def series_entries(y, w, weight, source, power, top, B, dst, M):
+def series_entries(y, w, weight, source, power, top, B, dst, M, magnitudes, B_abs, mags):
     """M[p, dst] = features[p] @ B for a layer summed from its power series
     (``layers._SeriesBlockPlan``: features[p, f] = w[p, weight[f]] y[p, source[f]]^power[f],
-    the powers by repeated multiplication), for every point p.  B (F, E) real; M (P, N * N)."""
+    the powers by repeated multiplication), for every point p: B (F, K) real, the plan's rows
+    placed (``system.Assembler``); M (P, N * N).  With ``magnitudes`` also mags[p, dst] =
+    (|Re features[p]| + |Im features[p]|) @ B_abs."""
     P = y.shape[0]
-    F, E = B.shape
+    F, K = B.shape
     pw = np.empty((2, top), np.complex128)
-    re = np.empty(E)
-    im = np.empty(E)
+    re = np.empty(K)
+    im = np.empty(K)
+    mag = np.empty(K)
     for p in range(P):
         for s in range(2):
             pw[s, 0] = 1.0
@@ -231,13 +234,79 @@ def series_entries(y, w, weight, source, power, top, B, dst, M):
                 pw[s, e] = pw[s, e - 1] * y[p, s]
         re[:] = 0.0
         im[:] = 0.0
+        mag[:] = 0.0
         for f in range(F):
             c = w[p, weight[f]] * pw[source[f], power[f]]
+            for k in range(K):
+                re[k] += c.real * B[f, k]
+                im[k] += c.imag * B[f, k]
+            if magnitudes:
+                a = abs(c.real) + abs(c.imag)
+                for k in range(K):
+                    mag[k] += a * B_abs[f, k]
+        for k in range(K):
+            M[p, dst[k]] = complex(re[k], im[k])
+        if magnitudes:
+            for k in range(K):
+                mags[p, dst[k]] = mag[k]
+
+
+@_compiled
+def series_plan_tables(r, rho, ell, alpha, beta, mag_alpha, mag_beta, degree, group_of_row,
+                       power_of_row, B, B_abs, log_sizes):
+    """The tables of ``layers._SeriesBlockPlan`` at radii r (R,): per row (group g, power e)
+    and entry (i, q, c), B = rho_i^(2e) r_i^t (alpha + l_i beta) with t = degree[g, q, c],
+    l = ``ell``, rho = r / r_max; B_abs the same with magnitudes (|l|, ``mag_alpha``,
+    ``mag_beta``); log_sizes[g, e, entry] = log |B| (-inf where 0).  alpha etc. (rows, 4, C)."""
+    rows, _, C = alpha.shape
+    R = r.shape[0]
+    G = degree.shape[0]
+    E = log_sizes.shape[1]
+    r_degree = np.empty((G, R, 4, C))
+    for g in range(G):
+        for i in range(R):
+            for q in range(4):
+                for c in range(C):
+                    r_degree[g, i, q, c] = r[i] ** degree[g, q, c]
+    rho_power = np.empty((E, R))
+    for e in range(E):
+        for i in range(R):
+            rho_power[e, i] = rho[i] ** float(2 * e)
+    for k in range(rows):
+        g = group_of_row[k]
+        e = power_of_row[k]
+        for i in range(R):
+            for q in range(4):
+                for c in range(C):
+                    scale = rho_power[e, i] * r_degree[g, i, q, c]
+                    v = scale * (alpha[k, q, c] + ell[i] * beta[k, q, c])
+                    j = (i * 4 + q) * C + c
+                    B[k, j] = v
+                    B_abs[k, j] = scale * (mag_alpha[k, q, c] + abs(ell[i]) * mag_beta[k, q, c])
+                    log_sizes[g, e, j] = math.log(abs(v)) if v != 0.0 else -math.inf
+
+
+@_compiled
+def series_powers_needed(log_sizes, from_p, log_y_p, log_y_s, log_tol, needed):
+    """For each group g of a series plan, the number of powers y^0 .. y^(k-1) whose terms matter
+    at ln |y| = ``log_y_p`` (groups ``from_p``) or ``log_y_s``: for each entry, the terms above
+    exp(``log_tol``) times the entry's largest (``layers._SeriesBlockPlan._needed``); at least 1."""
+    G, E, K = log_sizes.shape
+    for g in range(G):
+        log_y = log_y_p if from_p[g] else log_y_s
+        last = 0
+        for j in range(K):
+            top = -math.inf
             for e in range(E):
-                re[e] += c.real * B[f, e]
-                im[e] += c.imag * B[f, e]
-        for e in range(E):
-            M[p, dst[e]] = complex(re[e], im[e])
+                t = log_sizes[g, e, j] + e * log_y
+                if t > top:
+                    top = t
+            limit = top + log_tol
+            for e in range(E - 1, last - 1, -1):
+                if log_sizes[g, e, j] + e * log_y > limit:
+                    last = e + 1
+                    break
+        needed[g] = last if last > 0 else 1
 
 
 @_compiled
@@ -421,8 +490,23 @@ def transfer_polynomial_step(G0, G1, G2, xE, t, c0, a0, max_terms):
     mags = a[0].copy()
     power = 1.0
     small = 0
+    # the highest degree j with a nonzero coefficient or magnitude in the registers: degree j of
+    # c_(k+1) comes from degrees j and j - 1 of c_k.. c_(k-2), so higher degrees stay exactly 0
+    # (A_j starts at k ~ 2j) and are not computed
+    active = -1
+    for j in range(J):
+        for i in range(4):
+            for m in range(4):
+                if c0[j, i, m] != 0.0 or a0[j, i, m] != 0.0:
+                    active = j
     for k in range(max_terms):
-        for j in range(J):
+        bound = min(J - 1, active + 1)
+        for j in range(bound + 1, J):
+            for i in range(4):
+                for m in range(4):
+                    nxt[j, i, m] = 0.0
+                    an[j, i, m] = 0.0
+        for j in range(bound + 1):
             for i in range(4):
                 for m in range(4):
                     acc = 0.0
@@ -440,6 +524,10 @@ def transfer_polynomial_step(G0, G1, G2, xE, t, c0, a0, max_terms):
                                 am += abs(e) * (a[0, j - 1, l, m] + 2 * a[1, j - 1, l, m] + a[2, j - 1, l, m])
                     nxt[j, i, m] = acc / (k + 1)
                     an[j, i, m] = am / (k + 1)
+        for i in range(4):
+            for m in range(4):
+                if nxt[bound, i, m] != 0.0 or an[bound, i, m] != 0.0:
+                    active = bound
         power *= t
         converged = True
         for j in range(J):

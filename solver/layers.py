@@ -482,22 +482,16 @@ class _SeriesBlockPlan:
         rr = np.array(r)
         self.r_max = max(r)
         self.R, self.C = len(r), unit.C
-        rho = rr / self.r_max
-        ell = np.log(rr / (2 * r_c))
         self.unit = unit
-        e = unit.power_of_row
-        # (rows, R, 4, C): rho^(2e) r^t (alpha + l beta), every group at once
-        r_degree = (rr[None, :, None, None] ** unit.degree[:, None])[unit.group_of_row]   # r^t per group
-        scale = (rho[None, :] ** (2 * e)[:, None])[:, :, None, None] * r_degree
-        acc = scale * (unit.alpha[:, None] + ell[None, :, None, None] * unit.beta[:, None])
-        mag = scale * (unit.mag_alpha[:, None] + np.abs(ell)[None, :, None, None] * unit.mag_beta[:, None])
-        self.B = acc.reshape(e.size, -1)
-        #: sums of the magnitudes of the products each coefficient of B was computed from
-        self.B_magnitudes = mag.reshape(e.size, -1)
-        # per group, power and entry: log |coefficient| (-inf where 0)
-        self._log_sizes = np.full((len(unit.groups), int(e.max()) + 1, self.B.shape[1]), -np.inf)
-        with np.errstate(divide="ignore"):
-            self._log_sizes[unit.group_of_row, e] = np.log(np.abs(self.B))
+        rows = unit.power_of_row.size
+        #: the coefficients (rows, R 4 C); the sums of the magnitudes of the products each was
+        #: computed from; per group, power and entry log |coefficient| (-inf where 0)
+        entries = self.R * 4 * self.C
+        self.B, self.B_magnitudes = np.empty((rows, entries)), np.empty((rows, entries))
+        self._log_sizes = np.full((len(unit.groups), int(unit.power_of_row.max()) + 1, entries), -np.inf)
+        compiled().series_plan_tables(rr, rr / self.r_max, np.log(rr / (2 * r_c)), unit.alpha, unit.beta,
+                                      unit.mag_alpha, unit.mag_beta, unit.degree, unit.group_of_row,
+                                      unit.power_of_row, self.B, self.B_magnitudes, self._log_sizes)
         self._from_p = unit.source_of_group == 0
         #: the distinct weights w_g of the groups
         self.weights = unit.weights
@@ -512,14 +506,12 @@ class _SeriesBlockPlan:
     def _needed(self, log_y_p: float, log_y_s: float) -> np.ndarray:
         """For each group, the powers y^0 .. y^(k-1) whose terms matter at |y| = exp(log_y): for
         every entry, the terms above SERIES_TOL times that entry's largest term (an entry may be
-        many orders below the others of its group, e.g. the log part of Yt_n at large n)."""
-        log_y = np.where(self._from_p, log_y_p, log_y_s)[:, None, None]
-        with np.errstate(invalid="ignore"):
-            terms = self._log_sizes + np.arange(self._log_sizes.shape[1])[None, :, None] * log_y
-            keep = terms > terms.max(axis=1, keepdims=True) + math.log(SERIES_TOL)
-        rows = keep.any(axis=2)                                     # (groups, powers)
-        last = rows.shape[1] - np.argmax(rows[:, ::-1], axis=1)
-        return np.where(rows.any(axis=1), last, 1)
+        many orders below the others of its group, e.g. the log part of Yt_n at large n);
+        compiled (:func:`solver.kernels.series_powers_needed`, reference :func:`_powers_needed`)."""
+        needed = np.empty(self._log_sizes.shape[0], dtype=np.int64)
+        compiled().series_powers_needed(self._log_sizes, self._from_p, log_y_p, log_y_s,
+                                        math.log(SERIES_TOL), needed)
+        return needed
 
     def _layout(self, ip: int, i_s: int):
         """For grid indices (ip, i_s): the number of powers (top), the rows of B, and for each
@@ -531,7 +523,7 @@ class _SeriesBlockPlan:
             rows = np.flatnonzero(unit.power_of_row < needed[unit.group_of_row])
             group = unit.group_of_row[rows]
             features = (unit.weight_of_group[group], unit.source_of_group[group], unit.power_of_row[rows])
-            self._cache[key] = int(needed.max()), np.ascontiguousarray(self.B[rows]), rows, features
+            self._cache[key] = int(needed.max()), self.B[rows], self.B_magnitudes[rows], features
         return self._cache[key]
 
     @staticmethod
@@ -584,8 +576,8 @@ class _SeriesBlockPlan:
     def coefficients(self, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """The rows of B for ``layout`` (F, R 4 C) and the sums of the magnitudes each was computed
         from (its own rounding, plan time, up to 8 eps of these sums, counts as terms)."""
-        _, Bk, rows, _ = self._layout(*layout)
-        return Bk, self.B_magnitudes[rows]
+        _, Bk, Bk_abs, _ = self._layout(*layout)
+        return Bk, Bk_abs
 
     def block(self, st: MediumState, magnitudes: bool = False):
         """The block (P, R, 4, C); with ``magnitudes`` also the sums of the magnitudes of the
@@ -597,6 +589,33 @@ class _SeriesBlockPlan:
         if not magnitudes:
             return vals
         return vals, ((np.abs(features.real) + np.abs(features.imag)) @ absB).reshape(shape)
+
+
+def _plan_tables(unit: _UnitPlan, r: tuple[float, ...], r_c: float):
+    """NumPy reference of :func:`solver.kernels.series_plan_tables` (``tests/test_kernels.py``):
+    (B, B_magnitudes, log_sizes) of a plan at radii r, B[e] at r_i = rho_i^(2e) r_i^t (alpha[e] +
+    l_i beta[e])."""
+    rr = np.array(r)
+    rho, ell, e = rr / max(r), np.log(rr / (2 * r_c)), unit.power_of_row
+    r_degree = (rr[None, :, None, None] ** unit.degree[:, None])[unit.group_of_row]   # r^t per group
+    scale = (rho[None, :] ** (2 * e)[:, None])[:, :, None, None] * r_degree
+    B = (scale * (unit.alpha[:, None] + ell[None, :, None, None] * unit.beta[:, None])).reshape(e.size, -1)
+    mag = scale * (unit.mag_alpha[:, None] + np.abs(ell)[None, :, None, None] * unit.mag_beta[:, None])
+    log_sizes = np.full((len(unit.groups), int(e.max()) + 1, B.shape[1]), -np.inf)
+    with np.errstate(divide="ignore"):
+        log_sizes[unit.group_of_row, e] = np.log(np.abs(B))
+    return B, mag.reshape(e.size, -1), log_sizes
+
+
+def _powers_needed(log_sizes: np.ndarray, from_p: np.ndarray, log_y_p: float, log_y_s: float) -> np.ndarray:
+    """NumPy reference of :func:`solver.kernels.series_powers_needed`."""
+    log_y = np.where(from_p, log_y_p, log_y_s)[:, None, None]
+    with np.errstate(invalid="ignore"):
+        terms = log_sizes + np.arange(log_sizes.shape[1])[None, :, None] * log_y
+        keep = terms > terms.max(axis=1, keepdims=True) + math.log(SERIES_TOL)
+    rows = keep.any(axis=2)                                     # (groups, powers)
+    last = rows.shape[1] - np.argmax(rows[:, ::-1], axis=1)
+    return np.where(rows.any(axis=1), last, 1)
 
 
 @lru_cache(maxsize=1024)
@@ -719,12 +738,12 @@ def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, mag
     ``magnitudes`` (vals, logs, magnitudes) as the reference."""
     limit = series_limit(n)
     which, radii = (_J,) if regular else (_J, _Y), tuple(r.tolist())
-    _, r_max, series = _series_plan(n, which, radii, r_c)
-    series_abs = _series_plan_abs(n, which, radii, r_c) if magnitudes else series.real[:1, :0]
     inputs = []
+    summed = False   # any point summed from the series (else its plan, new for new radii, is not built)
     for k2 in (st.kp2, st.ks2):
         k = np.sqrt(k2)
         direct = np.abs(k2) * (r_out**2) > limit
+        summed |= not direct.all()
         if not direct.any():
             inputs += [k, _NO_PAIRS, _NO_PAIRS]
             continue
@@ -733,6 +752,11 @@ def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, mag
                    _NO_PAIRS if regular else
                    _bessel_pairs(special.hankel1e, n, np.where(k.imag > 0, k, k.conj()), r, direct)]
     kp, j_p, h_p, ks, j_s, h_s = inputs
+    if summed:
+        _, r_max, series = _series_plan(n, which, radii, r_c)
+        series_abs = _series_plan_abs(n, which, radii, r_c) if magnitudes else _NO_SERIES
+    else:
+        r_max, series, series_abs = max(radii), _NO_SERIES, _NO_SERIES
     log_j = complex(n * math.log(2) + math.lgamma(n + 1))   # of Jt_n (direct_potential), but n log k
     log_y = _log_y_constant(n)   # of Yt_n, but n log k
     vals, logs, mags = compiled().direct_block(
@@ -749,6 +773,7 @@ def _log_y_constant(n: int) -> complex:
 
 
 _NO_PAIRS = np.zeros((0, 0, 2), complex)   # Bessel values of a wavenumber summed from the series
+_NO_SERIES = np.zeros((1, 0))              # the series plan of a block with every point direct
 
 
 def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False):

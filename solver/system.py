@@ -201,6 +201,9 @@ def assembler(stack: Model, n: int) -> Assembler:
     return Assembler(stack, n)
 
 
+_NO_MAGNITUDES = np.empty((1, 1))
+
+
 class Assembler:
     """M(Omega) of one model and n in a few array operations.
 
@@ -233,11 +236,12 @@ class Assembler:
         """The rows of B of series layer i for ``layout``, placed: columns in the order of the
         layer's entries of M (``places[i]``), signs applied; and their magnitudes."""
         key = (i, layout)
-        if key not in self._placed:
+        placed = self._placed.get(key)
+        if placed is None:
             Bk, absB = self.plans[i].coefficients(layout)
             src, _, sign = self.places[i]
-            self._placed[key] = np.ascontiguousarray(sign * Bk[:, src]), np.ascontiguousarray(absB[:, src])
-        return self._placed[key]
+            placed = self._placed[key] = sign * Bk[:, src], absB[:, src]
+        return placed
 
     def __call__(self, Omega, magnitudes: bool = False):
         stack, N = self.stack, self.N
@@ -257,15 +261,11 @@ class Assembler:
                 y_max = kernels.series_inputs(fields, plan.r_max**2, plan.weight_codes, y, w)
             # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit
             if not self.transfer[i] and y_max[1] <= self.limit:
-                if magnitudes:
-                    F, layout = plan.features(media.MediumState(*fields), (y, y_max))
-                    B, absB = self._coefficients(i, layout)
-                    M[:, dst] = F.real @ B + 1j * (F.imag @ B)
-                    mags[:, dst] = (np.abs(F.real) + np.abs(F.imag)) @ absB
-                else:   # the same product in a compiled loop, without forming the features
-                    layout, top, weight, source, power = plan.layout_for(y_max)
-                    kernels.series_entries(y, w, weight, source, power, top,
-                                           self._coefficients(i, layout)[0], dst, M)
+                # features @ B placed, in a compiled loop without forming the features
+                layout, top, weight, source, power = plan.layout_for(y_max)
+                B, B_abs = self._coefficients(i, layout)
+                kernels.series_entries(y, w, weight, source, power, top, B, dst, M, magnitudes,
+                                       B_abs, mags if magnitudes else _NO_MAGNITUDES)
                 continue
             out = basis_columns(layer, self.n, media.MediumState(*fields), self.radii[i], magnitudes)
             src, _, sign = self.places[i]

@@ -96,15 +96,44 @@ def test_compiled_series_entries_equal_the_features_product(n):
                 if arguments[1][1] > asm.limit:
                     continue
                 F, layout = plan.features(st, arguments)
-                B, absB = asm._coefficients(i, layout)
+                B, B_abs = asm._coefficients(i, layout)
                 dst = asm.places[i][1]
                 ref = F.real @ B + 1j * (F.imag @ B)
-                mags = (np.abs(F.real) + np.abs(F.imag)) @ absB
-                M = np.zeros((Omega.size, asm.N**2), complex)
+                ref_mags = (np.abs(F.real) + np.abs(F.imag)) @ B_abs
                 y, w, layout2, top, weight, source, power = plan.terms(st, arguments)
                 assert layout2 == layout
-                kernels.series_entries(y, w, weight, source, power, top, B, dst, M)
-                assert np.all(np.abs(M[:, dst] - ref) <= 4 * B.shape[0] * EPS * mags + 1e-300)
+                for magnitudes in (False, True):
+                    M = np.zeros((Omega.size, asm.N**2), complex)
+                    mags = np.zeros((Omega.size, asm.N**2))
+                    kernels.series_entries(y, w, weight, source, power, top, B, dst, M, magnitudes,
+                                           B_abs, mags)
+                    F_size = B.shape[0]
+                    assert np.all(np.abs(M[:, dst] - ref) <= 4 * F_size * EPS * ref_mags + 1e-300)
+                    if magnitudes:
+                        assert np.all(np.abs(mags[:, dst] - ref_mags) <= 4 * F_size * EPS * ref_mags)
+                    else:
+                        assert not mags.any()
+
+
+@pytest.mark.parametrize("n", [0, 2, 20, 60])
+@pytest.mark.parametrize("regular", [True, False])
+def test_compiled_series_plan_tables_equal_the_numpy_reference(n, regular):
+    """A series plan's coefficients, their magnitudes and log sizes, and the powers a batch needs,
+    compiled against the NumPy references, for a core and an annulus of the paper's radii."""
+    from solver import layers
+
+    r = (0.8,) if regular else (0.6, 1.3)
+    r_c = layers.basis_centre(0.0 if regular else r[0], r[-1])
+    plan = layers.series_block_plan(n, regular, r, r_c)
+    B, B_abs, log_sizes = layers._plan_tables(plan.unit, r, r_c)
+    assert np.all(np.abs(plan.B - B) <= 2 * EPS * np.abs(B))
+    assert np.all(np.abs(plan.B_magnitudes - B_abs) <= 2 * EPS * B_abs)
+    finite = np.isfinite(log_sizes)
+    assert np.array_equal(finite, np.isfinite(plan._log_sizes))
+    assert np.all(np.abs(plan._log_sizes[finite] - log_sizes[finite]) <= 1e-13)
+    for log_y_p, log_y_s in ((-80.0, -80.0), (-5.0, -3.0), (0.0, 2.5), (3.0, 4.5)):
+        assert np.array_equal(plan._needed(log_y_p, log_y_s),
+                              layers._powers_needed(plan._log_sizes, plan._from_p, log_y_p, log_y_s))
 
 
 @pytest.mark.parametrize("params", [PAPER, PRESETS["water"], PAPER.replace(c1=float("inf"), c2=float("inf"))])
