@@ -240,7 +240,10 @@ class Assembler:
         if placed is None:
             Bk, absB = self.plans[i].coefficients(layout)
             src, _, sign = self.places[i]
-            placed = self._placed[key] = sign * Bk[:, src], absB[:, src]
+            # C order (fancy indexing of the last axis gives F order): the compiled loop over
+            # the entries is vectorised only on contiguous rows
+            placed = self._placed[key] = (np.ascontiguousarray(sign * Bk[:, src]),
+                                          np.ascontiguousarray(absB[:, src]))
         return placed
 
     def __call__(self, Omega, magnitudes: bool = False):
