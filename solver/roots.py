@@ -164,6 +164,8 @@ def newton_sums_to_roots(s: np.ndarray, count: int) -> np.ndarray:
     """Roots of the monic polynomial whose power sums are s_1..s_count (Newton's identities)."""
     if count == 0:
         return np.zeros(0, complex)
+    if count == 1:   # z - s_1: what np.roots returns for it, without its eigenvalue solver
+        return np.array([complex(s[1])])
     e = np.zeros(count + 1, complex)
     e[0] = 1.0
     for k in range(1, count + 1):

@@ -34,13 +34,19 @@ def _blas_controller() -> ThreadpoolController:
     return _controller[1]
 
 
+def _already_single() -> bool:
+    """Every loaded BLAS runs one thread already (e.g. OPENBLAS_NUM_THREADS=1): no limit to set."""
+    return all(lib.num_threads == 1 for lib in _blas_controller().lib_controllers
+               if lib.user_api == "blas")
+
+
 @contextlib.contextmanager
 def single_threaded_blas() -> Iterator[None]:
     """One BLAS thread while any caller, in any thread, is inside; restored when the last leaves
     (a per-call limit would let one thread's exit undo another's)."""
     global _users, _saved
     with _lock:
-        if _users == 0:
+        if _users == 0 and not _already_single():
             _saved = _blas_controller().limit(limits=1, user_api="blas")
         _users += 1
     try:

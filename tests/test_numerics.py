@@ -177,3 +177,20 @@ def test_series_plan_scaled_from_the_unit_plan_equals_the_series_at_the_radii():
         vals, direct, mags = vals[..., same], direct[..., same], mags[..., same]
         scale = np.abs(direct).max(axis=(1, 2), keepdims=True)
         assert np.all(np.abs(vals - direct) <= 1e-9 * scale + 1e3 * np.finfo(float).eps * mags)
+
+
+def test_single_threaded_blas_limits_and_restores_the_threads():
+    """One BLAS thread inside, the caller's count restored after; a BLAS already at one thread is
+    left alone (no limit set, nothing to restore)."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from solver.threads import single_threaded_blas
+
+    def counts():
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    for outer in (2, 1):
+        with threadpool_limits(limits=outer, user_api="blas"):
+            with single_threaded_blas():
+                assert counts() == {1}
+            assert counts() == {outer}
