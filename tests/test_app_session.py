@@ -769,6 +769,10 @@ def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
         engine.release()
         ex = await shown_page(engine, monkeypatch)
         ex.state.a1_um = 5.2                            # a live position
+        for _ in range(500):   # under load the submission can take a while
+            await asyncio.sleep(0.01)
+            if engine.submitted:
+                break
         await asyncio.sleep(0.05)
         assert [g for g, _ in engine.submitted] == [(ex.state.n,)]     # the selected n alone
         t = time.perf_counter()
