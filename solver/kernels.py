@@ -6,7 +6,9 @@ bound), the entries of a power-series layer (``features @ B`` of
 :class:`solver.layers._SeriesBlockPlan`; both compared in ``tests/test_kernels.py``) and the
 transfer basis of a thin solid layer (the Taylor recurrence of :func:`solver.transfer._step` and
 the polynomial plan of :class:`solver.transfer._PolynomialPlan`; ``tests/test_transfer.py``), a
-medium's state (:func:`solver.media.state`) and the equilibration of M (exact, by powers of two).  (A compiled
+medium's state (:func:`solver.media.state`), the equilibration of M (exact, by powers of two) and a
+series plan's tables at new radii (:func:`solver.layers._plan_tables`, :func:`solver.layers._powers_needed`:
+a slider that moves a radius builds one at every step).  (A compiled
 LU of log D was tried and removed: on stress sample 969 of seed 905 its rounding moved a root by
 7e-14, 35x LAPACK's, smoothly, so that the noise measurement of the error estimate missed it.)  Why
 compiled: NumPy spends ~4 us per array operation whatever the size, and at the few dozen points
