@@ -73,11 +73,14 @@ def solve_modes_many(params: Parameters, case: str, vessel: str, ns: tuple[int, 
     """:func:`solve_modes` for several n in one task (one scheduler round trip instead of one per
     n); an n that fails gives its exception in its place, the others are still solved."""
     out: list = []
+    t0 = time.perf_counter()
     for n, g in zip(ns, guesses):
         try:
             out.append(solve_modes(params, case, vessel, n, count, g, seconds))
         except Exception as exc:  # noqa: BLE001 - returned to the caller, per n
             out.append(exc)
+    trace(f"  modes on the worker: n={','.join(map(str, ns))} count={count} "
+          f"{1e3 * (time.perf_counter() - t0):.1f} ms")
     return out
 
 

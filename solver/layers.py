@@ -523,7 +523,7 @@ class _SeriesBlockPlan:
             rows = np.flatnonzero(unit.power_of_row < needed[unit.group_of_row])
             group = unit.group_of_row[rows]
             features = (unit.weight_of_group[group], unit.source_of_group[group], unit.power_of_row[rows])
-            self._cache[key] = int(needed.max()), self.B[rows], self.B_magnitudes[rows], features
+            self._cache[key] = int(needed.max()), self.B[rows], rows, features
         return self._cache[key]
 
     @staticmethod
@@ -576,8 +576,8 @@ class _SeriesBlockPlan:
     def coefficients(self, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """The rows of B for ``layout`` (F, R 4 C) and the sums of the magnitudes each was computed
         from (its own rounding, plan time, up to 8 eps of these sums, counts as terms)."""
-        _, Bk, Bk_abs, _ = self._layout(*layout)
-        return Bk, Bk_abs
+        _, Bk, rows, _ = self._layout(*layout)
+        return Bk, self.B_magnitudes[rows]   # not kept: a worker holds ~1000 plans
 
     def block(self, st: MediumState, magnitudes: bool = False):
         """The block (P, R, 4, C); with ``magnitudes`` also the sums of the magnitudes of the
