@@ -471,8 +471,9 @@ class _SeriesBlockPlan:
     vals = [w_g(omega) * y_src^e]_(g, e) @ B, vals flattened as (R, 4, C), y = x r_max^2.
 
     B is the radius-free :class:`_UnitPlan` scaled to the radii: B[e] at radius r_i is
-    rho_i^(2e) r_i^t (alpha[e] + l_i beta[e]), rho_i = r_i / r_max, l_i = log(r_i / 2 r_c) (a
-    few array operations: a slider that moves a radius builds a new plan at every step).  Only
+    rho_i^(2e) r_i^t (alpha[e] + l_i beta[e]), rho_i = r_i / r_max, l_i = log(r_i / 2 r_c) (one
+    compiled loop, :func:`solver.kernels.series_plan_tables`: a slider that moves a radius builds a
+    new plan at every step).  Only
     the powers that matter for the batch's largest |y| are used: for each group, the number of
     powers needed at ln max|y| (rounded up to a grid of step ``_LOG_STEP``) is worked out on first
     use and cached with the rows of B it selects."""
