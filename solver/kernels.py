@@ -259,12 +259,13 @@ def series_plan_tables(r, rho, ell, alpha, beta, mag_alpha, mag_beta, degree, gr
     """The tables of ``layers._SeriesBlockPlan`` at radii r (R,): per row (group g, power e)
     and entry (i, q, c), B = rho_i^(2e) r_i^t (alpha + l_i beta) with t = degree[g, q, c],
     l = ``ell``, rho = r / r_max; B_abs the same with magnitudes (|l|, ``mag_alpha``,
-    ``mag_beta``); log_sizes[g, e, entry] = log |B| where B != 0 (the caller fills it with -inf:
-    a group's powers beyond its own are not written).  alpha etc. (rows, 4, C)."""
+    ``mag_beta``); log_sizes[g, e, entry] = log |B| (-inf where 0, and for the powers e beyond a
+    group's own).  alpha etc. (rows, 4, C)."""
     rows, _, C = alpha.shape
     R = r.shape[0]
     G = degree.shape[0]
     E = log_sizes.shape[1]
+    log_sizes[:] = -math.inf
     r_degree = np.empty((G, R, 4, C))
     for g in range(G):
         for i in range(R):

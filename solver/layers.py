@@ -459,6 +459,13 @@ class _UnitPlan:
         #: per group: its weight's index in ``weights`` and its source (0: y_p, 1: y_s)
         self.weight_of_group = np.array([self.weights.index(g[0]) for g in self.groups])
         self.source_of_group = np.array([int(g[1] == "s") for g in self.groups])
+        self.from_p = self.source_of_group == 0
+        #: each weight as the product of two fields of MediumState (their indices; -1: a factor 1),
+        #: for the compiled :func:`solver.kernels.series_inputs`
+        index = {name: k for k, name in enumerate(MediumState._fields)}
+        pairs = {"1": (-1, -1), "q_mu": (index["q"], index["mu"]), "inv_M_mu": (index["inv_M"], index["mu"])}
+        self.weight_codes = np.array([pairs.get(name, (index.get(name, -1), -1)) for name in self.weights],
+                                     dtype=np.int64).reshape(-1, 2)
 
 
 @lru_cache(maxsize=256)
@@ -489,19 +496,12 @@ class _SeriesBlockPlan:
         #: computed from; per group, power and entry log |coefficient| (-inf where 0)
         entries = self.R * 4 * self.C
         self.B, self.B_magnitudes = np.empty((rows, entries)), np.empty((rows, entries))
-        self._log_sizes = np.full((len(unit.groups), int(unit.power_of_row.max()) + 1, entries), -np.inf)
+        self._log_sizes = np.empty((len(unit.groups), int(unit.power_of_row.max()) + 1, entries))
         compiled().series_plan_tables(rr, rr / self.r_max, np.log(rr / (2 * r_c)), unit.alpha, unit.beta,
                                       unit.mag_alpha, unit.mag_beta, unit.degree, unit.group_of_row,
                                       unit.power_of_row, self.B, self.B_magnitudes, self._log_sizes)
-        self._from_p = unit.source_of_group == 0
-        #: the distinct weights w_g of the groups
-        self.weights = unit.weights
-        #: each weight as the product of two fields of MediumState (their indices; -1: a factor 1),
-        #: for the compiled :func:`solver.kernels.series_inputs`
-        index = {name: k for k, name in enumerate(MediumState._fields)}
-        pairs = {"1": (-1, -1), "q_mu": (index["q"], index["mu"]), "inv_M_mu": (index["inv_M"], index["mu"])}
-        self.weight_codes = np.array([pairs.get(name, (index.get(name, -1), -1)) for name in self.weights],
-                                     dtype=np.int64).reshape(-1, 2)
+        #: the distinct weights w_g of the groups, and their codes (:class:`_UnitPlan`)
+        self.weights, self.weight_codes = unit.weights, unit.weight_codes
         self._cache: dict[tuple[int, int], tuple] = {}
 
     def _needed(self, log_y_p: float, log_y_s: float) -> np.ndarray:
@@ -510,7 +510,7 @@ class _SeriesBlockPlan:
         many orders below the others of its group, e.g. the log part of Yt_n at large n);
         compiled (:func:`solver.kernels.series_powers_needed`, reference :func:`_powers_needed`)."""
         needed = np.empty(self._log_sizes.shape[0], dtype=np.int64)
-        compiled().series_powers_needed(self._log_sizes, self._from_p, log_y_p, log_y_s,
+        compiled().series_powers_needed(self._log_sizes, self.unit.from_p, log_y_p, log_y_s,
                                         math.log(SERIES_TOL), needed)
         return needed
 

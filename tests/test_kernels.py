@@ -133,7 +133,7 @@ def test_compiled_series_plan_tables_equal_the_numpy_reference(n, regular):
     assert np.all(np.abs(plan._log_sizes[finite] - log_sizes[finite]) <= 1e-13)
     for log_y_p, log_y_s in ((-80.0, -80.0), (-5.0, -3.0), (0.0, 2.5), (3.0, 4.5)):
         assert np.array_equal(plan._needed(log_y_p, log_y_s),
-                              layers._powers_needed(plan._log_sizes, plan._from_p, log_y_p, log_y_s))
+                              layers._powers_needed(plan._log_sizes, plan.unit.from_p, log_y_p, log_y_s))
 
 
 @pytest.mark.parametrize("params", [PAPER, PRESETS["water"], PAPER.replace(c1=float("inf"), c2=float("inf"))])
