@@ -217,14 +217,18 @@ def _second_magnitude(n, k, r, fm, fm1):
 
 
 @_compiled
-def series_entries(y, w, weight, source, power, top, B, dst, M, magnitudes, B_abs, mags):
-    """M[p, dst] = features[p] @ B for a layer summed from its power series
-    (``layers._SeriesBlockPlan``: features[p, f] = w[p, weight[f]] y[p, source[f]]^power[f],
-    the powers by repeated multiplication), for every point p: B (F, K) real, the plan's rows
-    placed (``system.Assembler``); M (P, N * N).  With ``magnitudes`` also mags[p, dst] =
-    (|Re features[p]| + |Im features[p]|) @ B_abs."""
+def series_entries(y, w, weight, source, power, top, rows, B, src, negative, dst, M, magnitudes,
+                   B_abs, mags):
+    """M[p, dst[k]] = +-(features[p] @ B[rows])[src[k]] (- where ``negative[k]``) for a layer
+    summed from its power series (``layers._SeriesBlockPlan``: features[p, f] = w[p, weight[f]]
+    y[p, source[f]]^power[f], the powers by repeated multiplication, and B[rows[f]] its row of
+    the plan's table B (rows, K)), for every point p; src, dst, negative: the placement of the
+    layer's entries in M (P, N * N) (``system.Assembler``; a sign flip is exact, so placing
+    after the sum gives the bits of summing placed rows).  With ``magnitudes`` also mags[p,
+    dst[k]] = ((|Re features[p]| + |Im features[p]|) @ B_abs[rows])[src[k]]."""
     P = y.shape[0]
-    F, K = B.shape
+    F = rows.shape[0]
+    K = B.shape[1]
     pw = np.empty((2, top), np.complex128)
     re = np.empty(K)
     im = np.empty(K)
@@ -239,18 +243,23 @@ def series_entries(y, w, weight, source, power, top, B, dst, M, magnitudes, B_ab
         mag[:] = 0.0
         for f in range(F):
             c = w[p, weight[f]] * pw[source[f], power[f]]
+            row = rows[f]
             for k in range(K):
-                re[k] += c.real * B[f, k]
-                im[k] += c.imag * B[f, k]
+                re[k] += c.real * B[row, k]
+                im[k] += c.imag * B[row, k]
             if magnitudes:
                 a = abs(c.real) + abs(c.imag)
                 for k in range(K):
-                    mag[k] += a * B_abs[f, k]
-        for k in range(K):
-            M[p, dst[k]] = complex(re[k], im[k])
+                    mag[k] += a * B_abs[row, k]
+        for k in range(dst.shape[0]):
+            j = src[k]
+            if negative[k]:
+                M[p, dst[k]] = complex(-re[j], -im[j])
+            else:
+                M[p, dst[k]] = complex(re[j], im[j])
         if magnitudes:
-            for k in range(K):
-                mags[p, dst[k]] = mag[k]
+            for k in range(dst.shape[0]):
+                mags[p, dst[k]] = mag[src[k]]
 
 
 @_compiled
@@ -647,47 +656,62 @@ def _scaled(z, e):
 
 
 @_compiled
-def _largest(M, p, start, step, N):
-    """max(|Re|, |Im|) over the N entries M[p, start + k step] (a column or a row); NaN if any is."""
-    m = 0.0
-    for k in range(N):
-        z = M[p, start + k * step]
-        a = max(abs(z.real), abs(z.imag))
-        if a > m or a != a:
-            m = a
-    return m
-
-
-@_compiled
-def _divide_line(M, p, start, step, N, e):
-    """The N entries M[p, start + k step] divided by 2^e, exactly."""
-    for k in range(N):
-        M[p, start + k * step] = _scaled(M[p, start + k * step], e)
-
-
-@_compiled
 def equilibrate(M, N, unscaled, cs, rs):
     """Scale every N x N matrix of M (P, N N, row-major) in place by powers of two, so exactly:
     each column but the ``unscaled`` ones, then each row, by the 2^e just above its largest entry
     in max(|Re|, |Im|) (its entries end in (-1, 1), the largest at least 1/2).  The scales go to
     ``cs`` and ``rs`` (P, N); returns the log of their product per matrix (P,), the exponents
-    summed as integers."""
+    summed as integers.  (NaN entries: the line's scale is 1; the sweeps run row by row, so that
+    the loops over a row vectorise.)"""
     P = M.shape[0]
     logs = np.zeros(P)
+    top = np.empty(N)
+    nan = np.empty(N, np.bool_)
+    col = np.empty(N, np.int64)
+    factor = np.empty(N)
     for p in range(P):
         total = 0
-        for j in range(N):            # column j: entries j, j + N, ...
-            e = 0 if unscaled[j] else _power_of_two(_largest(M, p, j, N, N))
+        top[:] = 0.0
+        nan[:] = False
+        for i in range(N):            # the columns' largest entries, row by row
+            for j in range(N):
+                z = M[p, i * N + j]
+                a = max(abs(z.real), abs(z.imag))
+                if a != a:
+                    nan[j] = True
+                elif a > top[j]:
+                    top[j] = a
+        for j in range(N):
+            e = 0 if unscaled[j] or nan[j] else _power_of_two(top[j])
             cs[p, j] = math.ldexp(1.0, e)
-            if e != 0:
-                total += e
-                _divide_line(M, p, j, N, N, e)
-        for i in range(N):            # row i: entries i N, i N + 1, ...
-            e = _power_of_two(_largest(M, p, i * N, 1, N))
+            col[j] = e
+            factor[j] = math.ldexp(1.0, -e)     # used for -1000 < e < 1000 (_scaled)
+            total += e
+        for i in range(N):            # divide the columns, then scale row i by its largest
+            m = 0.0
+            bad = False
+            for j in range(N):
+                z = M[p, i * N + j]
+                e = col[j]
+                if e != 0:
+                    z = z * factor[j] if -1000 < e < 1000 else _scaled(z, e)
+                    M[p, i * N + j] = z
+                a = max(abs(z.real), abs(z.imag))
+                if a != a:
+                    bad = True
+                elif a > m:
+                    m = a
+            e = 0 if bad else _power_of_two(m)
             rs[p, i] = math.ldexp(1.0, e)
             if e != 0:
                 total += e
-                _divide_line(M, p, i * N, 1, N, e)
+                if -1000 < e < 1000:
+                    f = math.ldexp(1.0, -e)
+                    for j in range(N):
+                        M[p, i * N + j] = M[p, i * N + j] * f
+                else:
+                    for j in range(N):
+                        M[p, i * N + j] = _scaled(M[p, i * N + j], e)
         logs[p] = total * math.log(2.0)
     return logs
 

@@ -48,14 +48,19 @@ from scipy import special
 
 from .media import MediumState, sub_state
 
+_KERNELS = None
+
 
 def compiled():
     """:mod:`solver.kernels`, imported on first use: numba and the machine code cost ~80 MB in
     each process, which a process that never assembles M (the explorer's server, whose workers
     compute) need not pay."""
-    from . import kernels
+    global _KERNELS
+    if _KERNELS is None:
+        from . import kernels
 
-    return kernels
+        _KERNELS = kernels
+    return _KERNELS
 
 
 SERIES_TERMS = 30
@@ -473,6 +478,12 @@ def _unit_plan(n: int, regular: bool) -> _UnitPlan:
     return _UnitPlan(n, regular)
 
 
+def series_weight_codes(n: int, regular: bool) -> np.ndarray:
+    """The weights of a core's (``regular``) or an annulus's series plan at n as codes (W, 2) for
+    :func:`solver.kernels.series_inputs` (:class:`_UnitPlan`); free of the radii."""
+    return _unit_plan(n, regular).weight_codes
+
+
 class _SeriesBlockPlan:
     """The series block of one layer (n, regular, radii) as one product:
     vals = [w_g(omega) * y_src^e]_(g, e) @ B, vals flattened as (R, 4, C), y = x r_max^2.
@@ -524,7 +535,7 @@ class _SeriesBlockPlan:
             rows = np.flatnonzero(unit.power_of_row < needed[unit.group_of_row])
             group = unit.group_of_row[rows]
             features = (unit.weight_of_group[group], unit.source_of_group[group], unit.power_of_row[rows])
-            self._cache[key] = int(needed.max()), self.B[rows], rows, features
+            self._cache[key] = int(needed.max()), rows, features
         return self._cache[key]
 
     @staticmethod
@@ -548,18 +559,23 @@ class _SeriesBlockPlan:
         into w), source (0: y_p, 1: y_s) and power.  ``arguments``: :meth:`arguments` of ``st`` if
         already computed."""
         y, y_max = self.arguments(st) if arguments is None else arguments
-        layout, top, weight, source, power = self.layout_for(y_max)
+        layout = self.layout(y_max)
+        top, _, (weight, source, power) = self._layout(*layout)
         w = np.empty((y.shape[0], len(self.weights)), complex)
         for j, name in enumerate(self.weights):
             w[:, j] = _weight(st, name)
         return y, w, layout, top, weight, source, power
 
+    def layout(self, y_max) -> tuple[int, int]:
+        """The layout of a batch with max |y| of each source ``y_max`` (:meth:`arguments`): the
+        grid indices of ln max|y|."""
+        return self._grid_index(float(y_max[0])), self._grid_index(float(y_max[1]))
+
     def layout_for(self, y_max) -> tuple:
-        """For max |y| of each source (:meth:`arguments`): the layout (grid indices of ln max|y|),
-        the number of powers ``top`` and per feature its weight, source and power."""
-        layout = (self._grid_index(float(y_max[0])), self._grid_index(float(y_max[1])))
-        top, _, _, (weight, source, power) = self._layout(*layout)
-        return layout, top, weight, source, power
+        """For max |y| of each source (:meth:`arguments`): the number of powers ``top``, the rows
+        of B and per feature its weight, source and power (those of :meth:`layout`)."""
+        top, rows, (weight, source, power) = self._layout(*self.layout(y_max))
+        return top, rows, weight, source, power
 
     def features(self, st: MediumState, arguments: tuple[np.ndarray, np.ndarray] | None = None
                  ) -> tuple[np.ndarray, tuple[int, int]]:
@@ -577,8 +593,8 @@ class _SeriesBlockPlan:
     def coefficients(self, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """The rows of B for ``layout`` (F, R 4 C) and the sums of the magnitudes each was computed
         from (its own rounding, plan time, up to 8 eps of these sums, counts as terms)."""
-        _, Bk, rows, _ = self._layout(*layout)
-        return Bk, self.B_magnitudes[rows]   # not kept: a worker holds ~1000 plans
+        _, rows, _ = self._layout(*layout)
+        return self.B[rows], self.B_magnitudes[rows]   # copies, not kept: a worker holds ~1000 plans
 
     def block(self, st: MediumState, magnitudes: bool = False):
         """The block (P, R, 4, C); with ``magnitudes`` also the sums of the magnitudes of the

@@ -26,7 +26,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import budget, media
-from .layers import basis_centre, compiled, layer_block, series_block_plan, series_limit
+from .layers import basis_centre, compiled, layer_block, series_block_plan, series_limit, series_weight_codes
 from .params import Parameters
 from .stack import Stack, paper
 from .transfer import transfer_block, transfer_columns, uses_transfer
@@ -179,7 +179,9 @@ def _assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
 @lru_cache(maxsize=64)
 def _places(regular: tuple[bool, ...], inner: str, outer: str) -> list[tuple[np.ndarray, ...]]:
     """Where each layer's block entries go in the flattened M, for a stack of this structure
-    (which layers hold the centre, the inner and outer conditions; see :func:`placements`)."""
+    (which layers hold the centre, the inner and outer conditions; see :func:`placements`):
+    per layer (src, dst, sign, negative): entry src of its block (flattened (R, 4, C)) goes to
+    entry dst of M times sign (+-1; ``negative``: sign < 0)."""
     layers = tuple(Layer("", None, 0.0 if r else 1.0, 2.0) for r in regular)
     stack = Model(layers, inner, outer, 1.0, 1.0, 1.0)
     index: list[tuple[list, list, list]] = [([], [], []) for _ in layers]
@@ -191,8 +193,8 @@ def _places(regular: tuple[bool, ...], inner: str, outer: str) -> list[tuple[np.
                 src.append(((pos % R) * 4 + q) * C + c)
                 dst.append((row + q - quantities.start) * stack.size + col + c)
                 signs.append(sign)
-    return [(np.array(src, dtype=int), np.array(dst, dtype=int), np.array(signs, dtype=float))
-            for src, dst, signs in index]
+    return [(np.array(src, dtype=np.int64), np.array(dst, dtype=np.int64), np.array(signs, dtype=float),
+             np.array(signs, dtype=float) < 0) for src, dst, signs in index]
 
 
 @lru_cache(maxsize=64)
@@ -209,42 +211,42 @@ class Assembler:
 
     A layer summed from its power series (all of a batch's |ks r_out|^2 below
     :func:`solver.layers.series_limit`) gives its entries of M as one product ``features @ B``
-    (:func:`solver.layers.series_block_plan`), with the placement (which entries, which sign)
-    folded into B once per layout.  A layer evaluated from Bessel functions
+    (:func:`solver.layers.series_block_plan`), placed (which entries, which sign) as they are
+    written, in one compiled loop.  A layer evaluated from Bessel functions
     (:func:`solver.layers.layer_block`) or in the transfer basis (:mod:`solver.transfer`) is
-    placed by index."""
+    placed by index.  A layer's series plan is built when a batch first needs it (never for a
+    transfer layer, nor for one whose batches are all beyond the series: a slider that moves a
+    radius builds a new assembler at every step)."""
 
     def __init__(self, stack: Model, n: int):
         self.stack, self.n, self.N = stack, n, stack.size
         self.limit = series_limit(n)
-        self.plans = [series_block_plan(n, layer.regular, tuple(float(v) for v in layer_radii(layer)),
-                                        basis_centre(layer.r_in, layer.r_out)) for layer in stack.layers]
-        #: per layer: entries of its block (flattened (R, 4, C)) -> entries of M (flattened), sign
+        self._plans: list = [None] * len(stack.layers)   # per layer: its series plan, or None
+        #: per layer: (src, dst, sign, negative), :func:`_places`
         self.places = _places(tuple(layer.regular for layer in stack.layers), stack.inner, stack.outer)
-        self._placed: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         #: the columns of transfer layers keep their scale: O(1) by construction, and one of
         #: them can hold a single nonzero entry (n = 0, a free inner surface: the column of U or
         #: V at r_in reaches only the rows at r_out), whose own scale would divide out a root
-        self.unscaled = np.concatenate([np.full(layer.ncols, layer.transfer(n)) for layer in stack.layers])
-        #: per layer: transfer basis?, the radii of its rows
         self.transfer = [layer.transfer(n) for layer in stack.layers]
+        self.unscaled = np.concatenate([np.full(layer.ncols, transfer)
+                                        for layer, transfer in zip(stack.layers, self.transfer)])
+        #: per layer: the radii of its rows; of a series layer r_max^2 and its weights' codes
         self.radii = [layer_radii(layer) for layer in stack.layers]
+        self.r_max2 = [float(r.max()) ** 2 for r in self.radii]
+        self.weight_codes = [series_weight_codes(n, layer.regular) for layer in stack.layers]
         self.constants = [media.state_constants(layer.medium, stack.length, stack.stress)
                           for layer in stack.layers]
 
-    def _coefficients(self, i: int, layout: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-        """The rows of B of series layer i for ``layout``, placed: columns in the order of the
-        layer's entries of M (``places[i]``), signs applied; and their magnitudes."""
-        key = (i, layout)
-        placed = self._placed.get(key)
-        if placed is None:
-            Bk, absB = self.plans[i].coefficients(layout)
-            src, _, sign = self.places[i]
-            # C order (fancy indexing of the last axis gives F order): the compiled loop over
-            # the entries is vectorised only on contiguous rows
-            placed = self._placed[key] = (np.ascontiguousarray(sign * Bk[:, src]),
-                                          np.ascontiguousarray(absB[:, src]))
-        return placed
+    def plan(self, i: int):
+        """The series plan of layer i (built on first use, shared through
+        :func:`solver.layers.series_block_plan`'s cache)."""
+        plan = self._plans[i]
+        if plan is None:
+            layer = self.stack.layers[i]
+            plan = self._plans[i] = series_block_plan(
+                self.n, layer.regular, tuple(float(v) for v in self.radii[i]),
+                basis_centre(layer.r_in, layer.r_out))
+        return plan
 
     def __call__(self, Omega, magnitudes: bool = False):
         stack, N = self.stack, self.N
@@ -255,23 +257,24 @@ class Assembler:
         M = np.zeros((P, N * N), complex)
         mags = np.zeros((P, N * N)) if magnitudes else None
         kernels = compiled()
-        for i, (layer, plan) in enumerate(zip(stack.layers, self.plans)):
+        for i, layer in enumerate(stack.layers):
             fields = np.empty((9, P), complex)     # media.state, compiled: its MediumState's rows
             kernels.medium_state(omega, *self.constants[i], fields)
-            dst = self.places[i][1]
+            src, dst, sign, negative = self.places[i]
             if not self.transfer[i]:
-                y, w = np.empty((P, 2), complex), np.empty((P, len(plan.weights)), complex)
-                y_max = kernels.series_inputs(fields, plan.r_max**2, plan.weight_codes, y, w)
-            # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit
-            if not self.transfer[i] and y_max[1] <= self.limit:
-                # features @ B placed, in a compiled loop without forming the features
-                layout, top, weight, source, power = plan.layout_for(y_max)
-                B, B_abs = self._coefficients(i, layout)
-                kernels.series_entries(y, w, weight, source, power, top, B, dst, M, magnitudes,
-                                       B_abs, mags if magnitudes else _NO_MAGNITUDES)
-                continue
+                codes = self.weight_codes[i]
+                y, w = np.empty((P, 2), complex), np.empty((P, codes.shape[0]), complex)
+                y_max = kernels.series_inputs(fields, self.r_max2[i], codes, y, w)
+                # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit
+                if y_max[1] <= self.limit:
+                    # features @ B placed, in a compiled loop without forming the features
+                    plan = self.plan(i)
+                    top, rows, weight, source, power = plan.layout_for(y_max)
+                    kernels.series_entries(y, w, weight, source, power, top, rows, plan.B, src,
+                                           negative, dst, M, magnitudes, plan.B_magnitudes,
+                                           mags if magnitudes else _NO_MAGNITUDES)
+                    continue
             out = basis_columns(layer, self.n, media.MediumState(*fields), self.radii[i], magnitudes)
-            src, _, sign = self.places[i]
             size = math.prod(out[0].shape[1:])   # (P, R, 4, C) flattened, P may be 0
             M[:, dst] = sign * out[0].reshape(P, size)[:, src]
             logscale += out[1].sum(axis=1)
@@ -285,6 +288,7 @@ class Assembler:
             mags = mags.reshape(P, N, N) / (cs[:, None, :] * rs[:, :, None])
             return M, logscale, cs, mags
         return M, logscale, cs
+
 
 def null_vector(stack: Model, n: int, Omega: complex) -> tuple[list[np.ndarray], float]:
     """Coefficients of the mode at a root Omega in each layer's basis (:func:`basis_columns`),

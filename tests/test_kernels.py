@@ -91,22 +91,24 @@ def test_compiled_series_entries_equal_the_features_product(n):
             omega = stack.omega(Omega)
             for i, layer in enumerate(stack.layers):
                 st = media.state(layer.medium, omega, stack.length, stack.stress)
-                plan = asm.plans[i]
+                plan = asm.plan(i)
                 arguments = plan.arguments(st)
                 if arguments[1][1] > asm.limit:
                     continue
                 F, layout = plan.features(st, arguments)
-                B, B_abs = asm._coefficients(i, layout)
-                dst = asm.places[i][1]
-                ref = F.real @ B + 1j * (F.imag @ B)
-                ref_mags = (np.abs(F.real) + np.abs(F.imag)) @ B_abs
+                B, B_abs = plan.coefficients(layout)
+                src, dst, sign, negative = asm.places[i]
+                ref = (F.real @ B + 1j * (F.imag @ B))[:, src] * sign
+                ref_mags = ((np.abs(F.real) + np.abs(F.imag)) @ B_abs)[:, src]
                 y, w, layout2, top, weight, source, power = plan.terms(st, arguments)
                 assert layout2 == layout
+                top2, rows, *_ = plan.layout_for(arguments[1])
+                assert top2 == top
                 for magnitudes in (False, True):
                     M = np.zeros((Omega.size, asm.N**2), complex)
                     mags = np.zeros((Omega.size, asm.N**2))
-                    kernels.series_entries(y, w, weight, source, power, top, B, dst, M, magnitudes,
-                                           B_abs, mags)
+                    kernels.series_entries(y, w, weight, source, power, top, rows, plan.B, src,
+                                           negative, dst, M, magnitudes, plan.B_magnitudes, mags)
                     F_size = B.shape[0]
                     assert np.all(np.abs(M[:, dst] - ref) <= 4 * F_size * EPS * ref_mags + 1e-300)
                     if magnitudes:
