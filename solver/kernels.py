@@ -512,38 +512,51 @@ def transfer_polynomial_step(G0, G1, G2, xE, t, c0, a0, max_terms):
             for m in range(4):
                 if c0[j, i, m] != 0.0 or a0[j, i, m] != 0.0:
                     active = j
+    g0 = np.empty((4, 4))
+    g1 = np.empty((4, 4))
+    abs_g0 = np.empty((4, 4))
+    abs_g1 = np.empty((4, 4))
+    abs_g2 = np.abs(G2)
+    acc = np.empty(4)
+    am = np.empty(4)
     for k in range(max_terms):
+        # (bound never decreases: the degrees above it are still the zeros they started as, in
+        # the registers, the sums and the magnitudes alike, and are skipped)
         bound = min(J - 1, active + 1)
-        for j in range(bound + 1, J):
-            for i in range(4):
-                for m in range(4):
-                    nxt[j, i, m] = 0.0
-                    an[j, i, m] = 0.0
+        for i in range(4):
+            for l in range(4):
+                g0[i, l] = G0[i, l] - (2.0 * k if i == l else 0.0)
+                g1[i, l] = G1[i, l] - ((k - 1.0) if i == l else 0.0)
+                abs_g0[i, l] = abs(g0[i, l])
+                abs_g1[i, l] = abs(g1[i, l])
+        # each entry (j, i, m) sums its terms over l in the same order as the plain loop did
         for j in range(bound + 1):
             for i in range(4):
+                acc[:] = 0.0
+                am[:] = 0.0
+                for l in range(4):
+                    a0, a1, a2 = g0[i, l], g1[i, l], G2[i, l]
+                    b0, b1, b2 = abs_g0[i, l], abs_g1[i, l], abs_g2[i, l]
+                    for m in range(4):
+                        acc[m] += a0 * c[0, j, l, m] + a1 * c[1, j, l, m] + a2 * c[2, j, l, m]
+                        am[m] += b0 * a[0, j, l, m] + b1 * a[1, j, l, m] + b2 * a[2, j, l, m]
+                    if j > 0:
+                        e = xE[i, l]
+                        if e != 0.0:
+                            ae = abs(e)
+                            for m in range(4):
+                                acc[m] += e * (c[0, j - 1, l, m] + 2 * c[1, j - 1, l, m] + c[2, j - 1, l, m])
+                                am[m] += ae * (a[0, j - 1, l, m] + 2 * a[1, j - 1, l, m] + a[2, j - 1, l, m])
                 for m in range(4):
-                    acc = 0.0
-                    am = 0.0
-                    for l in range(4):
-                        g0 = G0[i, l] - (2.0 * k if i == l else 0.0)
-                        g1 = G1[i, l] - ((k - 1.0) if i == l else 0.0)
-                        g2 = G2[i, l]
-                        acc += g0 * c[0, j, l, m] + g1 * c[1, j, l, m] + g2 * c[2, j, l, m]
-                        am += abs(g0) * a[0, j, l, m] + abs(g1) * a[1, j, l, m] + abs(g2) * a[2, j, l, m]
-                        if j > 0:
-                            e = xE[i, l]
-                            if e != 0.0:
-                                acc += e * (c[0, j - 1, l, m] + 2 * c[1, j - 1, l, m] + c[2, j - 1, l, m])
-                                am += abs(e) * (a[0, j - 1, l, m] + 2 * a[1, j - 1, l, m] + a[2, j - 1, l, m])
-                    nxt[j, i, m] = acc / (k + 1)
-                    an[j, i, m] = am / (k + 1)
+                    nxt[j, i, m] = acc[m] / (k + 1)
+                    an[j, i, m] = am[m] / (k + 1)
         for i in range(4):
             for m in range(4):
                 if nxt[bound, i, m] != 0.0 or an[bound, i, m] != 0.0:
                     active = bound
         power *= t
         converged = True
-        for j in range(J):
+        for j in range(bound + 1):
             for i in range(4):
                 size = 0.0
                 scale = 0.0
@@ -554,7 +567,14 @@ def transfer_polynomial_step(G0, G1, G2, xE, t, c0, a0, max_terms):
                     scale = max(scale, abs(total[j, i, m]))
                 if size > 1e-18 * scale:
                     converged = False
-        _shift(c, a, nxt, an)
+            for i in range(4):   # the registers: (c_k, c_(k-1), c_(k-2)) <- (nxt, c_k, c_(k-1))
+                for m in range(4):
+                    c[2, j, i, m] = c[1, j, i, m]
+                    c[1, j, i, m] = c[0, j, i, m]
+                    c[0, j, i, m] = nxt[j, i, m]
+                    a[2, j, i, m] = a[1, j, i, m]
+                    a[1, j, i, m] = a[0, j, i, m]
+                    a[0, j, i, m] = an[j, i, m]
         small = small + 1 if converged else 0
         if small >= 3:
             break

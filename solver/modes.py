@@ -201,9 +201,11 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
     k = chosen.size
     m = _NOISE_OFFSETS.size
     quality = []
+    # the stencils' and the snap brackets' determinants in one call (each matrix on its own)
+    sign_all, logabs = np.linalg.slogdet(M[3 * k:]) if k else (None, None)
     if k:
-        sign, logabs = np.linalg.slogdet(M[3 * k:3 * k + k * m])
-        log_d = (logabs + np.log(sign) + logscale[3 * k:3 * k + k * m]).reshape(k, m)
+        sign = sign_all[:k * m]
+        log_d = (logabs[:k * m] + np.log(sign) + logscale[3 * k:3 * k + k * m]).reshape(k, m)
     for i in range(k):
         u, s, vh = np.linalg.svd(M[i])
         x, y = vh[-1].conj(), u[:, -1]
@@ -213,7 +215,7 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
     snap_from = 3 * k + k * m
     roots = list(mirrored)
     if axis:
-        sign, _ = np.linalg.slogdet(M[snap_from:])
+        sign = sign_all[k * m:]
         cos = np.cos(np.angle(sign) + logscale[snap_from:].imag).reshape(len(axis), len(_SNAP_WIDTHS), 2)
         for j, (i, _, d) in enumerate(axis):
             err = quality[i][1] if i < k else 0.0

@@ -48,9 +48,11 @@ def noise_level(values: np.ndarray, order: int = 4) -> float:
     equally spaced stencil: sigma^2 = gamma_k mean |Delta^k f|^2 with gamma_k = (k!)^2 / (2k)!
     (the k-th difference of smooth data is negligible on a small stencil, that of independent
     noise has variance sigma^2 / gamma_k; Moré and Wild, SIAM J. Sci. Comput. 33, 2011)."""
-    diff = np.diff(np.asarray(values), order)
+    diff = np.asarray(values)
+    for _ in range(order):    # np.diff(values, order) and np.mean below, without their overhead
+        diff = diff[1:] - diff[:-1]
     gamma = math.factorial(order) ** 2 / math.factorial(2 * order)
-    return float(np.sqrt(gamma * np.mean(np.abs(diff) ** 2)))
+    return float(np.sqrt(gamma * (np.add.reduce(np.abs(diff) ** 2) / diff.size)))
 
 
 def circle_points(radius: float, points: int = 32) -> np.ndarray:
@@ -112,8 +114,8 @@ def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int =
             logd = logf(circle_points(radius, points))
             evals += points
         steps = _unwrap_phase(logd)
-        finite = np.all(np.isfinite(logd))
-        smooth = finite and np.max(np.abs(steps)) < np.pi / 4
+        finite = np.isfinite(logd).all()
+        smooth = finite and np.abs(steps).max() < np.pi / 4
         if smooth:
             winding_f = steps.sum() / (2 * np.pi)
             winding = int(round(winding_f))
@@ -127,7 +129,7 @@ def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int =
                 s = np.empty(max_moment + 1, complex)
                 s[0] = winding
                 s[1:] = -p * radius**p * c[(-p) % points]
-                return Circle(radius, winding, s, True, points, float(np.min(logd.real))), evals
+                return Circle(radius, winding, s, True, points, float(logd.real.min())), evals
         if points >= max_points:
             winding = int(round(steps.sum() / (2 * np.pi))) if finite else 0
             return Circle(radius, winding, np.zeros(max_moment + 1, complex), False, points,
@@ -201,7 +203,7 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
             break
         za = z[act]
         h = 1e-7 * np.maximum(np.abs(za), 1e-300)
-        pts = newton_points(za)
+        pts = np.concatenate([za, za + h, za - h])   # newton_points(za)
         L = logf(pts)
         evals += pts.size
         k = za.size
