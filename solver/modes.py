@@ -772,7 +772,9 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     # only the guesses inside the circle matter (a root that moved in is caught by the count)
     g = g[: max(count, int(np.sum(mags < R)))]
     batch = rootfind.BatchedLogF(logf)
-    batch.prefetch(np.concatenate([rootfind.circle_points(R, _WARM_POINTS), rootfind.newton_points(g)]))
+    # the circle only: the guesses' own polish (below) is needed only where the circle's moments
+    # do not locate the roots
+    batch.prefetch(rootfind.circle_points(R, _WARM_POINTS))
     z, conv = None, None
     evals = 0
     circle, _ = rootfind.sample_circle(batch, R, points=_WARM_POINTS, max_points=_WARM_POINTS,
