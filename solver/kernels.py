@@ -264,17 +264,20 @@ def series_entries(y, w, weight, source, power, top, rows, B, src, negative, dst
 
 @_compiled
 def series_plan_tables(r, rho, ell, alpha, beta, mag_alpha, mag_beta, degree, group_of_row,
-                       power_of_row, B, B_abs, log_sizes):
+                       power_of_row, nonzero, B, B_abs, log_sizes):
     """The tables of ``layers._SeriesBlockPlan`` at radii r (R,): per row (group g, power e)
     and entry (i, q, c), B = rho_i^(2e) r_i^t (alpha + l_i beta) with t = degree[g, q, c],
     l = ``ell``, rho = r / r_max; B_abs the same with magnitudes (|l|, ``mag_alpha``,
     ``mag_beta``); log_sizes[g, e, entry] = log |B| (-inf where 0, and for the powers e beyond a
-    group's own).  alpha etc. (rows, 4, C)."""
+    group's own).  alpha etc. (rows, 4, C); ``nonzero``: the flat indices (k, q, c) of
+    (rows, 4, C) where any of them is not 0 (about a fifth; the others give B = B_abs = +0)."""
     rows, _, C = alpha.shape
     R = r.shape[0]
     G = degree.shape[0]
     E = log_sizes.shape[1]
     log_sizes[:] = -math.inf
+    B[:] = 0.0
+    B_abs[:] = 0.0
     r_degree = np.empty((G, R, 4, C))
     for g in range(G):
         for i in range(R):
@@ -285,18 +288,20 @@ def series_plan_tables(r, rho, ell, alpha, beta, mag_alpha, mag_beta, degree, gr
     for e in range(E):
         for i in range(R):
             rho_power[e, i] = rho[i] ** float(2 * e)
-    for k in range(rows):
+    for f in range(nonzero.shape[0]):
+        flat = nonzero[f]
+        k = flat // (4 * C)
+        q = (flat // C) % 4
+        c = flat % C
         g = group_of_row[k]
         e = power_of_row[k]
         for i in range(R):
-            for q in range(4):
-                for c in range(C):
-                    scale = rho_power[e, i] * r_degree[g, i, q, c]
-                    v = scale * (alpha[k, q, c] + ell[i] * beta[k, q, c])
-                    j = (i * 4 + q) * C + c
-                    B[k, j] = v
-                    B_abs[k, j] = scale * (mag_alpha[k, q, c] + abs(ell[i]) * mag_beta[k, q, c])
-                    log_sizes[g, e, j] = math.log(abs(v)) if v != 0.0 else -math.inf
+            scale = rho_power[e, i] * r_degree[g, i, q, c]
+            v = scale * (alpha[k, q, c] + ell[i] * beta[k, q, c])
+            j = (i * 4 + q) * C + c
+            B[k, j] = v
+            B_abs[k, j] = scale * (mag_alpha[k, q, c] + abs(ell[i]) * mag_beta[k, q, c])
+            log_sizes[g, e, j] = math.log(abs(v)) if v != 0.0 else -math.inf
 
 
 @_compiled

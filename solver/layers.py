@@ -460,6 +460,9 @@ class _UnitPlan:
         self.alpha, self.beta, self.mag_alpha, self.mag_beta = (
             np.concatenate([g[i] for g in self.groups]) for i in (2, 3, 4, 5))
         self.degree = np.stack([g[6] for g in self.groups])                         # (groups, 4, C)
+        #: the flat indices (row, 4, C) of the coefficients not 0 (the tables skip the others)
+        self.nonzero = np.flatnonzero((self.alpha != 0) | (self.beta != 0) | (self.mag_alpha != 0)
+                                      | (self.mag_beta != 0))
         self.weights = list(dict.fromkeys(g[0] for g in self.groups))
         #: per group: its weight's index in ``weights`` and its source (0: y_p, 1: y_s)
         self.weight_of_group = np.array([self.weights.index(g[0]) for g in self.groups])
@@ -510,7 +513,8 @@ class _SeriesBlockPlan:
         self._log_sizes = np.empty((len(unit.groups), int(unit.power_of_row.max()) + 1, entries))
         compiled().series_plan_tables(rr, rr / self.r_max, np.log(rr / (2 * r_c)), unit.alpha, unit.beta,
                                       unit.mag_alpha, unit.mag_beta, unit.degree, unit.group_of_row,
-                                      unit.power_of_row, self.B, self.B_magnitudes, self._log_sizes)
+                                      unit.power_of_row, unit.nonzero, self.B, self.B_magnitudes,
+                                      self._log_sizes)
         #: the distinct weights w_g of the groups, and their codes (:class:`_UnitPlan`)
         self.weights, self.weight_codes = unit.weights, unit.weight_codes
         self._cache: dict[tuple[int, int], tuple] = {}
