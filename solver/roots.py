@@ -202,35 +202,39 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
         if not act.any():
             break
         za = z[act]
-        h = 1e-7 * np.maximum(np.abs(za), 1e-300)
+        size = np.abs(za)
+        h = 1e-7 * np.maximum(size, 1e-300)
         pts = np.concatenate([za, za + h, za - h])   # newton_points(za)
         L = logf(pts)
         evals += pts.size
         k = za.size
-        L0, Lp, Lm = L[:k], L[k:2 * k], L[2 * k:]
-        ref = Lp.real
+        ref = L[k:2 * k].real
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            D0, Dp, Dm = np.exp(L0 - ref), np.exp(Lp - ref), np.exp(Lm - ref)
+            D0, Dp, Dm = np.exp(L.reshape(3, k) - ref)     # at z, z + h, z - h
             D1 = (Dp - Dm) / (2 * h)
             D2 = (Dp - 2 * D0 + Dm) / h**2
             newton = D0 / D1
             correction = newton * D2 / (2 * D1)
             halley = np.abs(correction) < 0.5
             step = np.where(halley, newton / (1 - correction), newton)
-        exact = np.isneginf(L0.real)          # landed on an exact zero
+        exact = L[:k].real == -np.inf          # landed on an exact zero
         step[exact] = 0.0
         bad = ~np.isfinite(step)
         step[bad] = 0.0
-        big = np.abs(step) > 0.5 * np.abs(za)  # damp wild steps
-        step[big] *= 0.5 * np.abs(za[big]) / np.abs(step[big])
-        rel = np.abs(step) / np.abs(za)
-        idx = np.flatnonzero(act)
+        step_size = np.abs(step)
+        big = step_size > 0.5 * size   # damp wild steps
+        if big.any():
+            step[big] *= 0.5 * size[big] / step_size[big]
+            step_size = np.abs(step)
+        rel = step_size / size
+        idx = act.nonzero()[0]
         stalled = rel >= 0.5 * last[idx]  # no longer contracting: round-off level
-        z[idx] = za - np.where(stalled & (rel < accept), 0.0, step)
+        kept = stalled & (rel < accept)
+        z[idx] = za - np.where(kept, 0.0, step)
         # after a small enough step (Halley's, cubic; else Newton's, quadratic) the error is
         # ~1e-16: no further evaluation is needed
         small = np.where(halley, rel < HALLEY_DONE, rel < 1e-8)
-        finished = (rel <= tol) | small & ~stalled | bad | (stalled & (rel < accept))
+        finished = (rel <= tol) | small & ~stalled | bad | kept
         last[idx] = np.where(bad, np.inf, np.where(small, 0.0, rel))
         done[idx[finished]] = True
     converged = last < accept
