@@ -179,3 +179,26 @@ def test_the_equilibration_is_exact_and_scales_columns_then_rows_below_one():
     big = np.maximum(np.abs(A.real), np.abs(A.imag)).max(axis=2)
     assert np.all((big[big > 0] >= 0.5) & (big[big > 0] < 1.0))
     assert np.allclose(logs, np.log(cs).sum(axis=1) + np.log(rs).sum(axis=1), rtol=1e-14)
+    # a NaN or infinite entry leaves its column and its row unscaled (the other columns as before)
+    before = cs.copy()
+    M[2, 4, 1] = complex(np.nan, 0.0)
+    M[3, 0, 2] = complex(np.inf, 1.0)
+    A = M.reshape(P, N * N).copy()
+    compiled().equilibrate(A, N, unscaled, cs, rs)
+    assert cs[2, 1] == rs[2, 4] == cs[3, 2] == rs[3, 0] == 1.0
+    others = np.ones((P, N), bool)
+    others[2, 1] = others[3, 2] = False
+    assert np.array_equal(cs[others], before[others])
+
+
+def test_series_plans_are_built_only_where_a_batch_is_summed_from_its_series():
+    """A layer's series plan (new at every new radius: every step of a radius slider) is built
+    when a batch first sums that layer from its series: never for the elastic vessel (transfer
+    basis), and not for the outer fluid while its batches lie beyond the series."""
+    stack = system.build_stack(PAPER, "both", "elastic")
+    asm = system.Assembler(stack, 2)
+    asm(np.array([0.5j, 1 + 1j]))
+    assert asm.transfer == [False, False, False, True]
+    assert [p is not None for p in asm._plans] == [True, True, False, False]
+    asm(np.array([1e-3j]))
+    assert [p is not None for p in asm._plans] == [True, True, True, False]
