@@ -32,7 +32,9 @@ at growing intervals, up to 1 s, and its round trips wait while the page renders
 printed too.
 
 Targets (issue 9): slider -> spectrum p95 <= 100 ms, slider -> field p95 <= 250 ms, fresh page
-<= 2 s.  ``--trace FILE``: the server's per-job timings (``MICRODISK_TRACE``) with the
+<= 2 s.  First and last, a yardstick of the machine's phase (bench_solver's mpmath determinant:
+pure Python, the same code in every session), so that runs of different phases can be told apart.
+``--trace FILE``: the server's per-job timings (``MICRODISK_TRACE``) with the
 benchmark's own events on the same clock (CLOCK_MONOTONIC)."""
 
 from __future__ import annotations
@@ -208,6 +210,22 @@ FRESH_JS = """
 """
 
 
+def yardstick() -> float:
+    """The machine's phase (s): bench_solver's mpmath determinant (30 digits, one frequency, pure
+    Python), best of 3; the shared VM's speed varies by up to 1.5x between phases."""
+    from solver import system
+    from solver.mp import det_mp
+    from solver.params import PAPER
+
+    stack = system.build_stack(PAPER, "both", "elastic")
+    times = []
+    for _ in range(3):
+        t = time.perf_counter()
+        det_mp(stack, 2, 0.03j, 30)
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=6)
@@ -220,6 +238,7 @@ def main() -> None:
         os.environ["MICRODISK_TRACE"] = str(Path(a.trace).resolve())
     from playwright.sync_api import sync_playwright
 
+    before = yardstick()
     port = free_port()
     proc = start_server(port, "--no-3d")
     times: dict[str, list[float]] = {"readout": [], "spectrum": [], "field": [], "streamlines": []}
@@ -275,6 +294,8 @@ def main() -> None:
             browser.close()
     finally:
         stop_server(proc)
+    print(f"machine yardstick (bench_solver's mpmath determinant, best of 3): {1e3 * before:.1f} ms before, "
+          f"{1e3 * yardstick():.1f} ms after (session eleven: 25-27 ms)")
     for name, target in (("readout", 0.100), ("spectrum", 0.100), ("field", 0.250), ("streamlines", None)):
         xs = times[name]
         if not xs:
