@@ -686,8 +686,8 @@ def equilibrate(M, N, unscaled, cs, rs):
     each column but the ``unscaled`` ones, then each row, by the 2^e just above its largest entry
     in max(|Re|, |Im|) (its entries end in (-1, 1), the largest at least 1/2).  The scales go to
     ``cs`` and ``rs`` (P, N); returns the log of their product per matrix (P,), the exponents
-    summed as integers.  (NaN entries: the line's scale is 1; the sweeps run row by row, so that
-    the loops over a row vectorise.)"""
+    summed as integers.  A line with a NaN or infinite entry keeps the scale 1.  (The sweeps run
+    over contiguous rows, each column's factor 2^-e computed once.)"""
     P = M.shape[0]
     logs = np.zeros(P)
     top = np.empty(N)

@@ -497,7 +497,8 @@ class _SeriesBlockPlan:
     new plan at every step).  Only
     the powers that matter for the batch's largest |y| are used: for each group, the number of
     powers needed at ln max|y| (rounded up to a grid of step ``_LOG_STEP``) is worked out on first
-    use and cached with the rows of B it selects."""
+    use and cached with the indices of the rows of B it selects (the compiled loop reads those rows
+    in place)."""
 
     def __init__(self, n: int, regular: bool, r: tuple[float, ...], r_c: float):
         unit = _unit_plan(n, regular)
