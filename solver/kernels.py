@@ -217,12 +217,12 @@ def _second_magnitude(n, k, r, fm, fm1):
 
 
 @_compiled
-def series_entries(y, w, weight, source, power, top, rows, B, src, negative, dst, M, magnitudes,
+def series_entries(y, w, weight, source, power, top, rows, B, src, sign, dst, M, magnitudes,
                    B_abs, mags):
-    """M[p, dst[k]] = +-(features[p] @ B[rows])[src[k]] (- where ``negative[k]``) for a layer
+    """M[p, dst[k]] = sign[k] (features[p] @ B[rows])[src[k]] (sign +-1) for a layer
     summed from its power series (``layers._SeriesBlockPlan``: features[p, f] = w[p, weight[f]]
     y[p, source[f]]^power[f], the powers by repeated multiplication, and B[rows[f]] its row of
-    the plan's table B (rows, K)), for every point p; src, dst, negative: the placement of the
+    the plan's table B (rows, K)), for every point p; src, dst, sign: the placement of the
     layer's entries in M (P, N * N) (``system.Assembler``; a sign flip is exact, so placing
     after the sum gives the bits of summing placed rows).  With ``magnitudes`` also mags[p,
     dst[k]] = ((|Re features[p]| + |Im features[p]|) @ B_abs[rows])[src[k]]."""
@@ -253,7 +253,7 @@ def series_entries(y, w, weight, source, power, top, rows, B, src, negative, dst
                     mag[k] += a * B_abs[row, k]
         for k in range(dst.shape[0]):
             j = src[k]
-            if negative[k]:
+            if sign[k] < 0.0:
                 M[p, dst[k]] = complex(-re[j], -im[j])
             else:
                 M[p, dst[k]] = complex(re[j], im[j])
@@ -572,7 +572,8 @@ def transfer_polynomial_step(G0, G1, G2, xE, t, c0, a0, max_terms):
                     scale = max(scale, abs(total[j, i, m]))
                 if size > 1e-18 * scale:
                     converged = False
-            for i in range(4):   # the registers: (c_k, c_(k-1), c_(k-2)) <- (nxt, c_k, c_(k-1))
+            # _shift on the degrees up to the bound, inline (on array views it costs ~15 % more)
+            for i in range(4):
                 for m in range(4):
                     c[2, j, i, m] = c[1, j, i, m]
                     c[1, j, i, m] = c[0, j, i, m]

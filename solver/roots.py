@@ -60,9 +60,16 @@ def circle_points(radius: float, points: int = 32) -> np.ndarray:
     return radius * np.exp(2j * np.pi * np.arange(points) / points)
 
 
-def newton_points(z: np.ndarray) -> np.ndarray:
-    """The points one Newton step of :func:`polish` evaluates at z."""
-    h = 1e-7 * np.maximum(np.abs(z), 1e-300)
+def newton_step(size: np.ndarray) -> np.ndarray:
+    """The step h of :func:`polish`'s central differences at points of modulus ``size``."""
+    return 1e-7 * np.maximum(size, 1e-300)
+
+
+def newton_points(z: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
+    """The points one Newton step of :func:`polish` evaluates at z (``h``: its
+    :func:`newton_step`, if already computed)."""
+    if h is None:
+        h = newton_step(np.abs(z))
     return np.concatenate([z, z + h, z - h])
 
 
@@ -203,8 +210,8 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
             break
         za = z[act]
         size = np.abs(za)
-        h = 1e-7 * np.maximum(size, 1e-300)
-        pts = np.concatenate([za, za + h, za - h])   # newton_points(za)
+        h = newton_step(size)
+        pts = newton_points(za, h)
         L = logf(pts)
         evals += pts.size
         k = za.size

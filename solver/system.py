@@ -180,8 +180,8 @@ def _assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
 def _places(regular: tuple[bool, ...], inner: str, outer: str) -> list[tuple[np.ndarray, ...]]:
     """Where each layer's block entries go in the flattened M, for a stack of this structure
     (which layers hold the centre, the inner and outer conditions; see :func:`placements`):
-    per layer (src, dst, sign, negative): entry src of its block (flattened (R, 4, C)) goes to
-    entry dst of M times sign (+-1; ``negative``: sign < 0)."""
+    per layer (src, dst, sign): entry src of its block (flattened (R, 4, C)) goes to entry dst
+    of M times sign (+-1)."""
     layers = tuple(Layer("", None, 0.0 if r else 1.0, 2.0) for r in regular)
     stack = Model(layers, inner, outer, 1.0, 1.0, 1.0)
     index: list[tuple[list, list, list]] = [([], [], []) for _ in layers]
@@ -193,8 +193,8 @@ def _places(regular: tuple[bool, ...], inner: str, outer: str) -> list[tuple[np.
                 src.append(((pos % R) * 4 + q) * C + c)
                 dst.append((row + q - quantities.start) * stack.size + col + c)
                 signs.append(sign)
-    return [(np.array(src, dtype=np.int64), np.array(dst, dtype=np.int64), np.array(signs, dtype=float),
-             np.array(signs, dtype=float) < 0) for src, dst, signs in index]
+    return [(np.array(src, dtype=np.int64), np.array(dst, dtype=np.int64), np.array(signs, dtype=float))
+            for src, dst, signs in index]
 
 
 @lru_cache(maxsize=64)
@@ -222,7 +222,7 @@ class Assembler:
         self.stack, self.n, self.N = stack, n, stack.size
         self.limit = series_limit(n)
         self._plans: list = [None] * len(stack.layers)   # per layer: its series plan, or None
-        #: per layer: (src, dst, sign, negative), :func:`_places`
+        #: per layer: (src, dst, sign), :func:`_places`
         self.places = _places(tuple(layer.regular for layer in stack.layers), stack.inner, stack.outer)
         #: the columns of transfer layers keep their scale: O(1) by construction, and one of
         #: them can hold a single nonzero entry (n = 0, a free inner surface: the column of U or
@@ -260,7 +260,7 @@ class Assembler:
         for i, layer in enumerate(stack.layers):
             fields = np.empty((9, P), complex)     # media.state, compiled: its MediumState's rows
             kernels.medium_state(omega, *self.constants[i], fields)
-            src, dst, sign, negative = self.places[i]
+            src, dst, sign = self.places[i]
             if not self.transfer[i]:
                 codes = self.weight_codes[i]
                 y, w = np.empty((P, 2), complex), np.empty((P, codes.shape[0]), complex)
@@ -271,7 +271,7 @@ class Assembler:
                     plan = self.plan(i)
                     top, rows, weight, source, power = plan.layout_for(y_max)
                     kernels.series_entries(y, w, weight, source, power, top, rows, plan.B, src,
-                                           negative, dst, M, magnitudes, plan.B_magnitudes,
+                                           sign, dst, M, magnitudes, plan.B_magnitudes,
                                            mags if magnitudes else _NO_MAGNITUDES)
                     continue
             out = basis_columns(layer, self.n, media.MediumState(*fields), self.radii[i], magnitudes)

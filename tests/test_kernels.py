@@ -97,7 +97,7 @@ def test_compiled_series_entries_equal_the_features_product(n):
                     continue
                 F, layout = plan.features(st, arguments)
                 B, B_abs = plan.coefficients(layout)
-                src, dst, sign, negative = asm.places[i]
+                src, dst, sign = asm.places[i]
                 ref = (F.real @ B + 1j * (F.imag @ B))[:, src] * sign
                 ref_mags = ((np.abs(F.real) + np.abs(F.imag)) @ B_abs)[:, src]
                 y, w, layout2, top, weight, source, power = plan.terms(st, arguments)
@@ -108,7 +108,7 @@ def test_compiled_series_entries_equal_the_features_product(n):
                     M = np.zeros((Omega.size, asm.N**2), complex)
                     mags = np.zeros((Omega.size, asm.N**2))
                     kernels.series_entries(y, w, weight, source, power, top, rows, plan.B, src,
-                                           negative, dst, M, magnitudes, plan.B_magnitudes, mags)
+                                           sign, dst, M, magnitudes, plan.B_magnitudes, mags)
                     F_size = B.shape[0]
                     assert np.all(np.abs(M[:, dst] - ref) <= 4 * F_size * EPS * ref_mags + 1e-300)
                     if magnitudes:
