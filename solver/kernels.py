@@ -6,9 +6,15 @@ bound), the entries of a power-series layer (``features @ B`` of
 :class:`solver.layers._SeriesBlockPlan`; both compared in ``tests/test_kernels.py``) and the
 transfer basis of a thin solid layer (the Taylor recurrence of :func:`solver.transfer._step` and
 the polynomial plan of :class:`solver.transfer._PolynomialPlan`; ``tests/test_transfer.py``), a
-medium's state (:func:`solver.media.state`), the equilibration of M (exact, by powers of two) and a
+medium's state (:func:`solver.media.state`), the equilibration of M (exact, by powers of two), a
 series plan's tables at new radii (:func:`solver.layers._plan_tables`, :func:`solver.layers._powers_needed`:
-a slider that moves a radius builds one at every step).  (A compiled
+a slider that moves a radius builds one at every step) and the J/Y series tables of a Bessel
+layer (:func:`solver.layers._series_plan_reference`).  Two loops of the root finder too: a
+circle's winding number and contour moments (:func:`solver.roots.circle_statistics`; a DFT of
+its own instead of NumPy's FFT, so the moments differ in the last bits) and one Halley step of
+the polish (:func:`solver.roots._halley_update`; a complex multiply or divide rounds differently
+from NumPy's, so the polished roots differ at rounding level: checked by the stress test, not
+bit for bit).  (A compiled
 LU of log D was tried and removed: on stress sample 969 of seed 905 its rounding moved a root by
 7e-14, 35x LAPACK's, smoothly, so that the noise measurement of the error estimate missed it.)  Why
 compiled: NumPy spends ~4 us per array operation whatever the size, and at the few dozen points
@@ -217,18 +223,33 @@ def _second_magnitude(n, k, r, fm, fm1):
 
 
 @_compiled
-def series_entries(y, w, weight, source, power, top, rows, B, src, sign, dst, M, magnitudes,
-                   B_abs, mags):
+def series_entries(y, w, weight, source, power, top, rows, row_ptr, nz_qc, values, K4, src, sign, dst,
+                   M, magnitudes, value_magnitudes, mags):
     """M[p, dst[k]] = sign[k] (features[p] @ B[rows])[src[k]] (sign +-1) for a layer
     summed from its power series (``layers._SeriesBlockPlan``: features[p, f] = w[p, weight[f]]
     y[p, source[f]]^power[f], the powers by repeated multiplication, and B[rows[f]] its row of
-    the plan's table B (rows, K)), for every point p; src, dst, sign: the placement of the
-    layer's entries in M (P, N * N) (``system.Assembler``; a sign flip is exact, so placing
-    after the sum gives the bits of summing placed rows).  With ``magnitudes`` also mags[p,
-    dst[k]] = ((|Re features[p]| + |Im features[p]|) @ B_abs[rows])[src[k]]."""
+    the plan's table B, stored by row: the coefficients not 0 of row k are ``values[row_ptr[k]:
+    row_ptr[k + 1]]`` (R radii each) at entries i K4 + nz_qc), for every point p; src, dst,
+    sign: the placement of the layer's entries in M (P, N * N) (``system.Assembler``; a sign flip
+    is exact, so placing after the sum gives the bits of summing placed rows).  Each entry sums
+    its terms in the order of the features, as the dense product.  With
+    ``magnitudes`` also mags[p, dst[k]] = ((|Re features[p]| + |Im features[p]|) @
+    B_abs[rows])[src[k]], B_abs stored as ``value_magnitudes``."""
     P = y.shape[0]
     F = rows.shape[0]
-    K = B.shape[1]
+    R = values.shape[1]
+    K = R * K4
+    # the rows used, dense (F, K): the sums below then run over contiguous entries (vectorised;
+    # summing the stored coefficients alone, scattered, took twice as long)
+    dense = np.zeros((F, K))
+    dense_abs = np.zeros((F if magnitudes else 0, K))
+    for f in range(F):
+        row = rows[f]
+        for z in range(row_ptr[row], row_ptr[row + 1]):
+            for i in range(R):
+                dense[f, i * K4 + nz_qc[z]] = values[z, i]
+                if magnitudes:
+                    dense_abs[f, i * K4 + nz_qc[z]] = value_magnitudes[z, i]
     pw = np.empty((2, top), np.complex128)
     re = np.empty(K)
     im = np.empty(K)
@@ -243,14 +264,14 @@ def series_entries(y, w, weight, source, power, top, rows, B, src, sign, dst, M,
         mag[:] = 0.0
         for f in range(F):
             c = w[p, weight[f]] * pw[source[f], power[f]]
-            row = rows[f]
+            cr, ci = c.real, c.imag
             for k in range(K):
-                re[k] += c.real * B[row, k]
-                im[k] += c.imag * B[row, k]
+                re[k] += cr * dense[f, k]
+                im[k] += ci * dense[f, k]
             if magnitudes:
-                a = abs(c.real) + abs(c.imag)
+                a = abs(cr) + abs(ci)
                 for k in range(K):
-                    mag[k] += a * B_abs[row, k]
+                    mag[k] += a * dense_abs[f, k]
         for k in range(dst.shape[0]):
             j = src[k]
             if sign[k] < 0.0:
@@ -264,20 +285,18 @@ def series_entries(y, w, weight, source, power, top, rows, B, src, sign, dst, M,
 
 @_compiled
 def series_plan_tables(r, rho, ell, alpha, beta, mag_alpha, mag_beta, degree, group_of_row,
-                       power_of_row, nonzero, B, B_abs, log_sizes):
-    """The tables of ``layers._SeriesBlockPlan`` at radii r (R,): per row (group g, power e)
-    and entry (i, q, c), B = rho_i^(2e) r_i^t (alpha + l_i beta) with t = degree[g, q, c],
-    l = ``ell``, rho = r / r_max; B_abs the same with magnitudes (|l|, ``mag_alpha``,
-    ``mag_beta``); log_sizes[g, e, entry] = log |B| (-inf where 0, and for the powers e beyond a
-    group's own).  alpha etc. (rows, 4, C); ``nonzero``: the flat indices (k, q, c) of
-    (rows, 4, C) where any of them is not 0 (about a fifth; the others give B = B_abs = +0)."""
+                       power_of_row, nonzero, values, magnitudes, log_values):
+    """The tables of ``layers._SeriesBlockPlan`` at radii r (R,), stored by coefficient not 0:
+    for each flat index (k, q, c) of ``nonzero`` (row k: group g, power e) and radius i, the value
+    rho_i^(2e) r_i^t (alpha + l_i beta) with t = degree[g, q, c], l = ``ell``, rho = r / r_max;
+    its magnitude, the same with (|l|, ``mag_alpha``, ``mag_beta``); and log |value| (-inf where
+    0).  alpha etc. (rows, 4, C); the NumPy reference ``layers._plan_tables`` gives them dense."""
     rows, _, C = alpha.shape
     R = r.shape[0]
     G = degree.shape[0]
-    E = log_sizes.shape[1]
-    log_sizes[:] = -math.inf
-    B[:] = 0.0
-    B_abs[:] = 0.0
+    E = 0
+    for k in range(rows):
+        E = max(E, power_of_row[k] + 1)
     r_degree = np.empty((G, R, 4, C))
     for g in range(G):
         for i in range(R):
@@ -298,33 +317,41 @@ def series_plan_tables(r, rho, ell, alpha, beta, mag_alpha, mag_beta, degree, gr
         for i in range(R):
             scale = rho_power[e, i] * r_degree[g, i, q, c]
             v = scale * (alpha[k, q, c] + ell[i] * beta[k, q, c])
-            j = (i * 4 + q) * C + c
-            B[k, j] = v
-            B_abs[k, j] = scale * (mag_alpha[k, q, c] + abs(ell[i]) * mag_beta[k, q, c])
-            log_sizes[g, e, j] = math.log(abs(v)) if v != 0.0 else -math.inf
+            values[f, i] = v
+            magnitudes[f, i] = scale * (mag_alpha[k, q, c] + abs(ell[i]) * mag_beta[k, q, c])
+            log_values[f, i] = math.log(abs(v)) if v != 0.0 else -math.inf
 
 
 @_compiled
-def series_powers_needed(log_sizes, from_p, log_y_p, log_y_s, log_tol, needed):
+def series_powers_needed(log_values, nz_group, nz_power, nz_qc, K4, from_p, log_y_p, log_y_s, log_tol,
+                         needed):
     """For each group g of a series plan, the number of powers y^0 .. y^(k-1) whose terms matter
     at ln |y| = ``log_y_p`` (groups ``from_p``) or ``log_y_s``: for each entry, the terms above
-    exp(``log_tol``) times the entry's largest (``layers._SeriesBlockPlan._needed``); at least 1."""
-    G, E, K = log_sizes.shape
-    for g in range(G):
+    exp(``log_tol``) times the entry's largest (``layers._SeriesBlockPlan._needed``; reference
+    ``layers._powers_needed`` on the dense log sizes); at least 1.  ``log_values`` (nonzero, R):
+    log |coefficient| of each coefficient not 0 (group ``nz_group``, power ``nz_power``, entry
+    i K4 + ``nz_qc``) at each radius i."""
+    nnz, R = log_values.shape
+    G = needed.shape[0]
+    top = np.full((G, R * K4), -math.inf)
+    for z in range(nnz):
+        g = nz_group[z]
         log_y = log_y_p if from_p[g] else log_y_s
-        last = 0
-        for j in range(K):
-            top = -math.inf
-            for e in range(E):
-                t = log_sizes[g, e, j] + e * log_y
-                if t > top:
-                    top = t
-            limit = top + log_tol
-            for e in range(E - 1, last - 1, -1):
-                if log_sizes[g, e, j] + e * log_y > limit:
-                    last = e + 1
-                    break
-        needed[g] = last if last > 0 else 1
+        for i in range(R):
+            j = i * K4 + nz_qc[z]
+            t = log_values[z, i] + nz_power[z] * log_y
+            if t > top[g, j]:
+                top[g, j] = t
+    last = np.zeros(G, np.int64)
+    for z in range(nnz):
+        g = nz_group[z]
+        log_y = log_y_p if from_p[g] else log_y_s
+        for i in range(R):
+            j = i * K4 + nz_qc[z]
+            if log_values[z, i] + nz_power[z] * log_y > top[g, j] + log_tol and nz_power[z] + 1 > last[g]:
+                last[g] = nz_power[z] + 1
+    for g in range(G):
+        needed[g] = last[g] if last[g] > 0 else 1
 
 
 @_compiled
@@ -764,3 +791,168 @@ def series_inputs(fields, r_max2, codes, y, w):
                 v = v * fields[b, p]
             w[p, j] = v
     return peak
+
+
+@_compiled
+def _dft(x):
+    """The discrete Fourier transform sum_j x_j exp(-2 pi j i k / N) (NumPy's sign): radix-2
+    (iterative Cooley-Tukey) for N a power of two, else the direct sum."""
+    N = x.shape[0]
+    if N & (N - 1):
+        out = np.empty(N, np.complex128)
+        for k in range(N):
+            acc = 0j
+            for j in range(N):
+                acc += x[j] * cmath.exp(complex(0.0, -2 * math.pi * ((j * k) % N) / N))
+            out[k] = acc
+        return out
+    out = x.copy()
+    j = 0
+    for i in range(1, N):     # bit-reversed order
+        bit = N >> 1
+        while j & bit:
+            j ^= bit
+            bit >>= 1
+        j |= bit
+        if i < j:
+            out[i], out[j] = out[j], out[i]
+    size = 2
+    while size <= N:
+        half = size // 2
+        for m in range(half):
+            w = cmath.exp(complex(0.0, -2 * math.pi * m / size))
+            for start in range(0, N, size):
+                a = out[start + m]
+                b = out[start + m + half] * w
+                out[start + m] = a + b
+                out[start + m + half] = a - b
+        size *= 2
+    return out
+
+
+@_compiled
+def circle_statistics(logd, radius, max_moment, moments):
+    """The first pass of ``roots.sample_circle`` on log D at N equally spaced points of |z| =
+    ``radius`` (its NumPy reference): phase steps wrapped to [-pi, pi), and where they are all
+    below pi/4 (status 1; 0: a step too large, -1: a value not finite) the winding number, the
+    Fourier coefficients c_k of log D - j winding theta (a direct DFT, for small N) and from them
+    the moments s_p = -p radius^p c_(-p) (into ``moments``, s_0 = winding).  Returns (status,
+    winding, winding as a float, tail = max |c_k| for |k - N/2| < N/8, head = max |c_k| k >= 1,
+    min Re log D)."""
+    N = logd.shape[0]
+    steps = np.empty(N)
+    min_re = math.inf
+    for j in range(N):
+        v = logd[j]
+        if not (math.isfinite(v.real) and math.isfinite(v.imag)):
+            return -1, 0, 0.0, 0.0, 0.0, -math.inf
+        if v.real < min_re:
+            min_re = v.real
+    biggest = 0.0
+    total = 0.0
+    for j in range(N):
+        d = logd[(j + 1) % N].imag - logd[j].imag
+        s = (d + math.pi) % (2 * math.pi) - math.pi
+        steps[j] = s
+        total += s
+        if abs(s) > biggest:
+            biggest = abs(s)
+    winding_f = total / (2 * math.pi)
+    winding = int(round(winding_f))
+    if not biggest < math.pi / 4:
+        return 0, winding, winding_f, 0.0, 0.0, min_re
+    # the continuous log D minus j winding theta: periodic on the circle
+    periodic = np.empty(N, np.complex128)
+    phase = logd[0].imag
+    for j in range(N):
+        theta = 2 * math.pi * j / N
+        periodic[j] = complex(logd[j].real, phase - winding * theta)
+        phase += steps[j]
+    coeffs = _dft(periodic)
+    for k in range(N):
+        coeffs[k] /= N
+    lo, hi = N // 2 - N // 8, N // 2 + N // 8
+    tail = 0.0
+    for k in range(lo, hi):
+        tail = max(tail, abs(coeffs[k]))
+    head = 0.0
+    for k in range(1, N):
+        head = max(head, abs(coeffs[k]))
+    moments[0] = winding
+    for p in range(1, max_moment + 1):
+        moments[p] = -p * radius**p * coeffs[(-p) % N]
+    return 1, winding, winding_f, tail, head, min_re
+
+
+@_compiled
+def halley_update(z, last, done, idx, L, size, h, tol, accept, halley_done):
+    """One step of ``roots.polish`` (its NumPy reference, ``roots._halley_update``) for the roots
+    z[idx] not yet done, from log D at z, z + h, z - h (``L``, 3k values) with |z| = ``size``:
+    Halley's step, or Newton's where the Halley correction is large; damped to half |z|; 0 where z
+    is an exact zero or the step is not finite.  Updates z, last (relative step, 0 once small
+    enough, inf where bad) and done in place."""
+    k = idx.shape[0]
+    for i in range(k):
+        ref = L[k + i].real
+        d0 = cmath.exp(L[i] - ref)
+        dp = cmath.exp(L[k + i] - ref)
+        dm = cmath.exp(L[2 * k + i] - ref)
+        d1 = (dp - dm) / (2 * h[i])
+        d2 = (dp - 2 * d0 + dm) / (h[i] * h[i])
+        halley = False
+        if d1 == 0:                   # NumPy's inf or nan: a bad step (below)
+            step = complex(math.nan, math.nan)
+        else:
+            newton = d0 / d1
+            correction = newton * d2 / (2 * d1)
+            halley = abs(correction) < 0.5
+            step = newton / (1 - correction) if halley else newton
+        if L[i].real == -math.inf:    # landed on an exact zero
+            step = 0j
+        bad = not (math.isfinite(step.real) and math.isfinite(step.imag))
+        if bad:
+            step = 0j
+        step_size = abs(step)
+        if step_size > 0.5 * size[i]:   # damp a wild step
+            step = step * (0.5 * size[i] / step_size)
+            step_size = abs(step)
+        rel = step_size / size[i] if size[i] > 0 else (math.inf if step_size > 0 else math.nan)
+        j = idx[i]
+        stalled = rel >= 0.5 * last[j]   # no longer contracting: round-off level
+        kept = stalled and rel < accept
+        if not kept:
+            z[j] = z[j] - step
+        small = rel < halley_done if halley else rel < 1e-8
+        if bad:
+            last[j] = math.inf
+        elif small:
+            last[j] = 0.0
+        else:
+            last[j] = rel
+        if rel <= tol or (small and not stalled) or bad or kept:
+            done[j] = True
+
+
+@_compiled
+def series_monomial_plan(c, e, p, with_log, func, rho, log_rho, scale, A):
+    """The table A of ``layers._series_plan`` (its NumPy reference ``layers._series_plan_reference``):
+    for each term m of the series (coefficient c, power e of y, power p of rho, with_log: times
+    log(r / 2 r_c) = ``log_rho``) of function ``func[m]``, at each radius rho_i, its value and
+    first two rho-derivatives t_d added to A[e_m, (3 func_m + d) R + i] times ``scale[func_m, d]``,
+    in the order of the terms (as ``np.add.at``)."""
+    R = rho.shape[0]
+    for m in range(c.shape[0]):
+        pm = p[m]
+        j = func[m]
+        row = e[m]
+        for i in range(R):
+            r = rho[i]
+            t0 = r**pm
+            t1 = pm * r ** (pm - 1)
+            t2 = pm * (pm - 1) * r ** (pm - 2)
+            if with_log[m]:
+                ell = log_rho[i]
+                t0, t1, t2 = t0 * ell, t1 * ell + r ** (pm - 1), t2 * ell + (2 * pm - 1) * r ** (pm - 2)
+            A[row, 3 * j * R + i] += c[m] * t0 * scale[j, 0]
+            A[row, (3 * j + 1) * R + i] += c[m] * t1 * scale[j, 1]
+            A[row, (3 * j + 2) * R + i] += c[m] * t2 * scale[j, 2]

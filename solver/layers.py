@@ -161,7 +161,35 @@ def _series_plan(n: int, which: tuple, r: tuple[float, ...], r_c: float):
 
     Row e of A holds, for every (function, derivative, radius), the sum of c_m T[m] over the
     terms m with x-exponent e, so a sum over P frequencies is one (P, top+1) @ (top+1, 3RW)
-    product of the powers of y with A."""
+    product of the powers of y with A.  Built in one compiled loop
+    (:func:`solver.kernels.series_monomial_plan`; a Bessel layer whose compressional wave is
+    summed from the series needs a new one at every step of a slider that moves a radius), the
+    same numbers as :func:`_series_plan_reference`."""
+    r_max = max(r)
+    rho = np.array([v / r_max for v in r])
+    c, e, p, with_log, func = _series_terms(n, which)
+    f0 = [r_max ** ((n if kind == "J" else -n) + (2 if rest else 0)) for kind, rest in which]
+    scale = np.array([[f / r_max**d for d in range(3)] for f in f0])
+    top = int(e.max())
+    A = np.zeros((top + 1, 3 * len(r) * len(which)))
+    with np.errstate(divide="ignore"):
+        log_rho = np.log(rho / (2 * (r_c / r_max)))
+    compiled().series_monomial_plan(c, e, p, with_log, func, rho, log_rho, scale, A)
+    return top, r_max, A
+
+
+@lru_cache(maxsize=256)
+def _series_terms(n: int, which: tuple):
+    """The terms of the series of ``which`` (:func:`_series_coefficients`) one after the other:
+    (c, e, p, with_log, function index)."""
+    terms = [_series_coefficients(n, kind, rest) for kind, rest in which]
+    c, e, p, with_log = (np.concatenate([t[i] for t in terms]) for i in range(4))
+    func = np.concatenate([np.full(t[0].size, j, dtype=np.int64) for j, t in enumerate(terms)])
+    return c, e.astype(np.int64), p, with_log, func
+
+
+def _series_plan_reference(n: int, which: tuple, r: tuple[float, ...], r_c: float):
+    """NumPy reference of :func:`_series_plan` (``tests/test_kernels.py``)."""
     r_max = max(r)
     rho = tuple(v / r_max for v in r)
     tables = [_series_table(n, kind, rest, rho, r_c / r_max) for kind, rest in which]
@@ -460,9 +488,15 @@ class _UnitPlan:
         self.alpha, self.beta, self.mag_alpha, self.mag_beta = (
             np.concatenate([g[i] for g in self.groups]) for i in (2, 3, 4, 5))
         self.degree = np.stack([g[6] for g in self.groups])                         # (groups, 4, C)
-        #: the flat indices (row, 4, C) of the coefficients not 0 (the tables skip the others)
+        #: the flat indices (row, 4, C) of the coefficients not 0 (about a fifth; a plan stores only
+        #: these), row by row: each one's row, its (q, c) as q C + c, and where each row's begin
         self.nonzero = np.flatnonzero((self.alpha != 0) | (self.beta != 0) | (self.mag_alpha != 0)
                                       | (self.mag_beta != 0))
+        self.nz_row = self.nonzero // (4 * C)
+        self.nz_qc = self.nonzero % (4 * C)
+        self.row_ptr = np.searchsorted(self.nz_row, np.arange(self.power_of_row.size + 1)).astype(np.int64)
+        self.nz_group = self.group_of_row[self.nz_row]
+        self.nz_power = self.power_of_row[self.nz_row]
         self.weights = list(dict.fromkeys(g[0] for g in self.groups))
         #: per group: its weight's index in ``weights`` and its source (0: y_p, 1: y_s)
         self.weight_of_group = np.array([self.weights.index(g[0]) for g in self.groups])
@@ -494,7 +528,9 @@ class _SeriesBlockPlan:
     B is the radius-free :class:`_UnitPlan` scaled to the radii: B[e] at radius r_i is
     rho_i^(2e) r_i^t (alpha[e] + l_i beta[e]), rho_i = r_i / r_max, l_i = log(r_i / 2 r_c) (one
     compiled loop, :func:`solver.kernels.series_plan_tables`: a slider that moves a radius builds a
-    new plan at every step).  Only
+    new plan at every step).  Only its coefficients that are not 0 are stored, row by row (the
+    unit plan's ``nonzero``, about a fifth: a plan is ~40 kB instead of ~200 kB, which a new
+    radius's plan also had to fault in from fresh memory); :meth:`tables` gives B dense.  Only
     the powers that matter for the batch's largest |y| are used: for each group, the number of
     powers needed at ln max|y| (rounded up to a grid of step ``_LOG_STEP``) is worked out on first
     use and cached with the indices of the rows of B it selects (the compiled loop reads those rows
@@ -506,16 +542,14 @@ class _SeriesBlockPlan:
         self.r_max = max(r)
         self.R, self.C = len(r), unit.C
         self.unit = unit
-        rows = unit.power_of_row.size
-        #: the coefficients (rows, R 4 C); the sums of the magnitudes of the products each was
-        #: computed from; per group, power and entry log |coefficient| (-inf where 0)
-        entries = self.R * 4 * self.C
-        self.B, self.B_magnitudes = np.empty((rows, entries)), np.empty((rows, entries))
-        self._log_sizes = np.empty((len(unit.groups), int(unit.power_of_row.max()) + 1, entries))
+        #: per coefficient not 0 (unit.nonzero) and radius: its value, the sum of the magnitudes of
+        #: the products it was computed from, and log |value| (-inf where 0)
+        shape = (unit.nonzero.size, self.R)
+        self.values, self.magnitudes, self.log_values = np.empty(shape), np.empty(shape), np.empty(shape)
         compiled().series_plan_tables(rr, rr / self.r_max, np.log(rr / (2 * r_c)), unit.alpha, unit.beta,
                                       unit.mag_alpha, unit.mag_beta, unit.degree, unit.group_of_row,
-                                      unit.power_of_row, unit.nonzero, self.B, self.B_magnitudes,
-                                      self._log_sizes)
+                                      unit.power_of_row, unit.nonzero, self.values, self.magnitudes,
+                                      self.log_values)
         #: the distinct weights w_g of the groups, and their codes (:class:`_UnitPlan`)
         self.weights, self.weight_codes = unit.weights, unit.weight_codes
         self._cache: dict[tuple[int, int], tuple] = {}
@@ -525,10 +559,26 @@ class _SeriesBlockPlan:
         every entry, the terms above SERIES_TOL times that entry's largest term (an entry may be
         many orders below the others of its group, e.g. the log part of Yt_n at large n);
         compiled (:func:`solver.kernels.series_powers_needed`, reference :func:`_powers_needed`)."""
-        needed = np.empty(self._log_sizes.shape[0], dtype=np.int64)
-        compiled().series_powers_needed(self._log_sizes, self.unit.from_p, log_y_p, log_y_s,
-                                        math.log(SERIES_TOL), needed)
+        unit = self.unit
+        needed = np.empty(len(unit.groups), dtype=np.int64)
+        compiled().series_powers_needed(self.log_values, unit.nz_group, unit.nz_power, unit.nz_qc,
+                                        4 * self.C, unit.from_p, log_y_p, log_y_s, math.log(SERIES_TOL),
+                                        needed)
         return needed
+
+    def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """B (rows, R 4 C) and its magnitudes dense, and the log sizes (groups, powers, R 4 C) of
+        :func:`_plan_tables` (0 and -inf where a coefficient is 0): for the NumPy reference."""
+        unit, K4 = self.unit, 4 * self.C
+        rows, entries = unit.power_of_row.size, self.R * K4
+        B, B_abs = np.zeros((rows, entries)), np.zeros((rows, entries))
+        log_sizes = np.full((len(unit.groups), int(unit.power_of_row.max()) + 1, entries), -np.inf)
+        for i in range(self.R):
+            j = i * K4 + unit.nz_qc
+            B[unit.nz_row, j] = self.values[:, i]
+            B_abs[unit.nz_row, j] = self.magnitudes[:, i]
+            log_sizes[unit.nz_group, unit.nz_power, j] = self.log_values[:, i]
+        return B, B_abs, log_sizes
 
     def _layout(self, ip: int, i_s: int):
         """For grid indices (ip, i_s): the number of powers (top), the rows of B, and for each
@@ -599,7 +649,8 @@ class _SeriesBlockPlan:
         """The rows of B for ``layout`` (F, R 4 C) and the sums of the magnitudes each was computed
         from (its own rounding, plan time, up to 8 eps of these sums, counts as terms)."""
         _, rows, _ = self._layout(*layout)
-        return self.B[rows], self.B_magnitudes[rows]   # copies, not kept: a worker holds ~1000 plans
+        B, B_abs, _ = self.tables()
+        return B[rows], B_abs[rows]
 
     def block(self, st: MediumState, magnitudes: bool = False):
         """The block (P, R, 4, C); with ``magnitudes`` also the sums of the magnitudes of the

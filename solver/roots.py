@@ -104,6 +104,30 @@ def _unwrap_phase(logd: np.ndarray) -> np.ndarray:
     return (d + np.pi) % (2 * np.pi) - np.pi
 
 
+def circle_statistics(logd: np.ndarray, radius: float, max_moment: int = 12):
+    """NumPy reference of :func:`solver.kernels.circle_statistics` (``tests/test_numerics.py``):
+    (status, winding, winding as a float, tail, head, min Re log D, moments) of log D at N equally
+    spaced points of |z| = radius; status 1 where every phase step is below pi/4, 0 where one is
+    not, -1 where a value is not finite (then the rest is 0 and -inf)."""
+    points = logd.shape[0]
+    moments = np.zeros(max_moment + 1, complex)
+    if not np.isfinite(logd).all():
+        return -1, 0, 0.0, 0.0, 0.0, -np.inf, moments
+    steps = _unwrap_phase(logd)
+    winding_f = steps.sum() / (2 * np.pi)
+    winding = int(round(winding_f))
+    if not np.abs(steps).max() < np.pi / 4:
+        return 0, winding, winding_f, 0.0, 0.0, float(logd.real.min()), moments
+    theta = 2 * np.pi * np.arange(points) / points
+    cont = logd.real + 1j * (logd.imag[0] + np.concatenate([[0.0], np.cumsum(steps[:-1])]))
+    c = np.fft.fft(cont - 1j * winding * theta) / points
+    tail = np.abs(c[points // 2 - points // 8: points // 2 + points // 8]).max()
+    p = np.arange(1, max_moment + 1)
+    moments[0] = winding
+    moments[1:] = -p * radius**p * c[(-p) % points]
+    return 1, winding, winding_f, float(tail), float(np.abs(c[1:]).max()), float(logd.real.min()), moments
+
+
 def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int = 32,
                   max_points: int = 2048, tail_tol: float | None = 1e-6) -> tuple[Circle, int]:
     """Winding number and moments of D on |z| = radius, doubling the sampling until resolved.
@@ -111,36 +135,21 @@ def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int =
     Resolved means: phase steps below pi/4 between neighbours (so the winding number is exact)
     and a Fourier tail of log D below ``tail_tol`` (the moments are then good starting values;
     the roots are polished afterwards; None: only the winding number is wanted).  Returns the
-    circle and the number of evaluations."""
-    evals = 0
-    theta = None
-    logd = None
+    circle and the number of evaluations.  The statistics of each pass are one compiled call
+    (:func:`solver.kernels.circle_statistics`, reference :func:`circle_statistics`)."""
+    from . import kernels
+
+    evals = points
+    logd = logf(circle_points(radius, points))
     while True:
-        if logd is None:
-            theta = 2 * np.pi * np.arange(points) / points
-            logd = logf(circle_points(radius, points))
-            evals += points
-        steps = _unwrap_phase(logd)
-        finite = np.isfinite(logd).all()
-        smooth = finite and np.abs(steps).max() < np.pi / 4
-        if smooth:
-            winding_f = steps.sum() / (2 * np.pi)
-            winding = int(round(winding_f))
-            cont = logd.real + 1j * (logd.imag[0] + np.concatenate([[0.0], np.cumsum(steps[:-1])]))
-            periodic = cont - 1j * winding * theta
-            c = np.fft.fft(periodic) / points
-            tail = np.abs(c[points // 2 - points // 8: points // 2 + points // 8]).max()
-            head = np.abs(c[1:]).max() + 1e-300
-            if abs(winding_f - winding) < 1e-6 and (tail_tol is None or tail < tail_tol * max(head, 1.0)):
-                p = np.arange(1, max_moment + 1)
-                s = np.empty(max_moment + 1, complex)
-                s[0] = winding
-                s[1:] = -p * radius**p * c[(-p) % points]
-                return Circle(radius, winding, s, True, points, float(logd.real.min())), evals
+        moments = np.empty(max_moment + 1, complex)
+        status, winding, winding_f, tail, head, min_re = kernels.circle_statistics(
+            np.ascontiguousarray(logd, dtype=complex), radius, max_moment, moments)
+        if (status == 1 and abs(winding_f - winding) < 1e-6
+                and (tail_tol is None or tail < tail_tol * max(head + 1e-300, 1.0))):
+            return Circle(radius, winding, moments, True, points, min_re), evals
         if points >= max_points:
-            winding = int(round(steps.sum() / (2 * np.pi))) if finite else 0
-            return Circle(radius, winding, np.zeros(max_moment + 1, complex), False, points,
-                          float(np.min(logd.real)) if finite else -np.inf), evals
+            return Circle(radius, winding, np.zeros(max_moment + 1, complex), False, points, min_re), evals
         # double: evaluate the midpoints
         mid = 2 * np.pi * (np.arange(points) + 0.5) / points
         new = logf(radius * np.exp(1j * mid))
@@ -149,7 +158,6 @@ def sample_circle(logf: LogF, radius: float, max_moment: int = 12, points: int =
         both[0::2], both[1::2] = logd, new
         logd = both
         points *= 2
-        theta = 2 * np.pi * np.arange(points) / points
 
 
 #: a circle's radius times these, in turn, until it is resolved (a root too close to it)
@@ -200,52 +208,58 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
     D D''), or Newton's where the Halley correction is large (far from a root).  Iterates until
     the step is below ``tol`` relative (or stalls at round-off); a root counts as converged when
     its last step was below ``accept`` relative.  Returns (roots, converged, evaluations)."""
+    from . import kernels
+
     z = np.asarray(guesses, dtype=complex).copy()
     last = np.full(z.shape, np.inf)
     done = np.zeros(z.shape, bool)
     evals = 0
     for _ in range(max_iter):
-        act = ~done
-        if not act.any():
+        idx = np.flatnonzero(~done)
+        if not idx.size:
             break
-        za = z[act]
+        za = z[idx]
         size = np.abs(za)
         h = newton_step(size)
-        pts = newton_points(za, h)
-        L = logf(pts)
-        evals += pts.size
-        k = za.size
-        ref = L[k:2 * k].real
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            D0, Dp, Dm = np.exp(L.reshape(3, k) - ref)     # at z, z + h, z - h
-            D1 = (Dp - Dm) / (2 * h)
-            D2 = (Dp - 2 * D0 + Dm) / h**2
-            newton = D0 / D1
-            correction = newton * D2 / (2 * D1)
-            halley = np.abs(correction) < 0.5
-            step = np.where(halley, newton / (1 - correction), newton)
-        exact = L[:k].real == -np.inf          # landed on an exact zero
-        step[exact] = 0.0
-        bad = ~np.isfinite(step)
-        step[bad] = 0.0
-        step_size = np.abs(step)
-        big = step_size > 0.5 * size   # damp wild steps
-        if big.any():
-            step[big] *= 0.5 * size[big] / step_size[big]
-            step_size = np.abs(step)
-        rel = step_size / size
-        idx = act.nonzero()[0]
-        stalled = rel >= 0.5 * last[idx]  # no longer contracting: round-off level
-        kept = stalled & (rel < accept)
-        z[idx] = za - np.where(kept, 0.0, step)
-        # after a small enough step (Halley's, cubic; else Newton's, quadratic) the error is
-        # ~1e-16: no further evaluation is needed
-        small = np.where(halley, rel < HALLEY_DONE, rel < 1e-8)
-        finished = (rel <= tol) | small & ~stalled | bad | kept
-        last[idx] = np.where(bad, np.inf, np.where(small, 0.0, rel))
-        done[idx[finished]] = True
+        L = np.ascontiguousarray(logf(newton_points(za, h)), dtype=complex)
+        evals += 3 * idx.size
+        kernels.halley_update(z, last, done, idx, L, size, h, tol, accept, HALLEY_DONE)
     converged = last < accept
     return z, converged, evals
+
+
+def _halley_update(z, last, done, idx, L, size, h, tol, accept, halley_done=HALLEY_DONE) -> None:
+    """NumPy reference of :func:`solver.kernels.halley_update`: one step of :func:`polish` for
+    the roots z[idx] (``tests/test_numerics.py``)."""
+    k = idx.size
+    za = z[idx]
+    ref = L[k:2 * k].real
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        D0, Dp, Dm = np.exp(L.reshape(3, k) - ref)     # at z, z + h, z - h
+        D1 = (Dp - Dm) / (2 * h)
+        D2 = (Dp - 2 * D0 + Dm) / h**2
+        newton = D0 / D1
+        correction = newton * D2 / (2 * D1)
+        halley = np.abs(correction) < 0.5
+        step = np.where(halley, newton / (1 - correction), newton)
+    step[L[:k].real == -np.inf] = 0.0          # landed on an exact zero
+    bad = ~np.isfinite(step)
+    step[bad] = 0.0
+    step_size = np.abs(step)
+    big = step_size > 0.5 * size   # damp wild steps
+    if big.any():
+        step[big] *= 0.5 * size[big] / step_size[big]
+        step_size = np.abs(step)
+    rel = step_size / size
+    stalled = rel >= 0.5 * last[idx]  # no longer contracting: round-off level
+    kept = stalled & (rel < accept)
+    z[idx] = za - np.where(kept, 0.0, step)
+    # after a small enough step (Halley's, cubic; else Newton's, quadratic) the error is
+    # ~1e-16: no further evaluation is needed
+    small = np.where(halley, rel < halley_done, rel < 1e-8)
+    finished = (rel <= tol) | small & ~stalled | bad | kept
+    last[idx] = np.where(bad, np.inf, np.where(small, 0.0, rel))
+    done[idx[finished]] = True
 
 
 def distinct(roots: list[complex], tol: float) -> list[complex]:

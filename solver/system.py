@@ -270,8 +270,10 @@ class Assembler:
                     # features @ B placed, in a compiled loop without forming the features
                     plan = self.plan(i)
                     top, rows, weight, source, power = plan.layout_for(y_max)
-                    kernels.series_entries(y, w, weight, source, power, top, rows, plan.B, src,
-                                           sign, dst, M, magnitudes, plan.B_magnitudes,
+                    unit = plan.unit
+                    kernels.series_entries(y, w, weight, source, power, top, rows, unit.row_ptr,
+                                           unit.nz_qc, plan.values, 4 * plan.C, src, sign, dst, M,
+                                           magnitudes, plan.magnitudes,
                                            mags if magnitudes else _NO_MAGNITUDES)
                     continue
             out = basis_columns(layer, self.n, media.MediumState(*fields), self.radii[i], magnitudes)

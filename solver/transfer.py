@@ -48,6 +48,11 @@ STEP = 0.5
 MAX_TERMS = 80
 #: degree in x = rho omega^2 of the polynomial plan (:func:`polynomial_plan`)
 DEGREE = 30
+#: ... and of the plan tried first (:func:`transfer_block`): at the frequencies of the paper's
+#: spectra the terms fall below 1e-20 of the sum by degree 3-5, and the plan's cost grows like its
+#: degree squared (a slider that moves the vessel's radius builds one at every step: 0.35 ms at
+#: degree 30)
+LOW_DEGREE = 7
 
 
 def uses_transfer(medium, r_in: float, r_out: float, n: int) -> bool:
@@ -165,10 +170,10 @@ class _PolynomialPlan:
     ``absA``: (J, 4, 4), the coefficients and the sums of the magnitudes of their terms."""
 
     def __init__(self, n: int, q_l: float, w: float, inv_M: float, inv_mu: float, r_in: float,
-                 r_out: float):
+                 r_out: float, degree: int = DEGREE):
         from .layers import compiled
 
-        J = DEGREE + 1
+        J = degree + 1
         E = np.zeros((4, 4))
         E[2, 0] = E[3, 1] = -1.0
         t_step = STEP / (n + 1.0)
@@ -237,30 +242,37 @@ class _PolynomialPlan:
 
 @lru_cache(maxsize=256)
 def polynomial_plan(n: int, q_l: float, w: float, inv_M: float, inv_mu: float, r_in: float,
-                    r_out: float) -> _PolynomialPlan:
+                    r_out: float, degree: int = DEGREE) -> _PolynomialPlan:
     """The (cached) :class:`_PolynomialPlan` of a solid annulus: lam/M, 4 mu (1 - mu/M), 1/M and
-    1/mu nondimensional, radii nondimensional."""
-    return _PolynomialPlan(n, q_l, w, inv_M, inv_mu, r_in, r_out)
+    1/mu nondimensional, radii nondimensional, polynomials of ``degree`` in x."""
+    return _PolynomialPlan(n, q_l, w, inv_M, inv_mu, r_in, r_out, degree)
 
 
-def _plan_of(n: int, st: MediumState, r_in: float, r_out: float) -> _PolynomialPlan:
+def _plan_of(n: int, st: MediumState, r_in: float, r_out: float, degree: int = DEGREE) -> _PolynomialPlan:
     """The polynomial plan of the solid whose state is ``st`` (constant but for rho omega^2)."""
     w = 4 * st.mu[0] * (1 - st.q[0])
     return polynomial_plan(n, float(st.lam_over_M[0].real), float(w.real), float(st.inv_M[0].real),
-                           float((1 / st.mu[0]).real), float(r_in), float(r_out))
+                           float((1 / st.mu[0]).real), float(r_in), float(r_out), degree)
 
 
 def transfer_block(n: int, st: MediumState, r_in: float, r_out: float, magnitudes: bool = False):
     """The layer block [Phi(r_in), Phi(r_out)] = [I, Phi(r_out)]: (P, 2, 4, 4) and, with
     ``magnitudes``, the sums of the magnitudes of the terms (a running bound of the rounding in
     units of eps, :func:`solver.layers.layer_block`'s convention).  From the layer's polynomial
-    plan (:func:`polynomial_plan`) where its degree suffices, elsewhere from the steps of the
-    compiled Taylor recurrence (:func:`solver.kernels.transfer_columns`): the same function to
-    rounding."""
+    plan (:func:`polynomial_plan`) where its degree suffices (first of :data:`LOW_DEGREE`, then
+    :data:`DEGREE`), elsewhere from the steps of the compiled Taylor recurrence
+    (:func:`solver.kernels.transfer_columns`): the same function to rounding."""
     if st.mu.shape[0] == 0:
         vals = np.zeros((0, 2, 4, 4), complex)
         return (vals, vals.real) if magnitudes else vals
-    vals, mags, beyond = _plan_of(n, st, r_in, r_out).block(st.rho_om2, magnitudes)
+    vals, mags, beyond = _plan_of(n, st, r_in, r_out, LOW_DEGREE).block(st.rho_om2, magnitudes)
+    if beyond.any():
+        idx = np.flatnonzero(beyond)
+        v, m, still = _plan_of(n, st, r_in, r_out).block(st.rho_om2[idx], magnitudes)
+        vals[idx] = v
+        mags[idx] = m
+        beyond = np.zeros_like(beyond)
+        beyond[idx[still]] = True
     if beyond.any():
         idx = np.flatnonzero(beyond)
         v, m = _stepped(n, sub_state(st, idx), r_in, np.array([r_in, r_out]), magnitudes)

@@ -1,11 +1,12 @@
 """The compiled kernels (:mod:`solver.kernels`) against their NumPy references in
-:mod:`solver.layers` and :mod:`solver.media`: the same numbers to rounding, on every evaluation
-path."""
+:mod:`solver.layers`, :mod:`solver.media` and :mod:`solver.roots`: the same numbers to rounding, on
+every evaluation path."""
 
 import numpy as np
 import pytest
 
-from solver import layers, media, system
+from solver import kernels, layers, media, system
+from solver import roots as rootfind
 from solver.params import PAPER, PRESETS
 
 EPS = np.finfo(float).eps
@@ -107,8 +108,9 @@ def test_compiled_series_entries_equal_the_features_product(n):
                 for magnitudes in (False, True):
                     M = np.zeros((Omega.size, asm.N**2), complex)
                     mags = np.zeros((Omega.size, asm.N**2))
-                    kernels.series_entries(y, w, weight, source, power, top, rows, plan.B, src,
-                                           sign, dst, M, magnitudes, plan.B_magnitudes, mags)
+                    kernels.series_entries(y, w, weight, source, power, top, rows, plan.unit.row_ptr,
+                                           plan.unit.nz_qc, plan.values, 4 * plan.C, src, sign, dst, M,
+                                           magnitudes, plan.magnitudes, mags)
                     F_size = B.shape[0]
                     assert np.all(np.abs(M[:, dst] - ref) <= 4 * F_size * EPS * ref_mags + 1e-300)
                     if magnitudes:
@@ -128,14 +130,17 @@ def test_compiled_series_plan_tables_equal_the_numpy_reference(n, regular):
     r_c = layers.basis_centre(0.0 if regular else r[0], r[-1])
     plan = layers.series_block_plan(n, regular, r, r_c)
     B, B_abs, log_sizes = layers._plan_tables(plan.unit, r, r_c)
-    assert np.all(np.abs(plan.B - B) <= 2 * EPS * np.abs(B))
-    assert np.all(np.abs(plan.B_magnitudes - B_abs) <= 2 * EPS * B_abs)
+    plan_B, plan_B_abs, plan_log_sizes = plan.tables()
+    assert np.all(np.abs(plan_B - B) <= 2 * EPS * np.abs(B))
+    assert np.all(np.abs(plan_B_abs - B_abs) <= 2 * EPS * B_abs)
     finite = np.isfinite(log_sizes)
-    assert np.array_equal(finite, np.isfinite(plan._log_sizes))
-    assert np.all(np.abs(plan._log_sizes[finite] - log_sizes[finite]) <= 1e-13)
+    assert np.array_equal(finite, np.isfinite(plan_log_sizes))
+    assert np.all(np.abs(plan_log_sizes[finite] - log_sizes[finite]) <= 1e-13)
+    # only the unit plan's nonzero coefficients are stored: the others are 0 in the reference
+    assert plan.values.size == plan.unit.nonzero.size * len(r) < B.size / 3
     for log_y_p, log_y_s in ((-80.0, -80.0), (-5.0, -3.0), (0.0, 2.5), (3.0, 4.5)):
         assert np.array_equal(plan._needed(log_y_p, log_y_s),
-                              layers._powers_needed(plan._log_sizes, plan.unit.from_p, log_y_p, log_y_s))
+                              layers._powers_needed(plan_log_sizes, plan.unit.from_p, log_y_p, log_y_s))
 
 
 @pytest.mark.parametrize("params", [PAPER, PRESETS["water"], PAPER.replace(c1=float("inf"), c2=float("inf"))])
@@ -202,3 +207,80 @@ def test_series_plans_are_built_only_where_a_batch_is_summed_from_its_series():
     assert [p is not None for p in asm._plans] == [True, True, False, False]
     asm(np.array([1e-3j]))
     assert [p is not None for p in asm._plans] == [True, True, True, False]
+
+
+@pytest.mark.parametrize("points", [16, 32, 48, 64, 256, 2048])
+def test_compiled_circle_statistics_equal_the_numpy_reference(points):
+    """log D of polynomials with roots inside, on and outside circles: the same status and winding,
+    the moments, tail and head to rounding of the largest Fourier coefficient (NumPy's FFT against
+    the kernel's radix-2 or direct DFT), and a winding of 0 and -inf for a value not finite."""
+    rng = np.random.default_rng(points)
+    statuses = set()
+    for trial in range(40):
+        roots = rng.uniform(0.2, 3.0, 4) * np.exp(2j * np.pi * rng.uniform(0, 1, 4))
+        radius = rng.uniform(0.5, 2.5)
+        z = rootfind.circle_points(radius, points)
+        logd = np.log(np.prod(z[:, None] - roots[None, :], axis=1) * rng.uniform(0.1, 10))
+        if trial == 39:
+            logd[3] = complex(-np.inf, 0.0)
+        ref = rootfind.circle_statistics(logd, radius)
+        moments = np.empty(13, complex)
+        got = kernels.circle_statistics(logd, radius, 12, moments)
+        assert got[0] == ref[0] and got[1] == ref[1]
+        statuses.add(ref[0])
+        if ref[0] == 1:
+            scale = ref[4] + abs(np.log(radius)) + 1
+            assert abs(got[2] - ref[2]) <= 1e-12
+            assert abs(got[3] - ref[3]) <= 1e-13 * scale and abs(got[4] - ref[4]) <= 1e-13 * scale
+            p = np.arange(13)
+            assert np.all(np.abs(moments - ref[6]) <= 1e-13 * scale * p * radius**p + 1e-300)
+            assert got[5] == ref[5]
+        elif ref[0] == -1:
+            assert got[5] == -np.inf and got[1] == 0
+    assert statuses >= {1, -1}
+
+
+def test_compiled_halley_update_equals_the_numpy_reference():
+    """One polishing step from log D of a quadratic near (1e-12 .. 1e-1 relative) each root, some
+    roots done, an exact zero, previous steps that make it stall or accept: the same roots to
+    rounding, the same done flags and the same last steps to rounding."""
+    rng = np.random.default_rng(7)
+    for trial in range(2000):
+        k = int(rng.integers(1, 5))
+        z = (rng.standard_normal(k) + 1j * rng.standard_normal(k)) * 10.0 ** rng.uniform(-3, 3)
+        last = np.where(rng.random(k) < 0.3, rng.uniform(0, 1e-6, k), np.inf)
+        done = rng.random(k) < 0.2
+        idx = np.flatnonzero(~done)
+        if not idx.size:
+            continue
+        za = z[idx]
+        size = np.abs(za)
+        h = rootfind.newton_step(size)
+        root = za * (1 + 10.0 ** rng.uniform(-12, -1, idx.size) * np.exp(1j * rng.uniform(0, 6, idx.size)))
+        pts = rootfind.newton_points(za, h)
+        L = np.log((pts - np.tile(root, 3)) * (pts - 3 * np.tile(root, 3) - 1)) + rng.uniform(-5, 5)
+        if trial % 50 == 0:
+            L[0] = complex(-np.inf, 0.0)
+        ref = [z.copy(), last.copy(), done.copy()]
+        got = [z.copy(), last.copy(), done.copy()]
+        rootfind._halley_update(*ref, idx, L, size, h, 4e-15, 1e-10)
+        kernels.halley_update(*got, idx, L, size, h, 4e-15, 1e-10, rootfind.HALLEY_DONE)
+        assert np.array_equal(got[2], ref[2])
+        assert np.all(np.abs(got[0] - ref[0]) <= 4 * EPS * np.abs(ref[0]))
+        finite = np.isfinite(ref[1])
+        assert np.array_equal(finite, np.isfinite(got[1]))
+        assert np.all(np.abs(got[1][finite] - ref[1][finite]) <= 1e-12 * ref[1][finite] + 1e-300)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 5, 12, 40])
+def test_compiled_series_monomial_plan_equals_the_numpy_reference(n):
+    """The tables of the J and Y series (plain and with the leading term removed) of cores and
+    annuli, thin and thick: the same numbers to the last bit (the same operations in the same
+    order as ``np.add.at``)."""
+    for which in ((("J", False),), (("J", False), ("Y", False)), (("J", True), ("Y", True))):
+        for r in ((1.0, 1.1), (0.3, 0.3, 0.7), (1.1, 3.0), (2.0,)):
+            r_c = layers.basis_centre(r[0], r[-1]) if len(r) > 1 else 1.0
+            top, r_max, A = layers._series_plan.__wrapped__(n, which, r, r_c)
+            ref = layers._series_plan_reference(n, which, r, r_c)
+            assert (top, r_max) == ref[:2]
+            assert np.array_equal(A, ref[2])
