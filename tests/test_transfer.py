@@ -64,6 +64,28 @@ def test_high_frequency_leaves_the_polynomial_for_the_steps():
         assert np.all(np.abs(vals[p, 1] - _reference(stack, layer, 2, z)) <= 4 * EPS * mags[p, 1] + 1e-300)
 
 
+def test_the_low_degree_plan_serves_where_its_terms_fall_off_and_hands_over_elsewhere():
+    """The plan tried first (degree ``LOW_DEGREE``) gives the full plan's coefficients to rounding
+    for its degrees; at a frequency past it the points go to the degree-30 plan, and past that to
+    the steps, within one call, and every point still matches mpmath."""
+    stack = system.build_stack(PAPER, "both", "elastic")
+    layer = stack.layers[3]
+    st = _state(stack, layer, np.array([0.5 + 0.7j]))
+    low = transfer._plan_of(2, st, layer.r_in, layer.r_out, transfer.LOW_DEGREE)
+    full = transfer._plan_of(2, st, layer.r_in, layer.r_out)
+    J = transfer.LOW_DEGREE + 1
+    assert low.A.shape[0] == J
+    assert np.all(np.abs(low.A - full.A[:J]) <= 4 * EPS * np.abs(full.A[:J]).max(axis=(1, 2))[:, None, None])
+    # one point each: the low plan suffices, the full plan is needed, the steps are needed
+    Omega = np.array([0.5 + 0.7j, 800 + 50j, 3e4 + 1e3j])
+    st = _state(stack, layer, Omega)
+    assert low.block(st.rho_om2, False)[2].tolist() == [False, True, True]
+    assert full.block(st.rho_om2, False)[2].tolist() == [False, False, True]
+    vals, mags = transfer.transfer_block(2, st, layer.r_in, layer.r_out, magnitudes=True)
+    for p, z in enumerate(Omega):
+        assert np.all(np.abs(vals[p, 1] - _reference(stack, layer, 2, z)) <= 4 * EPS * mags[p, 1] + 1e-300)
+
+
 def test_compiled_transfer_kernels_equal_the_numpy_references():
     """The stepped kernel against :func:`solver.transfer.transfer_columns_reference` inside the
     layer (the fields' radii), and the polynomial plan's kernel against its NumPy form."""
