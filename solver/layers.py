@@ -489,7 +489,8 @@ class _UnitPlan:
             np.concatenate([g[i] for g in self.groups]) for i in (2, 3, 4, 5))
         self.degree = np.stack([g[6] for g in self.groups])                         # (groups, 4, C)
         #: the flat indices (row, 4, C) of the coefficients not 0 (about a fifth; a plan stores only
-        #: these), row by row: each one's row, its (q, c) as q C + c, and where each row's begin
+        #: these), row by row: each one's row, its (q, c) as q C + c, where each row's coefficients
+        #: begin (``row_ptr``), and each one's group and power
         self.nonzero = np.flatnonzero((self.alpha != 0) | (self.beta != 0) | (self.mag_alpha != 0)
                                       | (self.mag_beta != 0))
         self.nz_row = self.nonzero // (4 * C)
@@ -533,8 +534,8 @@ class _SeriesBlockPlan:
     radius's plan also had to fault in from fresh memory); :meth:`tables` gives B dense.  Only
     the powers that matter for the batch's largest |y| are used: for each group, the number of
     powers needed at ln max|y| (rounded up to a grid of step ``_LOG_STEP``) is worked out on first
-    use and cached with the indices of the rows of B it selects (the compiled loop reads those rows
-    in place)."""
+    use and cached with the indices of the rows of B it selects (the compiled loop makes those rows
+    dense for each batch)."""
 
     def __init__(self, n: int, regular: bool, r: tuple[float, ...], r_c: float):
         unit = _unit_plan(n, regular)

@@ -105,7 +105,7 @@ def _unwrap_phase(logd: np.ndarray) -> np.ndarray:
 
 
 def circle_statistics(logd: np.ndarray, radius: float, max_moment: int = 12):
-    """NumPy reference of :func:`solver.kernels.circle_statistics` (``tests/test_numerics.py``):
+    """NumPy reference of :func:`solver.kernels.circle_statistics` (``tests/test_kernels.py``):
     (status, winding, winding as a float, tail, head, min Re log D, moments) of log D at N equally
     spaced points of |z| = radius; status 1 where every phase step is below pi/4, 0 where one is
     not, -1 where a value is not finite (then the rest is 0 and -inf)."""
@@ -230,7 +230,7 @@ def polish(logf: LogF, guesses: np.ndarray, tol: float = 4e-15, max_iter: int = 
 
 def _halley_update(z, last, done, idx, L, size, h, tol, accept, halley_done=HALLEY_DONE) -> None:
     """NumPy reference of :func:`solver.kernels.halley_update`: one step of :func:`polish` for
-    the roots z[idx] (``tests/test_numerics.py``)."""
+    the roots z[idx] (``tests/test_kernels.py``)."""
     k = idx.size
     za = z[idx]
     ref = L[k:2 * k].real
