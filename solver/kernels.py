@@ -794,6 +794,26 @@ def series_inputs(fields, r_max2, codes, y, w):
 
 
 @_compiled
+def series_layer_inputs(omega, solid, rho_c, mu_c, inv_M_c, lam_over_M_c, eta_c, rc2_c, compressible, ks_c,
+                        fields, r_max2, codes, y, w, log_min, log_step):
+    """:func:`medium_state` into ``fields``, then :func:`series_inputs`, in one call (each call of a
+    compiled function costs a few microseconds whatever it does: a slider's batch has ~10 of
+    them per layer), and the grid indices of ln max|y| of ``layers._SeriesBlockPlan.layout``:
+    returns (max |y_p|, max |y_s|, index p, index s)."""
+    medium_state(omega, solid, rho_c, mu_c, inv_M_c, lam_over_M_c, eta_c, rc2_c, compressible, ks_c, fields)
+    peak = series_inputs(fields, r_max2, codes, y, w)
+    return peak[0], peak[1], _grid_index(peak[0], log_min, log_step), _grid_index(peak[1], log_min, log_step)
+
+
+@_compiled
+def _grid_index(y_max, log_min, log_step):
+    """``layers._SeriesBlockPlan._grid_index``: ln y_max rounded up to the grid, at least 0."""
+    if y_max <= 0.0:
+        return 0
+    return max(int(math.ceil((math.log(y_max) - log_min) / log_step)), 0)
+
+
+@_compiled
 def _dft(x):
     """The discrete Fourier transform sum_j x_j exp(-2 pi j i k / N) (NumPy's sign): radix-2
     (iterative Cooley-Tukey) for N a power of two, else the direct sum."""

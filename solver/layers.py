@@ -411,6 +411,8 @@ CANCELLED = 8 * np.finfo(float).eps
 #: grid in ln|y| of how many powers a batch needs (rounded up to the grid)
 _LOG_STEP = 0.25
 _LOG_MIN = -80.0
+#: (ln |y| at grid index 0, grid step), for :func:`solver.kernels.series_layer_inputs`
+SERIES_LOG_GRID = (_LOG_MIN, _LOG_STEP)
 
 
 #: power of r of each series (kind, rest): Jt_n ~ r^n, (Jt_n - r^n)/x ~ r^(n+2), Yt_n ~ r^-n, ...
@@ -630,7 +632,12 @@ class _SeriesBlockPlan:
     def layout_for(self, y_max) -> tuple:
         """For max |y| of each source (:meth:`arguments`): the number of powers ``top``, the rows
         of B and per feature its weight, source and power (those of :meth:`layout`)."""
-        top, rows, (weight, source, power) = self._layout(*self.layout(y_max))
+        return self.layout_at(*self.layout(y_max))
+
+    def layout_at(self, ip: int, i_s: int) -> tuple:
+        """:meth:`layout_for` from the grid indices of ln max|y| (:meth:`layout`; also given by
+        :func:`solver.kernels.series_layer_inputs`)."""
+        top, rows, (weight, source, power) = self._layout(ip, i_s)
         return top, rows, weight, source, power
 
     def features(self, st: MediumState, arguments: tuple[np.ndarray, np.ndarray] | None = None

@@ -26,7 +26,15 @@ from functools import lru_cache
 import numpy as np
 
 from . import budget, media
-from .layers import basis_centre, compiled, layer_block, series_block_plan, series_limit, series_weight_codes
+from .layers import (
+    SERIES_LOG_GRID,
+    basis_centre,
+    compiled,
+    layer_block,
+    series_block_plan,
+    series_limit,
+    series_weight_codes,
+)
 from .params import Parameters
 from .stack import Stack, paper
 from .transfer import transfer_block, transfer_columns, uses_transfer
@@ -259,17 +267,19 @@ class Assembler:
         kernels = compiled()
         for i, layer in enumerate(stack.layers):
             fields = np.empty((9, P), complex)     # media.state, compiled: its MediumState's rows
-            kernels.medium_state(omega, *self.constants[i], fields)
             src, dst, sign = self.places[i]
-            if not self.transfer[i]:
+            if self.transfer[i]:
+                kernels.medium_state(omega, *self.constants[i], fields)
+            else:
                 codes = self.weight_codes[i]
                 y, w = np.empty((P, 2), complex), np.empty((P, codes.shape[0]), complex)
-                y_max = kernels.series_inputs(fields, self.r_max2[i], codes, y, w)
+                _, y_s, ip, i_s = kernels.series_layer_inputs(omega, *self.constants[i], fields,
+                                                              self.r_max2[i], codes, y, w, *SERIES_LOG_GRID)
                 # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit
-                if y_max[1] <= self.limit:
+                if y_s <= self.limit:
                     # features @ B placed, in a compiled loop without forming the features
                     plan = self.plan(i)
-                    top, rows, weight, source, power = plan.layout_for(y_max)
+                    top, rows, weight, source, power = plan.layout_at(ip, i_s)
                     unit = plan.unit
                     kernels.series_entries(y, w, weight, source, power, top, rows, unit.row_ptr,
                                            unit.nz_qc, plan.values, 4 * plan.C, src, sign, dst, M,

@@ -284,3 +284,28 @@ def test_compiled_series_monomial_plan_equals_the_numpy_reference(n):
             ref = layers._series_plan_reference(n, which, r, r_c)
             assert (top, r_max) == ref[:2]
             assert np.array_equal(A, ref[2])
+
+
+def test_fused_series_layer_inputs_equal_the_separate_kernels():
+    """``series_layer_inputs`` gives the fields, y, w and max |y| of ``medium_state`` then
+    ``series_inputs`` bit for bit, and the grid indices of ``_SeriesBlockPlan.layout``."""
+    rng = np.random.default_rng(11)
+    for case, vessel in (("both", "elastic"), ("outer", "rigid"), ("vacuum", "rigid")):
+        stack = system.build_stack(PRESETS["water"], case, vessel)
+        asm = system.Assembler(stack, 3)
+        for scale in (0.0, 1e-6, 1.0, 30.0):
+            omega = stack.omega(scale * np.exp(2j * np.pi * rng.uniform(0, 1, 9)))
+            for i in range(len(stack.layers)):
+                codes = asm.weight_codes[i]
+                shapes = ((9, 9), (9, 2), (9, codes.shape[0]))
+                ref = [np.empty(shape, complex) for shape in shapes]
+                got = [np.empty(shape, complex) for shape in shapes]
+                kernels.medium_state(omega, *asm.constants[i], ref[0])
+                peak = kernels.series_inputs(ref[0], asm.r_max2[i], codes, ref[1], ref[2])
+                y_p, y_s, ip, i_s = kernels.series_layer_inputs(
+                    omega, *asm.constants[i], got[0], asm.r_max2[i], codes, got[1], got[2],
+                    *layers.SERIES_LOG_GRID)
+                assert all(np.array_equal(a, b) for a, b in zip(got, ref))
+                assert (y_p, y_s) == tuple(peak)
+                grid = layers._SeriesBlockPlan._grid_index
+                assert (ip, i_s) == (grid(float(peak[0])), grid(float(peak[1])))
