@@ -807,7 +807,8 @@ def series_layer_inputs(omega, solid, rho_c, mu_c, inv_M_c, lam_over_M_c, eta_c,
 
 @_compiled
 def _grid_index(y_max, log_min, log_step):
-    """``layers._SeriesBlockPlan._grid_index``: ln y_max rounded up to the grid, at least 0."""
+    """The grid index of ln y_max (``layers._SeriesBlockPlan.layout``): (ln y_max - log_min) /
+    log_step rounded up, at least 0 (0 for y_max <= 0)."""
     if y_max <= 0.0:
         return 0
     return max(int(math.ceil((math.log(y_max) - log_min) / log_step)), 0)
@@ -855,7 +856,7 @@ def circle_statistics(logd, radius, max_moment, moments):
     """The first pass of ``roots.sample_circle`` on log D at N equally spaced points of |z| =
     ``radius`` (its NumPy reference): phase steps wrapped to [-pi, pi), and where they are all
     below pi/4 (status 1; 0: a step too large, -1: a value not finite) the winding number, the
-    Fourier coefficients c_k of log D - j winding theta (a direct DFT, for small N) and from them
+    Fourier coefficients c_k of log D - j winding theta (:func:`_dft`) and from them
     the moments s_p = -p radius^p c_(-p) (into ``moments``, s_0 = winding).  Returns (status,
     winding, winding as a float, tail = max |c_k| for |k - N/2| < N/8, head = max |c_k| k >= 1,
     min Re log D)."""

@@ -598,10 +598,9 @@ class _SeriesBlockPlan:
 
     @staticmethod
     def _grid_index(y_max: float) -> int:
-        """ln max|y| rounded up to the grid (at least ``_LOG_MIN``)."""
-        if y_max <= 0.0:
-            return 0
-        return max(int(math.ceil((math.log(y_max) - _LOG_MIN) / _LOG_STEP)), 0)
+        """ln max|y| rounded up to the grid (at least ``_LOG_MIN``): the compiled one, which
+        :func:`solver.kernels.series_layer_inputs` uses too."""
+        return compiled()._grid_index(y_max, *SERIES_LOG_GRID)
 
     def arguments(self, st: MediumState) -> tuple[np.ndarray, np.ndarray]:
         """y = (kp^2, ks^2) r_max^2, shape (P, 2), and max |y| of each column."""

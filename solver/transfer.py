@@ -266,18 +266,13 @@ def transfer_block(n: int, st: MediumState, r_in: float, r_out: float, magnitude
         vals = np.zeros((0, 2, 4, 4), complex)
         return (vals, vals.real) if magnitudes else vals
     vals, mags, beyond = _plan_of(n, st, r_in, r_out, LOW_DEGREE).block(st.rho_om2, magnitudes)
-    if beyond.any():
-        idx = np.flatnonzero(beyond)
-        v, m, still = _plan_of(n, st, r_in, r_out).block(st.rho_om2[idx], magnitudes)
-        vals[idx] = v
-        mags[idx] = m
-        beyond = np.zeros_like(beyond)
-        beyond[idx[still]] = True
-    if beyond.any():
-        idx = np.flatnonzero(beyond)
-        v, m = _stepped(n, sub_state(st, idx), r_in, np.array([r_in, r_out]), magnitudes)
-        vals[idx] = v
-        mags[idx] = m
+    idx = np.flatnonzero(beyond)   # the points each next way is tried at
+    if idx.size:
+        v, m, beyond = _plan_of(n, st, r_in, r_out).block(st.rho_om2[idx], magnitudes)
+        vals[idx], mags[idx] = v, m
+        idx = idx[beyond]
+    if idx.size:
+        vals[idx], mags[idx] = _stepped(n, sub_state(st, idx), r_in, np.array([r_in, r_out]), magnitudes)
     return (vals, mags) if magnitudes else vals
 
 
