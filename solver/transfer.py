@@ -50,8 +50,8 @@ MAX_TERMS = 80
 DEGREE = 30
 #: ... and of the plan tried first (:func:`transfer_block`): at the frequencies of the paper's
 #: spectra the terms fall below 1e-20 of the sum by degree 3-5, and the plan's cost grows like its
-#: degree squared (a slider that moves the vessel's radius builds one at every step: 0.35 ms at
-#: degree 30)
+#: degree squared (a slider that moves the vessel's radius builds one at every step: ~0.4 ms at
+#: degree 30, ~0.13 ms at degree 7)
 LOW_DEGREE = 7
 
 
