@@ -656,8 +656,20 @@ class _SeriesBlockPlan:
         """The rows of B for ``layout`` (F, R 4 C) and the sums of the magnitudes each was computed
         from (its own rounding, plan time, up to 8 eps of these sums, counts as terms)."""
         _, rows, _ = self._layout(*layout)
-        B, B_abs, _ = self.tables()
-        return B[rows], B_abs[rows]
+        return self.dense_rows(rows)
+
+    def dense_rows(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rows ``rows`` (sorted) of B and of its magnitudes, dense (len(rows), R 4 C): the same as
+        those rows of :meth:`tables`, built from the nonzero coefficients of those rows only."""
+        unit, K4 = self.unit, 4 * self.C
+        at = np.full(unit.power_of_row.size, -1, dtype=np.int64)
+        at[rows] = np.arange(rows.size)
+        position = at[unit.nz_row]
+        kept = np.flatnonzero(position >= 0)
+        B, B_abs = np.zeros((rows.size, self.R, K4)), np.zeros((rows.size, self.R, K4))
+        B[position[kept], :, unit.nz_qc[kept]] = self.values[kept]
+        B_abs[position[kept], :, unit.nz_qc[kept]] = self.magnitudes[kept]
+        return B.reshape(rows.size, self.R * K4), B_abs.reshape(rows.size, self.R * K4)
 
     def block(self, st: MediumState, magnitudes: bool = False):
         """The block (P, R, 4, C); with ``magnitudes`` also the sums of the magnitudes of the

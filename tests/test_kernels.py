@@ -141,6 +141,10 @@ def test_compiled_series_plan_tables_equal_the_numpy_reference(n, regular):
     for log_y_p, log_y_s in ((-80.0, -80.0), (-5.0, -3.0), (0.0, 2.5), (3.0, 4.5)):
         assert np.array_equal(plan._needed(log_y_p, log_y_s),
                               layers._powers_needed(plan_log_sizes, plan.unit.from_p, log_y_p, log_y_s))
+    # the rows a block at a layout uses (the field path): the same as the dense tables' rows
+    for rows in (np.arange(plan_B.shape[0]), np.arange(1, plan_B.shape[0], 3), np.zeros(0, np.int64)):
+        dense, dense_abs = plan.dense_rows(rows)
+        assert np.array_equal(dense, plan_B[rows]) and np.array_equal(dense_abs, plan_B_abs[rows])
 
 
 @pytest.mark.parametrize("params", [PAPER, PRESETS["water"], PAPER.replace(c1=float("inf"), c2=float("inf"))])
