@@ -22,18 +22,6 @@ WORKER_ENV = {
 }
 
 
-#: glibc's allocator in the worker processes.  Dask sets MALLOC_TRIM_THRESHOLD_ = 64 kB there (to
-#: return freed memory to the OS), and any such variable turns off glibc's dynamic mmap threshold:
-#: every array above 128 kB (a field grid of 160 x 160 complex values is 400 kB) is then a fresh
-#: mmap, page-faulted in on first touch, and NumPy on the field grid ran 2.2x slower in a worker
-#: than in a plain process (field_data of the default view 38.6 against 17.8 ms).  These are the
-#: thresholds glibc's dynamic rule reaches by itself (mmap above 32 MB, trim above 64 MB free).
-WORKER_MALLOC = {
-    "MALLOC_MMAP_THRESHOLD_": 32 << 20,
-    "MALLOC_TRIM_THRESHOLD_": 64 << 20,
-}
-
-
 def scheduler_address(scheduler: str | None = None) -> str | None:
     """The cluster to use: ``scheduler``, else $MICRODISK_SCHEDULER; None (or 'local') = embedded."""
     address = scheduler or os.environ.get(ENV_SCHEDULER, "") or None
@@ -52,16 +40,13 @@ def local_cluster(workers: int | None = None, asynchronous: bool = False) -> Any
     """An embedded cluster of ``workers`` single-threaded worker processes (default: one per core).
 
     The scheduler queues every task it cannot start at once (``worker-saturation`` 1.0), so task
-    priorities decide what runs next, not the order in which tasks reached a worker.  The workers'
-    allocator keeps freed memory for reuse (:data:`WORKER_MALLOC`)."""
+    priorities decide what runs next, not the order in which tasks reached a worker."""
     import dask
     from distributed import LocalCluster
 
     for key, value in WORKER_ENV.items():  # inherited by the worker processes
         os.environ.setdefault(key, value)
-    dask.config.set({"distributed.scheduler.worker-saturation": 1.0,
-                     "distributed.nanny.pre-spawn-environ": {
-                         **dask.config.get("distributed.nanny.pre-spawn-environ", {}), **WORKER_MALLOC}})
+    dask.config.set({"distributed.scheduler.worker-saturation": 1.0})
     cluster = LocalCluster(
         n_workers=workers or default_workers(),
         threads_per_worker=1,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import time
 
 import pytest
@@ -28,18 +27,14 @@ def test_time_limit_stops_a_long_search():
 
 def test_stress_on_a_cluster_gives_the_rows_of_a_local_run(tmp_path):
     pytest.importorskip("distributed")
-    from solver.cluster import WORKER_MALLOC, close, connect
+    from solver.cluster import close, connect
 
     local, _ = stress.run(3, seed=11, count=1)
     client = connect(workers=1)
     try:
         remote, summary = stress.run(3, seed=11, count=1, out=tmp_path, client=client)
-        # the worker process's allocator keeps freed memory (Dask's own 64 kB trim threshold
-        # would make every array above 128 kB a fresh mmap)
-        worker_env = client.run(lambda: {k: os.environ.get(k) for k in WORKER_MALLOC})
     finally:
         close(client)
-    assert list(worker_env.values()) == [{k: str(v) for k, v in WORKER_MALLOC.items()}]
     assert [(r.sample, r.omega_nd_im, r.true_error) for r in remote] == \
         [(r.sample, r.omega_nd_im, r.true_error) for r in local]
     assert summary["silent_failures"] == 0 and (tmp_path / "stress.csv").exists()
