@@ -22,13 +22,15 @@ that loop), so no solver work holds its GIL.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import ctypes
 import gc
 import hashlib
 import logging
+import os
 import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from distributed import WorkerPlugin
@@ -133,6 +135,44 @@ def release_memory() -> None:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
     except (OSError, AttributeError):  # not glibc
         pass
+
+
+#: glibc mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+#: the heap a field task keeps while it runs (:func:`roomy_heap`)
+ROOMY_MMAP, ROOMY_TRIM = 32 << 20, 64 << 20
+
+
+@contextlib.contextmanager
+def roomy_heap() -> Iterator[None]:
+    """While inside: arrays up to 32 MB come from the heap and freed memory stays there for reuse.
+
+    Dask starts its workers with MALLOC_TRIM_THRESHOLD_ = 64 kB, which turns off glibc's dynamic
+    mmap threshold: every array above 128 kB (a field grid of 160 x 160 complex values is 400 kB)
+    is then a fresh mmap, page-faulted in on first touch, and the default view's field took 38.6 ms
+    in a worker against 17.8 ms in a plain process.  Set for the whole worker (its environment),
+    the same thresholds made the load benchmark's steps slower, so they hold only during a field's
+    computation; outside a process so started (no MALLOC_TRIM_THRESHOLD_), nothing changes."""
+    trim = os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    libc = _libc() if trim is not None else None
+    if libc is None:
+        yield
+        return
+    libc.mallopt(_M_MMAP_THRESHOLD, ROOMY_MMAP)
+    libc.mallopt(_M_TRIM_THRESHOLD, ROOMY_TRIM)
+    try:
+        yield
+    finally:
+        libc.mallopt(_M_MMAP_THRESHOLD, int(os.environ.get("MALLOC_MMAP_THRESHOLD_", 128 << 10)))
+        libc.mallopt(_M_TRIM_THRESHOLD, int(trim))
+
+
+def _libc():
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        return libc if hasattr(libc, "mallopt") else None
+    except OSError:  # not glibc
+        return None
 
 
 class WorkerSetup(WorkerPlugin):

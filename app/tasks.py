@@ -20,6 +20,7 @@ from solver.stack import paper
 from solver.sweep import SweepPoint, follow_step
 
 from .configs import configuration, description
+from .engine import roomy_heap
 from .trace import trace
 
 FIELD_SIZE = 160  # px: the field view's grid (size x size)
@@ -122,7 +123,7 @@ def field_data(params: Parameters, case: str, vessel: str, mode: Mode, quantity:
     ``phase`` rad), outlines, optional velocity arrows and streamlines (µm, float32); ``member``
     'sin': the other member of the degenerate pair, on the colour scale of the cos member
     (``scale``: the largest |value| of the cos member's grid)."""
-    with time_limit(seconds):
+    with time_limit(seconds), roomy_heap():
         t0 = time.perf_counter()
         shape = mode_shape(params, case, vessel, mode)
         t1 = time.perf_counter()
@@ -177,7 +178,7 @@ def stream_data(params: Parameters, case: str, vessel: str, mode: Mode, phase: f
                 member: str = "cos") -> tuple[np.ndarray, np.ndarray]:
     """The streamlines of :func:`field_data` alone (x, y in µm, float32, NaN-separated): the field view
     shows the field first and draws these when they arrive (they cost ~2/3 of the field's time)."""
-    with time_limit(seconds):
+    with time_limit(seconds), roomy_heap():
         t0 = time.perf_counter()
         shape = mode_shape(params, case, vessel, mode)
         xy = _stream_xy(shape, _drawn_phase(shape, phase), member)

@@ -1009,3 +1009,51 @@ def test_deferred_page_work_waits_while_sessions_have_input(monkeypatch):
         assert len(ran) == 2 and 0.2 * 0.9 <= ran[1] - t0 < 0.45
 
     run(main)
+
+
+ROOMY_PROBE = """
+import resource, numpy as np
+from app.engine import roomy_heap
+
+def faults(repeat=20):
+    def step():   # two 400 kB arrays at once (above glibc's 128 kB mmap threshold), then freed
+        a = np.empty(51200)
+        a[:] = 1.0
+        b = 2 * a
+        del a, b
+    step()
+    start = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(repeat):
+        step()
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - start
+
+outside = faults()
+with roomy_heap():
+    inside = faults()
+after = faults()
+print(outside, inside, after)
+"""
+
+
+@pytest.mark.parametrize("dask_env", [True, False])
+def test_a_field_task_reuses_its_heap_in_a_worker_and_nothing_changes_elsewhere(dask_env):
+    """Dask's MALLOC_TRIM_THRESHOLD_ makes every array above 128 kB a fresh mmap, page-faulted in on
+    each use; inside roomy_heap() (the field tasks) such arrays come from the heap and are reused,
+    and the thresholds are back when it ends.  Without that variable (not a Dask worker) it does
+    nothing."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+    if dask_env:
+        env["MALLOC_TRIM_THRESHOLD_"] = "65536"
+    out = subprocess.run([sys.executable, "-c", ROOMY_PROBE], env=env, capture_output=True, text=True,
+                         check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
+    outside, inside, after = map(int, out.stdout.split())
+    # 20 steps of 2 arrays of 100 pages each
+    if dask_env:
+        assert outside > 2000 and after > 2000   # each array a fresh mmap, before and after
+        assert inside < 100                      # reused from the heap, not faulted in again
+    else:   # no change: as glibc's own thresholds do it (this pattern is trimmed and regrown)
+        assert abs(inside - outside) < 0.2 * max(outside, 100)
