@@ -209,3 +209,20 @@ def test_an_n0_torsional_mode_has_its_azimuthal_velocity():
     assert np.allclose(vt, 1j * sh.omega * V, rtol=1e-12) and abs(V) > 0.5e-9
     assert np.abs(vr).max() < 1e-9 * np.abs(vt).max()
     assert np.nanmax(np.abs(sh.grid("vorticity", 40).values)) > 0
+
+
+def test_the_field_path_builds_only_the_series_rows_it_uses(monkeypatch):
+    """A mode shape and its grid use the rows of the sparse series plans they need
+    (``dense_rows``), never the whole plan densified with its log sizes (``tables()``, the NumPy
+    reference: 1.5 ms a call, which once made the explorer's field 2.5x slower)."""
+    from solver import layers
+
+    def whole_plan(self):
+        raise AssertionError("the field path densified a whole series plan")
+
+    monkeypatch.setattr(layers._SeriesBlockPlan, "tables", whole_plan)
+    p = PAPER.replace(a3=PAPER.a3 * 1.013)   # radii of their own: new plans
+    mode = find_modes(p, "both", "rigid", 2, 1).modes[0]
+    shape = mode_shape(p, "both", "rigid", mode)
+    assert np.isfinite(shape.grid("speed", 40, 0.0).values).any()
+    assert np.isfinite(shape.radial(np.array([0.5 * p.a1]))["U"]).all()
