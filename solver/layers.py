@@ -573,14 +573,10 @@ class _SeriesBlockPlan:
         """B (rows, R 4 C) and its magnitudes dense, and the log sizes (groups, powers, R 4 C) of
         :func:`_plan_tables` (0 and -inf where a coefficient is 0): for the NumPy reference."""
         unit, K4 = self.unit, 4 * self.C
-        rows, entries = unit.power_of_row.size, self.R * K4
-        B, B_abs = np.zeros((rows, entries)), np.zeros((rows, entries))
-        log_sizes = np.full((len(unit.groups), int(unit.power_of_row.max()) + 1, entries), -np.inf)
+        B, B_abs = self.dense_rows(np.arange(unit.power_of_row.size))
+        log_sizes = np.full((len(unit.groups), int(unit.power_of_row.max()) + 1, self.R * K4), -np.inf)
         for i in range(self.R):
-            j = i * K4 + unit.nz_qc
-            B[unit.nz_row, j] = self.values[:, i]
-            B_abs[unit.nz_row, j] = self.magnitudes[:, i]
-            log_sizes[unit.nz_group, unit.nz_power, j] = self.log_values[:, i]
+            log_sizes[unit.nz_group, unit.nz_power, i * K4 + unit.nz_qc] = self.log_values[:, i]
         return B, B_abs, log_sizes
 
     def _layout(self, ip: int, i_s: int):
