@@ -771,10 +771,9 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     R = 1.5 * mags[-1] if len(mags) <= count else math.sqrt(mags[count - 1] * mags[count])
     # only the guesses inside the circle matter (a root that moved in is caught by the count)
     g = g[: max(count, int(np.sum(mags < R)))]
+    # the circle alone in the first batch: the guesses' own polish (below) is needed only where
+    # the circle's moments do not locate the roots
     batch = rootfind.BatchedLogF(logf)
-    # the circle only: the guesses' own polish (below) is needed only where the circle's moments
-    # do not locate the roots
-    batch.prefetch(rootfind.circle_points(R, _WARM_POINTS))
     z, conv = None, None
     evals = 0
     circle, _ = rootfind.sample_circle(batch, R, points=_WARM_POINTS, max_points=_WARM_POINTS,

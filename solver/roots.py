@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -57,7 +58,15 @@ def noise_level(values: np.ndarray, order: int = 4) -> float:
 
 def circle_points(radius: float, points: int = 32) -> np.ndarray:
     """The sample points of :func:`sample_circle` on |z| = radius."""
-    return radius * np.exp(2j * np.pi * np.arange(points) / points)
+    return radius * _unit_circle(points)
+
+
+@lru_cache(maxsize=32)
+def _unit_circle(points: int) -> np.ndarray:
+    """exp(2 pi j k / points), k = 0 .. points - 1 (read-only: shared by every circle)."""
+    ring = np.exp(2j * np.pi * np.arange(points) / points)
+    ring.flags.writeable = False
+    return ring
 
 
 def newton_step(size: np.ndarray) -> np.ndarray:

@@ -214,6 +214,17 @@ def assembler(stack: Model, n: int) -> Assembler:
 _NO_MAGNITUDES = np.empty((1, 1))
 
 
+@lru_cache(maxsize=256)
+def _layer_setup(layer: Layer, n: int, length: float, stress: float) -> tuple:
+    """What an :class:`Assembler` needs of one layer at n, cached: a slider that moves one radius
+    builds a new model at each step whose other layers are the same.  (transfer layer?, the
+    radii of its rows (shared: not to be written), r_max^2, its series weights' codes, its medium's constants
+    for the compiled state)."""
+    radii = layer_radii(layer)
+    return (layer.transfer(n), radii, float(radii.max()) ** 2, series_weight_codes(n, layer.regular),
+            media.state_constants(layer.medium, length, stress))
+
+
 class Assembler:
     """M(Omega) of one model and n in a few array operations.
 
@@ -232,18 +243,15 @@ class Assembler:
         self._plans: list = [None] * len(stack.layers)   # per layer: its series plan, or None
         #: per layer: (src, dst, sign), :func:`_places`
         self.places = _places(tuple(layer.regular for layer in stack.layers), stack.inner, stack.outer)
+        #: per layer: whether it is a transfer layer, the radii of its rows, r_max^2, the codes of
+        #: its series weights and its medium's constants (:func:`_layer_setup`)
+        self.transfer, self.radii, self.r_max2, self.weight_codes, self.constants = map(list, zip(
+            *(_layer_setup(layer, n, stack.length, stack.stress) for layer in stack.layers)))
         #: the columns of transfer layers keep their scale: O(1) by construction, and one of
         #: them can hold a single nonzero entry (n = 0, a free inner surface: the column of U or
         #: V at r_in reaches only the rows at r_out), whose own scale would divide out a root
-        self.transfer = [layer.transfer(n) for layer in stack.layers]
-        self.unscaled = np.concatenate([np.full(layer.ncols, transfer)
-                                        for layer, transfer in zip(stack.layers, self.transfer)])
-        #: per layer: the radii of its rows; of a series layer r_max^2 and its weights' codes
-        self.radii = [layer_radii(layer) for layer in stack.layers]
-        self.r_max2 = [float(r.max()) ** 2 for r in self.radii]
-        self.weight_codes = [series_weight_codes(n, layer.regular) for layer in stack.layers]
-        self.constants = [media.state_constants(layer.medium, stack.length, stack.stress)
-                          for layer in stack.layers]
+        self.unscaled = np.repeat(np.array(self.transfer, dtype=bool),
+                                  [layer.ncols for layer in stack.layers])
 
     def plan(self, i: int):
         """The series plan of layer i (built on first use, shared through
@@ -322,5 +330,8 @@ def log_det(stack: Model, n: int, Omega) -> np.ndarray:
     budget.check()
     M, logscale = assemble(stack, n, Omega)
     sign, logabs = np.linalg.slogdet(M)
+    if sign.all():   # the usual case, without np.errstate's cost (~5 us a call); + 0j turns a
+        # sign's imaginary -0 into +0 (the branch of log on the negative real axis)
+        return logabs + np.log(sign + 0j) + logscale
     with np.errstate(divide="ignore"):
         return logabs + np.log(sign + 0j) + logscale

@@ -87,6 +87,14 @@ def _state_matrices(n: int, q_l, w, inv_M, inv_mu, rho_om2):
     return P0, P1, P2
 
 
+@lru_cache(maxsize=256)
+def _matrices_at_rest(n: int, q_l: float, w: float, inv_M: float, inv_mu: float):
+    """P0, P1, P2 of :func:`_state_matrices` at omega = 0, real (4, 4), cached (a slider that
+    moves a radius keeps the layer's material: :class:`_PolynomialPlan` at new radii)."""
+    at_rest = (np.array([v]) for v in (q_l, w, inv_M, inv_mu, 0.0))
+    return tuple(a[0].real.copy() for a in _state_matrices(n, *at_rest))
+
+
 def initial_basis(n: int) -> np.ndarray:
     """Phi(r_in) (4, 4): the unit vectors, but at n = 1 the first column is the rigid
     translation (U, V) = (1, -1) (u = e_x): carried exactly, its stresses stay O(omega^2) to
@@ -178,15 +186,15 @@ class _PolynomialPlan:
         E[2, 0] = E[3, 1] = -1.0
         t_step = STEP / (n + 1.0)
         m = max(1, math.ceil((r_out - r_in) / r_in / t_step))
-        grid = np.linspace(r_in, r_out, m + 1)
+        # (linspace's ends are r_in and r_out exactly)
+        grid = np.linspace(r_in, r_out, m + 1) if m > 1 else (r_in, r_out)
         A = np.zeros((J, 4, 4))
         A[0] = self.basis = initial_basis(n)
         absA = np.abs(A)
+        P0, P1, P2 = _matrices_at_rest(n, q_l, w, inv_M, inv_mu)
         for j in range(m):
             r0 = grid[j]
             t = (grid[j + 1] - r0) / r0
-            at_rest = (np.array([v]) for v in (q_l, w, inv_M, inv_mu, 0.0))   # x = 0
-            P0, P1, P2 = (a[0].real for a in _state_matrices(n, *at_rest))
             G = (P0 / r0 + P1 + P2 * r0, P1 + 2 * r0 * P2, r0 * P2)
             A, absA = compiled().transfer_polynomial_step(*G, r0 * E, t, A, absA, MAX_TERMS + 2 * J)
         self.A, self.absA = A, np.maximum(absA, np.abs(A))
