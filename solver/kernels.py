@@ -85,6 +85,10 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
     pot = np.zeros((2, 2, 3, R), np.complex128)        # (wave, function J/Y, f f' f'', radius)
     pm = np.zeros((2, 2, 3, R))                         # their magnitudes
     lgs = np.zeros((2, 2), np.complex128)
+    # y^e and |y^e| of a point summed from the series, shared by its columns (the same products,
+    # in the same order, as one running power per column)
+    powers = np.empty(series.shape[0], np.complex128)
+    abs_powers = np.empty(series.shape[0])
     for p in range(P):
         for w in range(2):
             k2 = kp2[p] if w == 0 else ks2[p]
@@ -92,18 +96,22 @@ def direct_block(n, r, r_c, r_in, r_out, regular, kp2, ks2, kp, ks, mu, lam_kp2,
             hv = h_p if w == 0 else h_s
             if abs(k2) * r_out * r_out <= series_limit:
                 y = k2 * (r_max * r_max)
+                power = 1.0 + 0j
+                for e in range(1, series.shape[0]):
+                    power = power * y
+                    powers[e] = power
+                    if magnitudes:
+                        abs_powers[e] = abs(power)
                 for fn in range(funcs):
                     for d in range(3):
                         for i in range(R):
                             col = (3 * fn + d) * R + i
                             acc = series[0, col] + 0j
                             macc = series_abs[0, col] if magnitudes else 0.0
-                            power = 1.0 + 0j
                             for e in range(1, series.shape[0]):
-                                power = power * y
-                                acc += power * series[e, col]
+                                acc += powers[e] * series[e, col]
                                 if magnitudes:
-                                    macc += abs(power) * series_abs[e, col]
+                                    macc += abs_powers[e] * series_abs[e, col]
                             pot[w, fn, d, i] = acc
                             pm[w, fn, d, i] = macc
                     lgs[w, fn] = 0.0
