@@ -118,6 +118,8 @@ def omega_scale(stack: Stack) -> float:
 
 #: half-widths (relative) of the brackets that test for a root on an axis
 _SNAP_WIDTHS = (1e-9, 1e-7, 1e-5, 1e-3)
+#: a candidate whose offset from the axis is below this fraction of |z| is on it (round-off)
+_AXIS_ROUNDOFF = 1e-12
 #: a root with |Re| (|Im| in vacuum) below this fraction of |z| is a candidate for the axis
 _AXIS_RTOL = 1e-5
 
@@ -185,16 +187,24 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
     error)], notes)."""
     mirrored = _mirrored(found)
     chosen = np.array(mirrored[:count], dtype=complex)
-    axis = []   # (index, t, axis direction)
+    roots = list(mirrored)
+    axis = []   # (index, t, axis direction): the candidates whose bracket is evaluated
     for i, z in enumerate(mirrored):
         if abs(z.real) < _AXIS_RTOL * abs(z):
-            axis.append((i, z.imag, 1j))
+            t, d = z.imag, 1j
         elif vacuum and abs(z.imag) < _AXIS_RTOL * abs(z):
-            axis.append((i, z.real, 1.0))
+            t, d = z.real, 1.0
+        else:
+            continue
+        if abs(z.real if d == 1j else z.imag) < _AXIS_ROUNDOFF * abs(z):
+            # the axis to round-off (Halley's and Newton's steps keep a root of a function real
+            # on the axis on it): no bracket needed (the usual case)
+            roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
+        else:
+            axis.append((i, t, d))
     snap_pts = [t * (1 + s * w) * d for _, t, d in axis for w in _SNAP_WIDTHS for s in (-1, 1)]
-    h = 1e-7 * np.abs(chosen)
     stencil = (chosen[:, None] * (1 + NOISE_STEP * _NOISE_OFFSETS[None, :])).ravel()
-    pts = np.concatenate([chosen, chosen + h, chosen - h, stencil, np.array(snap_pts, dtype=complex)])
+    pts = np.concatenate([chosen, stencil, np.array(snap_pts, dtype=complex)])
     # the magnitudes are needed at the k roots only, but one batch for all points costs ~0.1 ms
     # against ~0.4-0.6 ms for a second assembly
     M, logscale, magnitudes = system.assemble(stack, n, pts, magnitudes=True)
@@ -202,18 +212,20 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
     m = _NOISE_OFFSETS.size
     quality = []
     # the stencils' and the snap brackets' determinants in one call (each matrix on its own)
-    sign_all, logabs = np.linalg.slogdet(M[3 * k:]) if k else (None, None)
+    sign_all, logabs = np.linalg.slogdet(M[k:]) if k else (None, None)
     if k:
         sign = sign_all[:k * m]
-        log_d = (logabs[:k * m] + np.log(sign) + logscale[3 * k:3 * k + k * m]).reshape(k, m)
+        log_d = (logabs[:k * m] + np.log(sign) + logscale[k:k + k * m]).reshape(k, m)
+    # M' at a root: the central difference of the stencil's two middle points, z (1 -+ NOISE_STEP / 2)
+    mid = k + m // 2
     for i in range(k):
         u, s, vh = np.linalg.svd(M[i])
         x, y = vh[-1].conj(), u[:, -1]
-        sens = abs(y.conj() @ ((M[k + i] - M[2 * k + i]) / (2 * h[i])) @ x)
+        slope = (M[mid + i * m] - M[mid + i * m - 1]) / (NOISE_STEP * chosen[i])
+        sens = abs(y.conj() @ slope @ x)
         err = _error_estimate(chosen[i], x, y, sens, log_d[i], magnitudes[i])
         quality.append((float(s[-1] / s[0]), err))
-    snap_from = 3 * k + k * m
-    roots = list(mirrored)
+    snap_from = k + k * m
     if axis:
         sign = sign_all[k * m:]
         cos = np.cos(np.angle(sign) + logscale[snap_from:].imag).reshape(len(axis), len(_SNAP_WIDTHS), 2)
@@ -224,10 +236,7 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
                 abs(other - mirrored[i]) <= 2 * _SNAP_WIDTHS[w] * abs(mirrored[i])
                 for m, other in enumerate(mirrored) if m != i)
             z = mirrored[i]
-            off = abs(z.real if d == 1j else z.imag) / abs(z)
-            # a sign change across the bracket proves it; an offset below 1e-12 is the axis to
-            # round-off (Halley's and Newton's steps keep a root of a function real on the axis on it)
-            if (alone and cos[j, w, 0] * cos[j, w, 1] < 0) or off < 1e-12:
+            if alone and cos[j, w, 0] * cos[j, w, 1] < 0:   # a sign change across the bracket proves it
                 roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
     notes = []
     for z in found:

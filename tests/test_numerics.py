@@ -194,3 +194,29 @@ def test_single_threaded_blas_limits_and_restores_the_threads():
             with single_threaded_blas():
                 assert counts() == {1}
             assert counts() == {outer}
+
+
+def test_the_axis_bracket_is_evaluated_only_for_a_root_off_the_axis_beyond_round_off(monkeypatch):
+    """An overdamped root that the polish left on the imaginary axis to round-off is snapped
+    without the 8 points of its bracket (the finalize batch: the root and its 16-point noise
+    stencil); one moved off the axis by 1e-8 of its size gets the bracket, whose sign change
+    puts it back on the axis."""
+    from solver import modes
+
+    stack = system.build_stack(PAPER, "both", "rigid")
+    z = find_modes(PAPER, "both", "rigid", 2, 1).modes[0].Omega
+    assert z.real == 0.0 and z.imag > 0
+    sizes = []
+    assemble = system.assemble
+
+    def counted(stack, n, Omega, magnitudes=False):
+        if magnitudes:
+            sizes.append(len(Omega))
+        return assemble(stack, n, Omega, magnitudes)
+
+    monkeypatch.setattr(system, "assemble", counted)
+    roots, quality, _ = modes._finalize(stack, 2, [complex(1e-14 * z.imag, z.imag)], 1, False)
+    assert sizes == [1 + 16] and roots == [z]
+    roots, quality, _ = modes._finalize(stack, 2, [complex(1e-8 * z.imag, z.imag)], 1, False)
+    assert sizes == [17, 1 + 16 + 8] and roots == [z]
+    assert quality[0][1] < 1e-10
