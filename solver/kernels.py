@@ -363,6 +363,40 @@ def series_powers_needed(log_values, nz_group, nz_power, nz_qc, K4, from_p, log_
 
 
 @_compiled
+def series_layout(log_values, nz_group, nz_power, nz_qc, K4, from_p, log_y_p, log_y_s, log_tol,
+                  group_of_row, power_of_row, weight_of_group, source_of_group):
+    """``layers._SeriesBlockPlan._layout`` in one call: the powers each group needs
+    (:func:`series_powers_needed`), then the number of powers ``top`` (the largest), the rows of
+    B kept (a row's power below its group's need, in order) and per kept row its weight, source
+    and power."""
+    G = weight_of_group.shape[0]
+    needed = np.empty(G, np.int64)
+    series_powers_needed(log_values, nz_group, nz_power, nz_qc, K4, from_p, log_y_p, log_y_s, log_tol,
+                         needed)
+    kept = 0
+    for k in range(power_of_row.shape[0]):
+        if power_of_row[k] < needed[group_of_row[k]]:
+            kept += 1
+    rows = np.empty(kept, np.int64)
+    weight = np.empty(kept, np.int64)
+    source = np.empty(kept, np.int64)
+    power = np.empty(kept, np.int64)
+    f = 0
+    for k in range(power_of_row.shape[0]):
+        g = group_of_row[k]
+        if power_of_row[k] < needed[g]:
+            rows[f] = k
+            weight[f] = weight_of_group[g]
+            source[f] = source_of_group[g]
+            power[f] = power_of_row[k]
+            f += 1
+    top = 0
+    for g in range(G):
+        top = max(top, needed[g])
+    return top, rows, weight, source, power
+
+
+@_compiled
 def _matmul4(a, b, out):
     for i in range(4):
         for j in range(4):

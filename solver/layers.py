@@ -584,12 +584,15 @@ class _SeriesBlockPlan:
         feature its weight (index into ``weights``), source (0: y_p, 1: y_s) and power."""
         key = (ip, i_s)
         if key not in self._cache:
-            needed = self._needed(_LOG_MIN + ip * _LOG_STEP, _LOG_MIN + i_s * _LOG_STEP)
+            # one compiled call (a new plan, at every step of a slider that moves a radius, needs
+            # ~3 layouts: its circle's, its polish's and its finalize's batch); the NumPy form:
+            # rows = flatnonzero(power_of_row < needed[group_of_row]), the features those rows'
             unit = self.unit
-            rows = np.flatnonzero(unit.power_of_row < needed[unit.group_of_row])
-            group = unit.group_of_row[rows]
-            features = (unit.weight_of_group[group], unit.source_of_group[group], unit.power_of_row[rows])
-            self._cache[key] = int(needed.max()), rows, features
+            top, rows, weight, source, power = compiled().series_layout(
+                self.log_values, unit.nz_group, unit.nz_power, unit.nz_qc, 4 * self.C, unit.from_p,
+                _LOG_MIN + ip * _LOG_STEP, _LOG_MIN + i_s * _LOG_STEP, math.log(SERIES_TOL),
+                unit.group_of_row, unit.power_of_row, unit.weight_of_group, unit.source_of_group)
+            self._cache[key] = top, rows, (weight, source, power)
         return self._cache[key]
 
     @staticmethod

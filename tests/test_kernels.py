@@ -141,6 +141,19 @@ def test_compiled_series_plan_tables_equal_the_numpy_reference(n, regular):
     for log_y_p, log_y_s in ((-80.0, -80.0), (-5.0, -3.0), (0.0, 2.5), (3.0, 4.5)):
         assert np.array_equal(plan._needed(log_y_p, log_y_s),
                               layers._powers_needed(plan_log_sizes, plan.unit.from_p, log_y_p, log_y_s))
+    # a batch's layout (its rows of B and their features, one compiled call) from the reference's
+    # powers needed
+    unit = plan.unit
+    for ip, i_s in ((0, 0), (40, 55), (80, 95), (200, 200)):
+        log_y = layers._LOG_MIN + np.array([ip, i_s]) * layers._LOG_STEP
+        needed = layers._powers_needed(plan_log_sizes, unit.from_p, *log_y)
+        rows = np.flatnonzero(unit.power_of_row < needed[unit.group_of_row])
+        group = unit.group_of_row[rows]
+        top, kept, (weight, source, power) = plan._layout(ip, i_s)
+        assert top == needed.max() and np.array_equal(kept, rows)
+        assert np.array_equal(weight, unit.weight_of_group[group])
+        assert np.array_equal(source, unit.source_of_group[group])
+        assert np.array_equal(power, unit.power_of_row[rows])
     # the rows a block at a layout uses (the field path): the same as the dense tables' rows
     for rows in (np.arange(plan_B.shape[0]), np.arange(1, plan_B.shape[0], 3), np.zeros(0, np.int64)):
         dense, dense_abs = plan.dense_rows(rows)
