@@ -792,8 +792,8 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
         # the circle's moments locate the roots inside it far better than the previous
         # parameters' roots do (see _WARM_POINTS): one polishing step instead of four
         start = _moment_starts(circle, inside)
-        if start.size >= count:
-            z, conv, evals = rootfind.polish(batch, start)
+        if start.size >= count:   # (its points are not needed again: not memoised)
+            z, conv, evals = rootfind.polish(batch.logf, start)
     if z is None or not conv.all() or len(rootfind.distinct([complex(v) for v in z], 1e-8)) < count:
         z, conv, ev = rootfind.polish(batch, g)
         evals += ev

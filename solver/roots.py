@@ -37,6 +37,11 @@ class BatchedLogF:
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         z = np.asarray(z, dtype=complex)
+        if not self.memo:   # the first batch (a circle): nothing to look up
+            values = self.logf(z)
+            self.calls += 1
+            self.memo.update(zip(z.tolist(), values.tolist()))
+            return values
         keys = z.tolist()
         missing = [k for k in keys if k not in self.memo]
         if missing:
