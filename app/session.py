@@ -322,16 +322,20 @@ class Explorer:
             await self._spectrum_step(req)
             return
         try:
-            await self._live_work()
+            # a position that came as the job ended was solved only by the chains still running
+            # then (or by none, for another case): the next round solves it for every n
+            while not await self._live_work():
+                pass
         finally:
             self._live_in_flight = False
         committed, self._commit_after_live = self._commit_after_live, None
         if committed is not None:
             await self._spectrum_step(committed)
 
-    async def _live_work(self) -> None:
-        """A slider drag.  The n are split into groups: the selected n alone (the first update of a
-        drag comes after one solve), the others interleaved (similar costs), LIVE_GROUPS_PER_WORKER
+    async def _live_work(self) -> bool:
+        """A slider drag; True when every n has been solved (or failed) at the newest position.
+        The n are split into groups: the selected n alone (the first update of a drag comes after
+        one solve), the others interleaved (similar costs), LIVE_GROUPS_PER_WORKER
         groups per worker.  The others start after the selected n's first solve (at most
         LIVE_HEAD_START_S later) and, after a release there, after its field (at most
         LIVE_FIELD_FIRST_S): on this 2-core machine they slowed both (bench_app, key press ->
@@ -352,6 +356,7 @@ class Explorer:
             solved = dict(self.spectra.get(shown.case, {}))
             position = dict.fromkeys(solved, shown)
         errors: dict[int, str] = {}
+        attempted: dict[int, SpectrumRequest] = {}    # n -> the position its group tried last
         fresh = asyncio.Event()
         field_started = False
 
@@ -394,6 +399,7 @@ class Explorer:
                     errors.pop(n, None)
                 solved.update(out)
                 position.update(dict.fromkeys(out, req))
+                attempted.update(dict.fromkeys(ns, req))
                 errors.update(errs)
                 done_for = req
                 fresh.set()
@@ -424,6 +430,8 @@ class Explorer:
         finally:
             drawing.cancel()
         trace(f"live roots: {1e3 * (time.perf_counter() - t0):.0f} ms")
+        newest = self._live_req
+        return all(attempted.get(n) is newest for n in newest.ns)
 
     async def _spectrum_step(self, req: SpectrumRequest) -> None:
         """The lowest roots first (foreground) and shown, then the higher roots and the overlaid

@@ -783,6 +783,10 @@ def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
                 break
         assert len(engine.submitted) > 1
         assert engine.submitted[1][1] - t < 0.5 * session.LIVE_HEAD_START_S   # at once, not on time-out
+        for _ in range(500):   # that drag's job done: its other n solved (under load, a while)
+            await asyncio.sleep(0.01)
+            if not ex.jobs.running("spectrum"):
+                break
         # a slow selected n holds the others back at most LIVE_HEAD_START_S
         engine.head.clear()
         engine.submitted.clear()
@@ -815,6 +819,55 @@ def test_a_drag_solves_the_selected_n_before_the_others(monkeypatch):
 
     run(main)
 
+
+
+def test_a_drag_position_that_arrives_as_a_live_job_ends_is_solved_for_every_n(monkeypatch):
+    """A live job whose selected n is solved while the other n are still running: a new position
+    that arrives then is picked up by the others' solves in flight, and once they end the job
+    solves it for the selected n too (it used to end there: the selected n kept the previous
+    position until the next input)."""
+
+    class Others(GatedEngine):
+        def __init__(self):
+            super().__init__()
+            self.others = asyncio.Event()
+            self.selected = None
+            self.solved: list[tuple[tuple[int, ...], float]] = []   # (ns, a1) of each live solve
+
+        async def modes_many(self, params, case, vessel, ns, count, priority, guesses=None, tasks=None):
+            if params.a1 > 5.15e-6 and self.selected not in ns:
+                await self.others.wait()
+            if params.a1 > 5.15e-6:
+                self.solved.append((tuple(ns), params.a1))
+            return {n: find_modes(params, case, vessel, n, count, high_precision=False) for n in ns}
+
+    async def main():
+        engine = Others()
+        engine.release()
+        ex = await shown_page(engine, monkeypatch)
+        selected = engine.selected = ex.state.n
+        ex.state.a1_um = 5.2                             # a live position
+        for _ in range(500):
+            await asyncio.sleep(0.01)
+            if ((selected,), 5.2e-6) in [(g, round(a, 12)) for g, a in engine.solved]:
+                break
+        await asyncio.sleep(0.3)                          # the others wait at the gate
+        ex.state.a1_um = 5.3                              # the next position, the job still running
+        await asyncio.sleep(0.05)
+        engine.others.set()
+        for _ in range(500):
+            await asyncio.sleep(0.01)
+            if any(selected in g and round(a, 12) == 5.3e-6 for g, a in engine.solved):
+                break
+        assert any(selected in g and round(a, 12) == 5.3e-6 for g, a in engine.solved), engine.solved
+        for _ in range(300):
+            await asyncio.sleep(0.01)
+            if not ex.jobs.running("spectrum"):
+                break
+        assert ex.shown.params.a1 == pytest.approx(5.3e-6)
+        ex._destroyed(None)
+
+    run(main)
 
 def test_the_field_is_shown_before_its_streamlines(monkeypatch):
     """The field view in two steps: the field, then its streamlines (their own task).  A new mode's
