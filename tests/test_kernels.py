@@ -292,15 +292,17 @@ def test_compiled_halley_update_equals_the_numpy_reference():
 @pytest.mark.parametrize("n", [0, 1, 2, 5, 12, 40])
 def test_compiled_series_monomial_plan_equals_the_numpy_reference(n):
     """The tables of the J and Y series (plain and with the leading term removed) of cores and
-    annuli, thin and thick: the same numbers to the last bit (the same operations in the same
-    order as ``np.add.at``)."""
+    annuli, thin and thick: the same numbers (the same operations in the same order as
+    ``np.add.at``), to the last bit where NumPy's array power is the C library's ``pow``, within
+    4 eps with NumPy 2.4.6 (2.1 eps measured), whose power differs from ``pow`` in the last bit of
+    some r^p."""
     for which in ((("J", False),), (("J", False), ("Y", False)), (("J", True), ("Y", True))):
         for r in ((1.0, 1.1), (0.3, 0.3, 0.7), (1.1, 3.0), (2.0,)):
             r_c = layers.basis_centre(r[0], r[-1]) if len(r) > 1 else 1.0
             top, r_max, A = layers._series_plan.__wrapped__(n, which, r, r_c)
             ref = layers._series_plan_reference(n, which, r, r_c)
             assert (top, r_max) == ref[:2]
-            assert np.array_equal(A, ref[2])
+            assert np.all(np.abs(A - ref[2]) <= 4 * EPS * np.abs(ref[2]))
 
 
 def test_fused_series_layer_inputs_equal_the_separate_kernels():
