@@ -67,9 +67,18 @@ SERIES_TERMS = 30
 HANKEL_LIMIT = 1.0  # |Im k| r_out above which an annulus uses a Hankel function
 
 
-def series_limit(n: int) -> float:
-    """|k r|^2 below which a layer is summed from the power series."""
-    return 4.0 * (n + 1)
+def series_limit(n: int, wide: bool = False) -> float:
+    """|k r|^2 below which a layer is summed from the power series: 4 (n + 1), where the series
+    keeps the accuracy of the Bessel functions (the error estimate is calibrated on it).
+
+    ``wide``: 8 (n + 1), for an evaluation that needs ~1e-10 relative only, a warm circle's count
+    and moments (:func:`solver.system.log_det`).  On 1,564 circles of the stress sampler within
+    0.7 of the singular radius (radii 0.7 |z_1| to 3 |z_last|), log D with the wide series agreed
+    with the standard evaluation to 9.5e-12 (median 0) and every winding number was the same;
+    with 12 (n + 1), to 8.8e-10.  The series then replaces ~8 Bessel calls a point on the circle
+    of a root at |k r|^2 near the standard limit (outer fluid, n = 5: 0.5 of the warm root's
+    time)."""
+    return (8.0 if wide else 4.0) * (n + 1)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -822,12 +831,14 @@ def _series_plan_abs(n: int, which: tuple, r: tuple[float, ...], r_c: float) -> 
     return np.abs(_series_plan(n, which, r, r_c)[2])
 
 
-def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False):
+def _compiled_direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False,
+                           limit: float | None = None):
     """:func:`_direct_block` in one compiled loop (:func:`solver.kernels.direct_block`): here
     only the Bessel functions, one SciPy call per function and wavenumber (orders n and n + 1
-    together), at the points not summed from the series.  Returns (vals, logs), with
-    ``magnitudes`` (vals, logs, magnitudes) as the reference."""
-    limit = series_limit(n)
+    together), at the points not summed from the series (|k r_out|^2 above ``limit``, default
+    :func:`series_limit`).  Returns (vals, logs), with ``magnitudes`` (vals, logs, magnitudes) as
+    the reference."""
+    limit = series_limit(n) if limit is None else limit
     which, radii = (_J,) if regular else (_J, _Y), tuple(r.tolist())
     inputs = []
     summed = False   # any point summed from the series (else its plan, new for new radii, is not built)
@@ -901,35 +912,38 @@ def _direct_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=F
     return (vals, logs, np.stack(mags, axis=-1)) if magnitudes else (vals, logs)
 
 
-def _bessel_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False):
+def _bessel_block(n, st: MediumState, r, r_c, r_in, r_out, regular, magnitudes=False, limit=None):
     """The Bessel-function block, compiled (:func:`_direct_block` is its NumPy reference)."""
-    return _compiled_direct_block(n, st, r, r_c, r_in, r_out, regular, magnitudes)
+    return _compiled_direct_block(n, st, r, r_c, r_in, r_out, regular, magnitudes, limit)
 
 
 def layer_block(n: int, st: MediumState, r: np.ndarray, r_in: float, r_out: float, regular: bool,
-                magnitudes: bool = False):
+                magnitudes: bool = False, wide: bool = False):
     """Basis columns of one layer at radii ``r`` (nondimensional).
 
     Returns ``vals`` of shape (P, R, 4, C) (rows U, V, S, T at each radius; C = 2 regular core,
     4 annulus) and ``logscale`` (P, C): column c is exp(logscale[:, c]) * vals[..., c].  With
     ``magnitudes``, also the sum of the magnitudes of the terms of each entry, shaped as ``vals``
     (each Bessel-function value one term): a running bound of its rounding error, in units of
-    eps.
+    eps.  ``wide``: the series over the wide range of :func:`series_limit` (~1e-10).
     """
     r = np.asarray(r, dtype=float)
     r_c = basis_centre(r_in, r_out)
-    small = np.abs(st.ks2) * r_out**2 <= series_limit(n)
+    limit = series_limit(n, wide)
+    small = np.abs(st.ks2) * r_out**2 <= limit
+    if wide:   # (the standard range needs no test of kp: there |kp| <= 1.75 |ks|, Assembler)
+        small &= np.abs(st.kp2) * r_out**2 <= limit
     if small.all():
         return _series_block(n, st, r, r_c, regular, magnitudes)
     if not small.any():
-        return _bessel_block(n, st, r, r_c, r_in, r_out, regular, magnitudes)
+        return _bessel_block(n, st, r, r_c, r_in, r_out, regular, magnitudes, limit)
     P = st.ks2.shape[0]
     C = 2 if regular else 4
     vals = np.zeros((P, len(r), 4, C), complex)
     logs = np.zeros((P, C), complex)
     mags = np.zeros((P, len(r), 4, C))
     series = _series_block(n, sub_state(st, small), r, r_c, regular, magnitudes)
-    direct = _bessel_block(n, sub_state(st, ~small), r, r_c, r_in, r_out, regular, magnitudes)
+    direct = _bessel_block(n, sub_state(st, ~small), r, r_c, r_in, r_out, regular, magnitudes, limit)
     vals[small], logs[small] = series[:2]
     vals[~small], logs[~small] = direct[:2]
     if not magnitudes:

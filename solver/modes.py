@@ -474,6 +474,9 @@ def find_modes(config, *args, n=None, count=None, guesses=None, high_precision=N
     def logf(z):
         return system.log_det(stack, n, z)
 
+    def counting_logf(z):   # a warm circle's: its count and moments need ~1e-10 only
+        return system.log_det(stack, n, z, wide=True)
+
     scale = omega_scale(description)
     key = (topology(description), n)
     notes: list[str] = []
@@ -481,7 +484,7 @@ def find_modes(config, *args, n=None, count=None, guesses=None, high_precision=N
     limit = 0.7 * singular_radius(stack)
     if guesses:
         zeros = structural_origin_zeros(*key)
-        warm = _warm(logf, guesses, count, zeros)
+        warm = _warm(logf, guesses, count, zeros, counting_logf)
         if warm is not None and warm[1] < limit:
             found, radius, in_disk, evals = warm
             positive, quality, more = _finalize(stack, n, found, count, vacuum)
@@ -770,11 +773,13 @@ def _moment_starts(circle, inside: int) -> np.ndarray:
     return located[located.real >= -1e-6 * np.abs(located)]
 
 
-def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
+def _warm(logf, guesses: list[complex], count: int, origin_zeros: int, counting_logf=None):
     """Polish ``guesses`` and count the roots inside one circle (argument principle).
 
-    Returns (roots, radius, count in the disk, evaluations), or None when the polish fails;
-    the caller compares the count with the roots found."""
+    ``counting_logf``: log D for the circle (default ``logf``), whose count and moments need
+    ~1e-10 only (the roots are polished on ``logf``): :func:`solver.system.log_det` with the wide
+    series.  Returns (roots, radius, count in the disk, evaluations), or None when the polish
+    fails; the caller compares the count with the roots found."""
     g = np.array(sorted(guesses, key=abs), dtype=complex)
     mags = np.abs(g)
     R = 1.5 * mags[-1] if len(mags) <= count else math.sqrt(mags[count - 1] * mags[count])
@@ -783,9 +788,10 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
     # the circle alone in the first batch: the guesses' own polish (below) is needed only where
     # the circle's moments do not locate the roots
     batch = rootfind.BatchedLogF(logf)
+    circles = rootfind.BatchedLogF(counting_logf or logf)
     z, conv = None, None
     evals = 0
-    circle, _ = rootfind.sample_circle(batch, R, points=_WARM_POINTS, max_points=_WARM_POINTS,
+    circle, _ = rootfind.sample_circle(circles, R, points=_WARM_POINTS, max_points=_WARM_POINTS,
                                        tail_tol=None)
     inside = circle.winding - origin_zeros if circle.resolved else 0
     if 0 < inside <= _WARM_MOMENT_ROOTS:
@@ -804,7 +810,7 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int):
         return None
     ev = 0
     if not circle.resolved:     # only the count is needed: a nearby radius where it is resolved
-        circle, ev = rootfind.resolved_circle(batch, R, tail_tol=None)
+        circle, ev = rootfind.resolved_circle(circles, R, tail_tol=None)
     if not circle.resolved:
         return None
     inside = circle.winding - origin_zeros

@@ -151,11 +151,13 @@ def layer_radii(layer: Layer) -> np.ndarray:
     return np.array([layer.r_out]) if layer.regular else np.array([layer.r_in, layer.r_out])
 
 
-def basis_columns(layer: Layer, n: int, st: media.MediumState, r: np.ndarray, magnitudes: bool = False):
+def basis_columns(layer: Layer, n: int, st: media.MediumState, r: np.ndarray, magnitudes: bool = False,
+                  wide: bool = False):
     """A layer's basis columns at radii r: :func:`solver.layers.layer_block` (vals, logscale[,
     magnitudes]), or for a transfer layer (:meth:`Layer.transfer`) Phi(r) with Phi(r_in) the
     initial basis and log-scales 0 (:func:`solver.transfer.transfer_block` at r_in and r_out,
-    :func:`solver.transfer.transfer_columns` elsewhere)."""
+    :func:`solver.transfer.transfer_columns` elsewhere).  ``wide``: the series over its wide
+    range (:func:`solver.layers.series_limit`)."""
     if layer.transfer(n):
         ends = r.size == 2 and r[0] == layer.r_in and r[1] == layer.r_out
         if magnitudes and not ends:
@@ -165,23 +167,24 @@ def basis_columns(layer: Layer, n: int, st: media.MediumState, r: np.ndarray, ma
         vals = out[0] if magnitudes else out
         logs = np.zeros((vals.shape[0], 4), complex)
         return (vals, logs, out[1]) if magnitudes else (vals, logs)
-    return layer_block(n, st, r, layer.r_in, layer.r_out, layer.regular, magnitudes)
+    return layer_block(n, st, r, layer.r_in, layer.r_out, layer.regular, magnitudes, wide)
 
 
-def assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
+def assemble(stack: Model, n: int, Omega, magnitudes: bool = False, wide: bool = False):
     """M for each Omega (array, nondimensional frequency): returns (M, logscale) with
     D(Omega) = det(M) * exp(logscale); M has shape (P, N, N), equilibrated.  With ``magnitudes``
     also |M|~, scaled alike: the sum of the magnitudes of the terms that make each entry, so that
     eps |M|~ bounds the rounding error of the entries (a running error bound, Higham, Accuracy
-    and Stability of Numerical Algorithms, Sec. 3.3)."""
-    out = _assemble(stack, n, Omega, magnitudes)
+    and Stability of Numerical Algorithms, Sec. 3.3).  ``wide``: the series over its wide range
+    (:func:`solver.layers.series_limit`: ~1e-10, for a circle that counts and locates roots)."""
+    out = _assemble(stack, n, Omega, magnitudes, wide)
     return (out[0], out[1], out[3]) if magnitudes else out[:2]
 
 
-def _assemble(stack: Model, n: int, Omega, magnitudes: bool = False):
+def _assemble(stack: Model, n: int, Omega, magnitudes: bool = False, wide: bool = False):
     """(equilibrated M, logscale, column scales[, term magnitudes]): the basis coefficients of a
     null vector x of the equilibrated M are x / column scales."""
-    return assembler(stack, n)(Omega, magnitudes)
+    return assembler(stack, n)(Omega, magnitudes, wide)
 
 
 @lru_cache(maxsize=64)
@@ -239,7 +242,7 @@ class Assembler:
 
     def __init__(self, stack: Model, n: int):
         self.stack, self.n, self.N = stack, n, stack.size
-        self.limit = series_limit(n)
+        self.limit, self.wide_limit = series_limit(n), series_limit(n, wide=True)
         self._plans: list = [None] * len(stack.layers)   # per layer: its series plan, or None
         #: per layer: (src, dst, sign), :func:`_places`
         self.places = _places(tuple(layer.regular for layer in stack.layers), stack.inner, stack.outer)
@@ -264,8 +267,9 @@ class Assembler:
                 basis_centre(layer.r_in, layer.r_out))
         return plan
 
-    def __call__(self, Omega, magnitudes: bool = False):
+    def __call__(self, Omega, magnitudes: bool = False, wide: bool = False):
         stack, N = self.stack, self.N
+        limit = self.wide_limit if wide else self.limit
         Omega = np.atleast_1d(np.asarray(Omega, dtype=complex))
         omega = stack.omega(Omega)
         P = Omega.shape[0]
@@ -281,10 +285,12 @@ class Assembler:
             else:
                 codes = self.weight_codes[i]
                 y, w = np.empty((P, 2), complex), np.empty((P, codes.shape[0]), complex)
-                _, y_s, ip, i_s = kernels.series_layer_inputs(omega, *self.constants[i], fields,
-                                                              self.r_max2[i], codes, y, w, *SERIES_LOG_GRID)
-                # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit
-                if y_s <= self.limit:
+                y_p, y_s, ip, i_s = kernels.series_layer_inputs(omega, *self.constants[i], fields,
+                                                                self.r_max2[i], codes, y, w, *SERIES_LOG_GRID)
+                # a series layer: max |ks r_out|^2 (r_max = r_out) below the limit (and, in the
+                # standard range, |kp| <= 1.75 |ks| inside 0.7 of the singular radius; the wide
+                # range tests kp too: a circle beyond that radius is evaluated, then rejected)
+                if y_s <= limit and (not wide or y_p <= limit):
                     # features @ B placed, in a compiled loop without forming the features
                     plan = self.plan(i)
                     top, rows, weight, source, power = plan.layout_at(ip, i_s)
@@ -294,7 +300,7 @@ class Assembler:
                                            magnitudes, plan.magnitudes,
                                            mags if magnitudes else _NO_MAGNITUDES)
                     continue
-            out = basis_columns(layer, self.n, media.MediumState(*fields), self.radii[i], magnitudes)
+            out = basis_columns(layer, self.n, media.MediumState(*fields), self.radii[i], magnitudes, wide)
             size = math.prod(out[0].shape[1:])   # (P, R, 4, C) flattened, P may be 0
             M[:, dst] = sign * out[0].reshape(P, size)[:, src]
             logscale += out[1].sum(axis=1)
@@ -324,11 +330,13 @@ def null_vector(stack: Model, n: int, Omega: complex) -> tuple[list[np.ndarray],
     return out, float(s[-1] / s[0])
 
 
-def log_det(stack: Model, n: int, Omega) -> np.ndarray:
+def log_det(stack: Model, n: int, Omega, wide: bool = False) -> np.ndarray:
     """log D(Omega) (complex, defined up to 2 pi j); -inf real part where M is exactly singular.
-    Raises :class:`solver.budget.ComputationTimeout` past the caller's time limit."""
+    ``wide``: the series over its wide range (~1e-10 relative, :func:`solver.layers.series_limit`),
+    for a circle that counts and locates roots.  Raises :class:`solver.budget.ComputationTimeout`
+    past the caller's time limit."""
     budget.check()
-    M, logscale = assemble(stack, n, Omega)
+    M, logscale = assemble(stack, n, Omega, wide=wide)
     sign, logabs = np.linalg.slogdet(M)
     if sign.all():   # the usual case, without np.errstate's cost (~5 us a call); + 0j turns a
         # sign's imaginary -0 into +0 (the branch of log on the negative real axis)

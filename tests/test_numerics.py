@@ -13,7 +13,8 @@ CONFIGS = [("vacuum", "rigid"), ("outer", "rigid"), ("both", "rigid"), ("both", 
 
 
 def _logdet_forced(stack, n, Omega, series, hankel, monkeypatch):
-    monkeypatch.setattr(layers, "series_limit", (lambda n: 1e12) if series else (lambda n: 0.0))
+    limit = 1e12 if series else 0.0
+    monkeypatch.setattr(layers, "series_limit", lambda n, wide=False: limit)
     monkeypatch.setattr(layers, "HANKEL_LIMIT", 0.0 if hankel else 1e12)
     return system.log_det(stack, n, Omega)
 
