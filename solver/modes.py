@@ -177,6 +177,11 @@ def _mirrored(found: list[complex]) -> list[complex]:
     return sorted(rootfind.distinct([complex(abs(z.real), z.imag) for z in found], 1e-8), key=abs)
 
 
+def _onto_axis(z: complex, d: complex) -> complex:
+    """z projected onto the axis of direction d (1j imaginary, 1.0 real)."""
+    return complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
+
+
 def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vacuum: bool):
     """Snap axis roots, keep Re >= 0, and estimate the quality of the ``count`` lowest: one batch.
 
@@ -199,7 +204,7 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
         if abs(z.real if d == 1j else z.imag) < _AXIS_ROUNDOFF * abs(z):
             # the axis to round-off (Halley's and Newton's steps keep a root of a function real
             # on the axis on it): no bracket needed (the usual case)
-            roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
+            roots[i] = _onto_axis(z, d)
         else:
             axis.append((i, t, d))
     snap_pts = [t * (1 + s * w) * d for _, t, d in axis for w in _SNAP_WIDTHS for s in (-1, 1)]
@@ -237,7 +242,7 @@ def _finalize(stack: system.Model, n: int, found: list[complex], count: int, vac
                 for m, other in enumerate(mirrored) if m != i)
             z = mirrored[i]
             if alone and cos[j, w, 0] * cos[j, w, 1] < 0:   # a sign change across the bracket proves it
-                roots[i] = complex(0.0, z.imag) if d == 1j else complex(z.real, 0.0)
+                roots[i] = _onto_axis(z, d)
     notes = []
     for z in found:
         if z.real < 0 and not any(abs(-z.conjugate() - w) <= 1e-7 * abs(w) for w in found):

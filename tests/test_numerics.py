@@ -90,6 +90,35 @@ def test_warm_start_matches_cold():
         assert a.Omega == pytest.approx(b.Omega, rel=1e-11)
 
 
+def test_wide_series_evaluates_the_warm_circle_like_the_standard_path():
+    """A warm circle is evaluated with the series over its wide range (``series_limit(n, wide=
+    True)``, ~1e-10): on circles about the lowest roots, inside 0.7 of the singular radius, D
+    agrees with the standard evaluation to 1e-10 at every point (so every winding number and
+    moment is the same), and in most configurations some points do take the wider series."""
+    import math
+
+    from solver.modes import singular_radius
+
+    differ = 0
+    for params in (PAPER, preset("water")):
+        for case, vessel in CONFIGS:
+            for n in (0, 2, 5, 12):
+                stack = system.build_stack(params, case, vessel)
+                a = sorted(abs(z) for z in find_modes(params, case, vessel, n, 3, high_precision=False).roots)
+                limit = 0.7 * singular_radius(stack)
+                radii = [R for R in (0.7 * a[0], 1.5 * a[0], math.sqrt(a[0] * a[1]), 3 * a[-1]) if R < limit]
+                assert radii
+                took_wide = False
+                for R in radii:
+                    pts = R * np.exp(2j * np.pi * (np.arange(64) + 0.5) / 64)
+                    std = system.log_det(stack, n, pts)
+                    wide = system.log_det(stack, n, pts, wide=True)
+                    assert np.all(np.abs(np.expm1(wide - std)) <= 1e-10), (case, vessel, n, R)
+                    took_wide |= not np.array_equal(wide, std)
+                differ += took_wide
+    assert differ >= 8     # of 32 (measured 13: the fluids' layers near the standard limit)
+
+
 def test_warm_start_through_a_widening_gap():
     """A dragged gap slider: each position 70 % wider than the last, warm-started from the previous
     roots.  The overdamped fluid roots descend as the gap widens, so roots move into the warm circle
