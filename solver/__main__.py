@@ -167,8 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--rereference", action="store_true",
                    help="no new samples: reference the roots of OUT/stress.csv that have none, at "
                         "higher precision, and rewrite it and its summary")
-    s.add_argument("--reuse", metavar="DIR",
-                   help="an earlier run of the same seed: its references and collocation counts are "
+    s.add_argument("--reuse", metavar="DIR|CSV",
+                   help="an earlier run of the same seed (its directory, or its stress CSV, .csv or "
+                        ".csv.gz as in docs/stress/): its references and collocation counts are "
                         "kept for roots (disks) that are the same to the last bit, its stored "
                         "references (runs since session ten) for roots that moved by rounding")
     _engine(s)
@@ -446,8 +447,12 @@ def cmd_stress(args) -> int:
         return 0 if summary["silent_failures"] == 0 else 1
     client = _client(args)
     try:
-        if args.reuse and not (Path(args.reuse) / "stress.csv").is_file():
-            raise UsageError(f"--reuse needs a stress.csv in that directory (no {args.reuse}/stress.csv)")
+        if args.reuse:
+            try:
+                stress.reuse_csv(Path(args.reuse))
+            except FileNotFoundError:
+                raise UsageError(f"--reuse needs an earlier run's directory with a stress.csv, or its "
+                                 f"CSV (.csv, .csv.gz): nothing at {args.reuse}") from None
         if args.reuse and Path(args.reuse).resolve() == Path(args.out).resolve():
             raise UsageError("--reuse and --out must be different directories (the run rewrites --out)")
         _, summary = stress.run(args.samples, args.seed, args.count, Path(args.out), progress, client,

@@ -12,6 +12,7 @@ the disk searched (argument principle) is compared with the independent Chebyshe
 from __future__ import annotations
 
 import csv
+import gzip
 import math
 import time
 import traceback
@@ -241,7 +242,8 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
     did) and ``summary.txt`` to ``out`` if given.  ``client``: a Dask distributed client
     (:func:`solver.cluster.connect`) to spread the samples over its workers; None runs here.
     The samples are drawn here from ``seed``, so both give the same rows (in another order).
-    ``reuse``: the directory of an earlier run of the same seed; its references and collocation
+    ``reuse``: an earlier run of the same seed (its directory, or its CSV, plain or gzipped:
+    :func:`reuse_csv`); its references and collocation
     counts are kept where a root (a disk) is the same to the last bit, and its stored references
     where a root moved by rounding (:func:`check_sample`): a change of the solver that keeps its
     results is checked in minutes (the references were 83 % of the time of 25 samples, the
@@ -249,7 +251,7 @@ def run(samples: int, seed: int = 0, count: int = 2, out: Path | None = None,
     moves them by rounding."""
     previous: dict[int, list[Row]] = {}
     if reuse is not None:
-        for r in load_rows(Path(reuse) / "stress.csv"):
+        for r in load_rows(reuse_csv(Path(reuse))):
             previous.setdefault(r.sample, []).append(r)
     rng = np.random.default_rng(seed)
     drawn = [(s, *random_case(rng)) for s in range(samples)]
@@ -327,11 +329,22 @@ def summarize(rows: list[Row], samples: int) -> dict:
     }
 
 
+def reuse_csv(path: Path) -> Path:
+    """The CSV of an earlier run: ``path/stress.csv`` for a directory, else ``path`` itself (a
+    ``.csv``, or a ``.csv.gz`` as kept in ``docs/stress/``).  Raises FileNotFoundError."""
+    csv_path = path / "stress.csv" if path.is_dir() else path
+    if not csv_path.is_file():
+        raise FileNotFoundError(f"no stress CSV at {csv_path}")
+    return csv_path
+
+
 def load_rows(path: Path) -> list[Row]:
-    """Rows of a ``stress.csv`` (to merge runs made in parallel with different seeds)."""
+    """Rows of a ``stress.csv`` (``.csv.gz``: gzipped) (to merge runs made in parallel with
+    different seeds, to reuse an earlier run's references)."""
     types = {f: t for f, t in Row.__annotations__.items()}
     rows = []
-    with open(path, newline="") as fh:
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt", newline="") as fh:
         for rec in csv.DictReader(fh):
             vals = {}
             for k, v in rec.items():   # a CSV of an older run may lack the newer columns

@@ -122,3 +122,25 @@ def test_a_moved_root_keeps_a_stored_reference_and_its_error_is_measured_again(t
     for a, b in zip(sorted(first, key=key), sorted(second, key=key), strict=True):
         assert b.true_error == pytest.approx(a.true_error, rel=1e-6, abs=1e-18)
         assert (a.reference_re, a.reference_im) == pytest.approx((b.reference_re, b.reference_im), rel=1e-15)
+
+
+def test_reuse_from_a_gzipped_csv(tmp_path, monkeypatch):
+    """``run(reuse=FILE.csv.gz)``, as the run kept in ``docs/stress/``: the same references as from
+    the run's directory, none computed again; a path with no CSV raises."""
+    import gzip
+    import shutil
+
+    first, _ = stress.run(2, seed=11, count=1, out=tmp_path / "a")
+    kept = tmp_path / "kept.csv.gz"
+    with open(tmp_path / "a" / "stress.csv", "rb") as src, gzip.open(kept, "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    monkeypatch.setattr(stress, "reference_root", lambda *a: pytest.fail("a reference computed again"))
+    second, summary = stress.run(2, seed=11, count=1, out=tmp_path / "b", reuse=kept)
+    roots = [r for r in first if r.index >= 0]
+    assert roots and summary["references_reused"] == len(roots)
+    key = lambda r: (r.sample, r.index)           # noqa: E731
+    for a, b in zip(sorted(first, key=key), sorted(second, key=key), strict=True):
+        assert (b.true_error, b.reference_re) == (a.true_error, a.reference_re)
+        assert b.reference_im == a.reference_im
+    with pytest.raises(FileNotFoundError):
+        stress.run(1, seed=11, count=1, reuse=tmp_path / "missing.csv.gz")
