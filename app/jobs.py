@@ -165,6 +165,20 @@ class SessionJobs:
             if self._tasks.get(name) is not None and self._generation.get(name) == gen:
                 self._tasks.pop(name, None)
 
+    def apply_later(self, delay_s: float, fn: Callable, *args: Any) -> None:
+        """:meth:`apply` ``fn(*args)`` (never stale) ``delay_s`` seconds from now, in a message of
+        its own (a document timeout callback); at once when there is no server session."""
+        doc = self.doc
+        if self.closed:
+            return
+        if doc is None or doc.session_context is None:
+            self.apply("later", None, fn, *args)
+            return
+        try:
+            doc.add_timeout_callback(lambda: self.apply("later", None, fn, *args), int(1e3 * delay_s))
+        except Exception:  # noqa: BLE001 - the session is being destroyed
+            self.close()
+
     def apply(self, name: str, gen: int | None, fn: Callable, *args: Any) -> None:
         """Run ``fn(*args)`` on the document (next tick, lock held, one message), unless job ``name``
         has been superseded since generation ``gen`` (None: never stale) or the session closed."""

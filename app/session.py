@@ -100,6 +100,10 @@ LIVE_GROUPS_PER_WORKER = 2
 #: and the complex plane at most every LIVE_PLANE_S (s); a drag's solves queue just below the
 #: foreground (a field, any session's committed roots go first)
 LIVE_PLANE_S = 0.4
+#: the complex plane is redrawn PLANE_AFTER_S (s) after the spectrum, in a message of its own, so
+#: that the browser paints the spectrum and the readout first (in one frame with them, the plane
+#: painted first: 20-50 ms of the spectrum's time after a key press, in the page's paint timings)
+PLANE_AFTER_S = 0.04
 LIVE_PRIORITY = FOREGROUND - 1
 #: the other n of a drag start after the selected n's first solve, or after this long (s)
 LIVE_HEAD_START_S = 0.15
@@ -145,6 +149,7 @@ class Explorer:
         self._url_settled = False  # the URL has been rewritten from the state once (after connecting)
         self._live_in_flight = False  # the spectrum job running is a live one (a slider is dragged)
         self._plane_drawn = 0.0  # when the complex plane was last redrawn (time.perf_counter)
+        self._plane_next: tuple | None = None  # the complex plane's next redraw, waiting (PLANE_AFTER_S)
         self._dragging = False  # live requests since the last committed one (the n shown may be of
         #                         different positions)
         self._live_req: SpectrumRequest | None = None  # the drag's newest position
@@ -520,8 +525,12 @@ class Explorer:
         now = time.perf_counter()
         if not self._dragging or now >= self._plane_drawn + LIVE_PLANE_S:
             # mid-drag the complex plane follows less often than the spectrum: each redraw of a plot
-            # costs the browser ~25-50 ms of painting on this machine (a CPU profile of a drag)
-            self.plane.update(main, st.units, sel)
+            # costs the browser ~25-50 ms of painting on this machine (a CPU profile of a drag);
+            # and it follows the spectrum's own frame (PLANE_AFTER_S; the newest roots then)
+            waiting = self._plane_next is not None
+            self._plane_next = (main, st.units, sel)
+            if not waiting:
+                self.jobs.apply_later(PLANE_AFTER_S, self._draw_plane)
             self._plane_drawn = now
         self._roots_args = (req.params, req.case, req.vessel, main)
         if self.state.tab == "roots":
@@ -532,6 +541,11 @@ class Explorer:
         self._refine_selected()
         trace(f"spectrum drawn{' (live)' if self._dragging else ''}: "
               f"{1e3 * (time.perf_counter() - t0):.0f} ms")
+
+    def _draw_plane(self) -> None:
+        args, self._plane_next = self._plane_next, None
+        if args is not None:
+            self.plane.update(*args)
 
     # ---- the selected root in high precision ---------------------------------------------------
     def _refine_selected(self) -> None:

@@ -253,6 +253,52 @@ POINT_JS = """
 """
 
 
+# Wraps the paint of the spectrum's and the complex plane's plot views: window.__paints lists
+# [figure name, start, end] on the page's clock.
+PAINTS_JS = """
+() => {
+  window.__paints = [];
+  for (const doc of Bokeh.documents) {
+    for (const name of ['md-spectrum-figure', 'md-complex-plane-figure']) {
+      const fig = doc.get_model_by_name(name);
+      const view = fig && Bokeh.index.find_one(fig);
+      if (view == null || view.__md_paint) continue;
+      const paint = view._actual_paint.bind(view);
+      view._actual_paint = (...args) => {
+        const t = performance.now();
+        const out = paint(...args);
+        window.__paints.push([name, t, performance.now()]);
+        return out;
+      };
+      view.__md_paint = true;
+    }
+  }
+  return window.__paints.length === 0;
+}
+"""
+
+
+def test_a_key_press_paints_the_spectrum_before_the_complex_plane(server, page):
+    """After a slider step the spectrum (and the readout) are painted first, the complex plane in a
+    later frame of its own (painted in the same frame, and first, it delayed the spectrum by 20-50
+    ms); the plane does follow with the new roots."""
+    page.goto(server)
+    before = wait_readout(page, 2)
+    wait_field(page)
+    page.wait_for_timeout(1000)
+    assert page.evaluate(PAINTS_JS)
+    handle = page.locator(".md-slider-gap_um .noUi-handle").first
+    handle.focus()
+    handle.press("ArrowRight")
+    page.wait_for_function("""() => ['md-spectrum-figure', 'md-complex-plane-figure'].every(
+        (name) => window.__paints.some((p) => p[0] === name))""", timeout=30_000)
+    paints = page.evaluate("() => window.__paints")
+    spectrum, plane = (next(p for p in paints if p[0] == name)
+                       for name in ("md-spectrum-figure", "md-complex-plane-figure"))
+    assert spectrum[2] <= plane[1], paints
+    assert abs_nd(page) != before
+
+
 def test_tap_in_spectrum_selects_mode(server, page):
     page.goto(server)
     before = wait_readout(page, 2)

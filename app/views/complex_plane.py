@@ -41,6 +41,7 @@ class ComplexPlaneView:
     def __init__(self, on_select: Callable[[int, int], None]) -> None:
         self.on_select = on_select
         self.fig = figure(
+            name="md-complex-plane-figure",  # found by name in the browser's paint timings
             height=HEIGHT,
             sizing_mode="stretch_width",
             tools="pan,wheel_zoom,box_zoom,reset,save,tap",

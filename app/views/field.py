@@ -80,6 +80,7 @@ class FieldView:
         self.phase.param.watch(lambda e: on_change(), "value_throttled")
         self.phase.param.watch(lambda e: on_change() if self.player.visible else None, "value")
         self.fig = figure(
+            name="md-field-figure",
             height=520,
             width=560,   # scaled down to the width there is (a narrow window), never up
             sizing_mode="scale_width",
