@@ -165,6 +165,12 @@ class SessionJobs:
             if self._tasks.get(name) is not None and self._generation.get(name) == gen:
                 self._tasks.pop(name, None)
 
+    @property
+    def served(self) -> bool:
+        """A server session's document (else :meth:`apply` and :meth:`apply_later` run at once)."""
+        doc = self.doc
+        return not self.closed and doc is not None and doc.session_context is not None
+
     def apply_later(self, delay_s: float, fn: Callable, *args: Any) -> None:
         """:meth:`apply` ``fn(*args)`` (never stale) ``delay_s`` seconds from now, in a message of
         its own (a document timeout callback); at once when there is no server session."""

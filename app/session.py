@@ -102,8 +102,11 @@ LIVE_GROUPS_PER_WORKER = 2
 LIVE_PLANE_S = 0.4
 #: the complex plane is redrawn PLANE_AFTER_S (s) after the spectrum, in a message of its own, so
 #: that the browser paints the spectrum and the readout first (in one frame with them, the plane
-#: painted first: 20-50 ms of the spectrum's time after a key press, in the page's paint timings)
+#: painted first: 20-50 ms of the spectrum's time after a key press, in the page's paint timings),
+#: and after the field the spectrum has started (its paint no longer competes with the field's
+#: computation and drawing on the 2 cores), at most PLANE_WAIT_S (s) later
 PLANE_AFTER_S = 0.04
+PLANE_WAIT_S = 0.6
 LIVE_PRIORITY = FOREGROUND - 1
 #: the other n of a drag start after the selected n's first solve, or after this long (s)
 LIVE_HEAD_START_S = 0.15
@@ -530,7 +533,7 @@ class Explorer:
             waiting = self._plane_next is not None
             self._plane_next = (main, st.units, sel)
             if not waiting:
-                self.jobs.apply_later(PLANE_AFTER_S, self._draw_plane)
+                self.jobs.apply_later(PLANE_AFTER_S, self._draw_plane, now + PLANE_WAIT_S)
             self._plane_drawn = now
         self._roots_args = (req.params, req.case, req.vessel, main)
         if self.state.tab == "roots":
@@ -542,7 +545,11 @@ class Explorer:
         trace(f"spectrum drawn{' (live)' if self._dragging else ''}: "
               f"{1e3 * (time.perf_counter() - t0):.0f} ms")
 
-    def _draw_plane(self) -> None:
+    def _draw_plane(self, deadline: float) -> None:
+        """The complex plane's waiting redraw, once no field is pending (or at ``deadline``)."""
+        if self.extras.field_pending and self.jobs.served and time.perf_counter() < deadline:
+            self.jobs.apply_later(PLANE_AFTER_S, self._draw_plane, deadline)
+            return
         args, self._plane_next = self._plane_next, None
         if args is not None:
             self.plane.update(*args)

@@ -30,6 +30,8 @@ class Extras:
         #: what the field view's streamlines are of: ((params, case, vessel, n, index, Omega, member),
         #: phase), None when it shows none
         self._streamlines: tuple | None = None
+        #: a field job submitted whose field has not been drawn yet (the complex plane waits for it)
+        self.field_pending = False
         if fields_module is None:
             self.field = None
             self.field_panel = pn.pane.HTML(
@@ -126,6 +128,7 @@ class Extras:
             self._last["field"] = key
             self.ex.status.set("field", "computing field…")
             trace("field job submitted")
+            self.field_pending = True
             self.ex.jobs.run("field", self._field_work, (ctx, self.field.request()))
 
     async def _field_work(self, req) -> None:
@@ -141,10 +144,15 @@ class Extras:
         key = work_key("field", params, case, vessel, mode.n, mode.index, mode.Omega, quantity, phase,
                        arrows, size, member)
         t0 = time.perf_counter()
-        data = await self.ex.engine.compute(
-            key, tasks.field_data, params, case, vessel, mode, quantity, phase, arrows, False, size,
-            self.ex.limits.time_limit_s, member, priority=FOREGROUND,
-        )
+        try:
+            data = await self.ex.engine.compute(
+                key, tasks.field_data, params, case, vessel, mode, quantity, phase, arrows, False, size,
+                self.ex.limits.time_limit_s, member, priority=FOREGROUND,
+            )
+        except BaseException:
+            if self.ex.jobs.current("field") == gen:   # (a newer job keeps it pending)
+                self.field_pending = False
+            raise
         trace(f"field: {1e3 * (time.perf_counter() - t0):.0f} ms")
         wanted = ((params, case, vessel, mode.n, mode.index, mode.Omega, member), phase) if stream else None
         shown = self._streamlines
@@ -165,6 +173,7 @@ class Extras:
         self._streamlines = wanted
 
     def _field_apply(self, req, data: dict, keep_streamlines: bool) -> None:
+        self.field_pending = False
         self.field.update(data, req[0].mode)
         if not keep_streamlines:
             self.field.set_streamlines(None)
