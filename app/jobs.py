@@ -174,14 +174,11 @@ class SessionJobs:
     def apply_later(self, delay_s: float, fn: Callable, *args: Any) -> None:
         """:meth:`apply` ``fn(*args)`` (never stale) ``delay_s`` seconds from now, in a message of
         its own (a document timeout callback); at once when there is no server session."""
-        doc = self.doc
-        if self.closed:
-            return
-        if doc is None or doc.session_context is None:
-            self.apply("later", None, fn, *args)
+        if not self.served:
+            self.apply("later", None, fn, *args)   # (nothing when closed)
             return
         try:
-            doc.add_timeout_callback(lambda: self.apply("later", None, fn, *args), int(1e3 * delay_s))
+            self.doc.add_timeout_callback(lambda: self.apply("later", None, fn, *args), int(1e3 * delay_s))
         except Exception:  # noqa: BLE001 - the session is being destroyed
             self.close()
 

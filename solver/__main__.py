@@ -449,12 +449,12 @@ def cmd_stress(args) -> int:
     try:
         if args.reuse:
             try:
-                stress.reuse_csv(Path(args.reuse))
+                kept = stress.reuse_csv(Path(args.reuse))
             except FileNotFoundError:
                 raise UsageError(f"--reuse needs an earlier run's directory with a stress.csv, or its "
                                  f"CSV (.csv, .csv.gz): nothing at {args.reuse}") from None
-        if args.reuse and Path(args.reuse).resolve() == Path(args.out).resolve():
-            raise UsageError("--reuse and --out must be different directories (the run rewrites --out)")
+            if kept.resolve() == (Path(args.out) / "stress.csv").resolve():
+                raise UsageError("--reuse and --out must be different runs (the run rewrites --out)")
         _, summary = stress.run(args.samples, args.seed, args.count, Path(args.out), progress, client,
                                 reuse=Path(args.reuse) if args.reuse else None)
     finally:

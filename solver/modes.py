@@ -489,7 +489,7 @@ def find_modes(config, *args, n=None, count=None, guesses=None, high_precision=N
     limit = 0.7 * singular_radius(stack)
     if guesses:
         zeros = structural_origin_zeros(*key)
-        warm = _warm(logf, guesses, count, zeros, counting_logf)
+        warm = _warm(logf, counting_logf, guesses, count, zeros)
         if warm is not None and warm[1] < limit:
             found, radius, in_disk, evals = warm
             positive, quality, more = _finalize(stack, n, found, count, vacuum)
@@ -778,13 +778,13 @@ def _moment_starts(circle, inside: int) -> np.ndarray:
     return located[located.real >= -1e-6 * np.abs(located)]
 
 
-def _warm(logf, guesses: list[complex], count: int, origin_zeros: int, counting_logf=None):
+def _warm(logf, counting_logf, guesses: list[complex], count: int, origin_zeros: int):
     """Polish ``guesses`` and count the roots inside one circle (argument principle).
 
-    ``counting_logf``: log D for the circle (default ``logf``), whose count and moments need
-    ~1e-10 only (the roots are polished on ``logf``): :func:`solver.system.log_det` with the wide
-    series.  Returns (roots, radius, count in the disk, evaluations), or None when the polish
-    fails; the caller compares the count with the roots found."""
+    ``counting_logf``: log D for the circle, whose count and moments need ~1e-10 only (the roots
+    are polished on ``logf``): :func:`solver.system.log_det` with the wide series.  Returns
+    (roots, radius, count in the disk, evaluations), or None when the polish fails; the caller
+    compares the count with the roots found."""
     g = np.array(sorted(guesses, key=abs), dtype=complex)
     mags = np.abs(g)
     R = 1.5 * mags[-1] if len(mags) <= count else math.sqrt(mags[count - 1] * mags[count])
@@ -793,7 +793,7 @@ def _warm(logf, guesses: list[complex], count: int, origin_zeros: int, counting_
     # the circle alone in the first batch: the guesses' own polish (below) is needed only where
     # the circle's moments do not locate the roots
     batch = rootfind.BatchedLogF(logf)
-    circles = rootfind.BatchedLogF(counting_logf or logf)
+    circles = rootfind.BatchedLogF(counting_logf)
     z, conv = None, None
     evals = 0
     circle, _ = rootfind.sample_circle(circles, R, points=_WARM_POINTS, max_points=_WARM_POINTS,
