@@ -15,6 +15,11 @@ that loop), so no solver work holds its GIL.
   is ranked (``priority=BACKGROUND - rank``) so every session's first background unit comes before
   anyone's second.  The scheduler holds queued tasks itself (``worker-saturation`` 1.0), so a new
   foreground task starts on the next free worker.
+- **A fast lane.**  Foreground work (``priority >= LANE_PRIORITY``) goes to a worker's
+  :class:`Lane`, a Dask actor that the client calls directly, when this server process has one that
+  is idle: no scheduler hop (a small task's round trip ~4 ms instead of ~9 ms idle and 20-30 ms
+  beside a busy server), and it runs at once beside whatever background task holds the worker's
+  thread, instead of after it.  Busy lanes, or none: the scheduler's queue as above.
 - **Cancellation.**  A future is reference-counted by the requests waiting for it; when none waits
   (superseded input, closed tab) it is released, which drops it from the scheduler's queue.
 """
@@ -41,7 +46,10 @@ from .limits import DEFAULT, Limits
 from .trace import trace
 
 log = logging.getLogger("app")
+PLUGIN_NAME = "microdisk-worker"
 FOREGROUND, BACKGROUND = 100, 0
+#: work at this priority or above may take an idle :class:`Lane` (a drag's solves are FOREGROUND - 1)
+LANE_PRIORITY = FOREGROUND - 1
 RELEASE_DELAY = 0.05   # s: a key given up by one request may be taken by its successor meanwhile
 LARGE = 64 * 1024      # bytes: results above this are kept only while used recently
 LARGE_IDLE = 30.0      # s: a large result unused this long is dropped (a looping 3-D player, 24 frames
@@ -197,6 +205,10 @@ class WorkerSetup(WorkerPlugin):
         callback.start()
 
     def transition(self, key, start, finish, **kwargs) -> None:
+        self.touch()
+
+    def touch(self) -> None:
+        """The worker ran something (a task's transition, or a :class:`Lane` call)."""
         self.last, self.rested = time.monotonic(), False
 
     def _check(self) -> None:
@@ -207,6 +219,38 @@ class WorkerSetup(WorkerPlugin):
             self.rested = True
 
 
+class Lane:
+    """A Dask actor on one worker: the fast lane of foreground units of work (:class:`Engine`).
+
+    ``run(fn, args)`` runs in the worker's actor thread, beside its task thread (the two share the
+    core: a foreground call does not wait for a running background task).  It returns (True,
+    result) or (False, the exception ``fn`` raised), so that an exception from the call itself
+    means the lane is gone (worker lost), never the work's own failure."""
+
+    def run(self, fn: Callable, args: tuple) -> tuple[bool, Any]:
+        try:
+            from distributed import get_worker
+
+            plugin = get_worker().plugins.get(PLUGIN_NAME)
+            if plugin is not None:
+                plugin.touch()   # the worker does not rest while its lane is in use
+        except (ImportError, ValueError):
+            pass
+        try:
+            return True, fn(*args)
+        except Exception as exc:  # noqa: BLE001 - returned: the caller raises it
+            return False, exc
+
+
+class _LaneSlot:
+    """This server process's :class:`Lane` on one worker: the actor and its calls in progress."""
+
+    __slots__ = ("actor", "address", "busy", "future")
+
+    def __init__(self, address: str, future: Any, actor: Any) -> None:
+        self.address, self.future, self.actor, self.busy = address, future, actor, 0
+
+
 class _InFlight:
     """One submitted computation: its Dask future, the task that fetches its result (never
     cancelled by a request: see :meth:`Engine.compute`) and the number of requests waiting."""
@@ -215,6 +259,10 @@ class _InFlight:
 
     def __init__(self, future: Any, priority: int, fetch: asyncio.Task) -> None:
         self.future, self.priority, self.fetch, self.refs = future, priority, fetch, 0
+
+    def done(self) -> bool:
+        """Finished (a lane call, without a Dask future, when its fetch is)."""
+        return (self.future or self.fetch).done()
 
 
 def _retrieved(task: asyncio.Task) -> None:
@@ -239,7 +287,10 @@ class Engine:
         self.guesses: OrderedDict[tuple, list[complex]] = OrderedDict()  # warm starts per configuration
         self._inflight: dict[str, _InFlight] = {}
         self._connecting: asyncio.Future | None = None
-        self.submitted = 0
+        self._lanes: dict[str, _LaneSlot] = {}   # worker address -> this process's lane there
+        self._opening: asyncio.Future | None = None
+        self.submitted = 0    # units of work started (through the scheduler or a lane)
+        self.lane_calls = 0   # of which through a lane
         self.sessions_ended = 0
 
     # ---- life cycle ----------------------------------------------------------------------------
@@ -265,13 +316,58 @@ class Engine:
         if self.address is None:
             self.start()
         self.client = await Client(self.address, asynchronous=True)
+        self._lanes.clear()   # a previous client's lanes went with it
         log.info("compute engine: %s", self.address)
         try:
-            await self.client.register_plugin(WorkerSetup(), name="microdisk-worker")
+            await self.client.register_plugin(WorkerSetup(), name=PLUGIN_NAME)
         except Exception as exc:  # noqa: BLE001 - only the first field of a worker is slower
             log.warning("worker preload failed: %s", exc)
         await self.health()   # the number of workers
+        await self.open_lanes()
         return self.client
+
+    async def open_lanes(self) -> int:
+        """A :class:`Lane` on every worker that has none of this process's yet (and the lanes of
+        workers gone closed); returns how many lanes there are.  A worker that cannot take one is
+        simply left without (its work goes through the scheduler)."""
+        if self.client is None:
+            return 0
+        if self._opening is None or self._opening.done():
+            self._opening = asyncio.ensure_future(self._open_lanes())
+        await asyncio.shield(self._opening)
+        return len(self._lanes)
+
+    async def _open_lanes(self) -> None:
+        try:
+            identity = await self.client.scheduler.identity(n_workers=-1)
+            workers = list(identity.get("workers", {}))
+            for gone in [w for w in self._lanes if w not in workers]:
+                del self._lanes[gone]
+            missing = [w for w in workers if w not in self._lanes]
+            futures = [self.client.submit(Lane, actor=True, workers=[w], allow_other_workers=False,
+                                          key=f"lane-{os.getpid()}-{w}-{time.monotonic_ns()}")
+                       for w in missing]
+            actors = await asyncio.wait_for(asyncio.gather(*futures, return_exceptions=True), 10.0)
+        except Exception as exc:  # noqa: BLE001 - no lanes: the scheduler's queue serves
+            log.warning("fast lanes not opened: %s", exc)
+            return
+        for w, future, actor in zip(missing, futures, actors):
+            if isinstance(actor, BaseException):
+                log.warning("no fast lane on %s: %s", w, actor)
+            else:
+                self._lanes[w] = _LaneSlot(w, future, actor)
+
+    def _idle_lane(self, worker: str | None) -> _LaneSlot | None:
+        """This process's idle lane: on ``worker`` when it has one (busy: none, the scheduler
+        then finds that worker, whose caches the work uses), else any idle one."""
+        if worker is not None and worker in self._lanes:
+            lane = self._lanes[worker]
+            return lane if lane.busy == 0 else None
+        return next((lane for lane in self._lanes.values() if lane.busy == 0), None)
+
+    def lanes(self) -> int:
+        """Lanes open in this process."""
+        return len(self._lanes)
 
     def describe(self) -> str:
         if self.cluster is None:
@@ -316,6 +412,8 @@ class Engine:
         if self.cache.expire() or self.sessions_ended:
             self.sessions_ended = 0
             release_memory()
+        if self.client is not None and (self._opening is None or self._opening.done()):
+            self._opening = asyncio.ensure_future(self._open_lanes())   # workers come and go
 
     def session_ended(self) -> None:
         """A session was destroyed: its documents' memory is given back at the next housekeeping."""
@@ -366,10 +464,18 @@ class Engine:
         client = self.client or await self.connect()
         entry = self._inflight.get(key)
         slot = key
-        if entry is not None and entry.priority < priority and not entry.future.done():
+        if entry is not None and entry.priority < priority and not entry.done():
             slot = f"{key}-p{priority}"
             entry = self._inflight.get(slot)
-        if entry is None:
+        lane = self._idle_lane(worker) if entry is None and priority >= LANE_PRIORITY else None
+        if lane is not None:
+            lane.busy += 1
+            self.submitted += 1
+            self.lane_calls += 1
+            fetch = asyncio.ensure_future(self._fetch_lane(key, lane, fn, args, priority, worker))
+            fetch.add_done_callback(_retrieved)
+            entry = self._inflight[slot] = _InFlight(None, priority, fetch)
+        elif entry is None:
             self.submitted += 1
             where = {"workers": [worker], "allow_other_workers": True} if worker else {}
             future = client.submit(fn, *args, key=f"{slot}-{self.submitted}", priority=priority, pure=False,
@@ -378,6 +484,31 @@ class Engine:
             fetch.add_done_callback(_retrieved)
             entry = self._inflight[slot] = _InFlight(future, priority, fetch)
         return entry, slot
+
+    async def _fetch_lane(self, key: str, lane: _LaneSlot, fn: Callable, args: tuple, priority: int,
+                          worker: str | None) -> Any:
+        """The result of ``fn(*args)`` from ``lane``, into the cache; the lane lost (its worker gone),
+        it is closed and the work goes through the scheduler."""
+        try:
+            ok, result = await lane.actor.run(fn, args)
+        except Exception as exc:  # noqa: BLE001 - the lane, not the work, failed
+            log.warning("fast lane on %s lost (%s): through the scheduler", lane.address, exc)
+            if self._lanes.get(lane.address) is lane:
+                del self._lanes[lane.address]
+            self.submitted += 1
+            where = {"workers": [worker], "allow_other_workers": True} if worker else {}
+            future = self.client.submit(fn, *args, key=f"{key}-{self.submitted}", priority=priority,
+                                        pure=False, **where)
+            try:
+                return await self._fetch(key, future)
+            finally:
+                future.release()
+        finally:
+            lane.busy -= 1
+        if not ok:
+            raise result
+        self.cache.put(key, result)
+        return result
 
     async def _fetch(self, key: str, future: Any) -> Any:
         """The result of ``future``, into the cache (also when its requests have gone meanwhile)."""
@@ -391,6 +522,8 @@ class Engine:
         if entry.refs > 0 or self._inflight.get(key) is not entry:
             return
         del self._inflight[key]
+        if entry.future is None:   # a lane call: nothing held in Dask
+            return
         if entry.fetch.done() or not entry.future.done():
             entry.future.release()
         else:

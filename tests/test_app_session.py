@@ -532,6 +532,85 @@ def test_engine_survives_requests_cancelled_while_results_arrive(engine):
     run(main)
 
 
+def _fail(message: str):
+    raise ValueError(message)
+
+
+class _LostLane:
+    """Stands in for a lane whose worker has gone: every call fails in Dask, not in the work."""
+
+    def run(self, fn, args):
+        async def lost():
+            raise OSError("connection to the worker closed")
+        return lost()
+
+
+def test_foreground_work_takes_the_fast_lane_beside_a_busy_worker(engine):
+    """A foreground unit of work goes to an idle lane (a Dask actor, client to worker) and runs at
+    once beside a background task holding the worker's only thread, instead of after it; the work's
+    own exceptions come through as they are; a busy lane sends the next one through the scheduler."""
+    async def main():
+        tag = time.time()
+        try:
+            await engine.connect()
+            assert engine.lanes() == 1   # the one worker
+            busy = asyncio.ensure_future(engine.compute(work_key("busy", tag), time.sleep, 1.0))
+            await asyncio.sleep(0.3)      # the worker's thread is taken
+            calls = engine.lane_calls
+            started = time.perf_counter()
+            p = PRESETS["paper"].replace(eta2=0.01234)
+            ms = await engine.modes(p, "both", "rigid", 2, 1, FOREGROUND)
+            assert time.perf_counter() - started < 0.5 and not busy.done()   # did not wait for it
+            assert engine.lane_calls == calls + 1
+            ref = find_modes(p, "both", "rigid", 2, 1, high_precision=False)
+            assert abs(ms.modes[0].Omega - ref.modes[0].Omega) <= 1e-12 * abs(ref.modes[0].Omega)
+            assert engine.cached_modes(p, "both", "rigid", 2, 1) is ms
+            with pytest.raises(ValueError, match="not a number"):
+                await engine.compute(work_key("fails", tag), _fail, "not a number", priority=FOREGROUND)
+            # background work never takes a lane
+            calls = engine.lane_calls
+            await engine.compute(work_key("bg", tag), time.time, priority=BACKGROUND)
+            assert engine.lane_calls == calls
+            # a lane busy: through the scheduler (queued behind the busy task)
+            slow = asyncio.ensure_future(engine.compute(work_key("slow", tag), time.sleep, 0.4,
+                                                        priority=FOREGROUND))
+            await asyncio.sleep(0.05)
+            calls, submitted = engine.lane_calls, engine.submitted
+            assert await engine.compute(work_key("queued", tag), time.time, priority=FOREGROUND) > 0
+            assert engine.lane_calls == calls and engine.submitted == submitted + 1
+            await asyncio.gather(slow, busy)
+        finally:
+            await _close(engine)
+
+    run(main)
+
+
+def test_a_lost_lane_falls_back_to_the_scheduler_and_is_reopened(engine):
+    """A lane whose worker is gone (the call itself fails) does not fail the work: it goes through
+    the scheduler, the lane is closed, and the housekeeping opens a new one."""
+    async def main():
+        tag = time.time()
+        try:
+            await engine.connect()
+            (address, lane), = engine._lanes.items()
+            lane.actor = _LostLane()
+            assert await engine.compute(work_key("after-loss", tag), abs, -3, priority=FOREGROUND) == 3
+            assert engine.lanes() == 0
+            engine.housekeeping()
+            for _ in range(100):
+                if engine.lanes():
+                    break
+                await asyncio.sleep(0.05)
+            assert list(engine._lanes) == [address]
+            calls = engine.lane_calls
+            assert await engine.compute(work_key("reopened", tag), abs, -4, priority=FOREGROUND) == 4
+            assert engine.lane_calls == calls + 1
+        finally:
+            await _close(engine)
+
+    run(main)
+
+
 def test_selected_root_is_refined_in_the_background_when_its_estimate_needs_it(monkeypatch):
     """Both fluids, elastic vessel 0.5 um thick past a 0.1 um gap, n = 2: the lowest root (the slow
     squeeze-film mode, Omega = 7.2e-7 j) has a double-precision estimate of ~2e-10, above what a
