@@ -12,6 +12,7 @@ import logging
 import os
 import sys
 from dataclasses import fields
+from pathlib import Path
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -27,6 +28,10 @@ from .limits import DEFAULT, Limits  # noqa: E402
 from .style import PAGE_CSS  # noqa: E402
 
 HOUSEKEEPING_MS = 10_000  # drop idle cached fields and frames, give memory back
+#: the explorer's own scripts (app/static), served at /STATIC_ROUTE/; PAGE_JS: those every page
+#: loads, after BokehJS and before its document is rendered (Panel's ``js_files``)
+STATIC_DIR, STATIC_ROUTE = Path(__file__).resolve().parent / "static", "md-static"
+PAGE_JS = {"microdisk_visual_css": f"{STATIC_ROUTE}/visual_css.js"}   # see the file
 ENV_PROCS = "MICRODISK_PROCS"
 PAGES_BUILT = [0]          # pages this process has built (its start-up warm-up waits for one)
 PR_SET_PDEATHSIG = 1       # prctl(2): the signal a process gets when its parent dies
@@ -348,6 +353,7 @@ def main(argv: list[str] | None = None) -> None:
     skip_mathjax()
     pn.extension()
     pn.config.raw_css = [*pn.config.raw_css, PAGE_CSS]   # the page around the widgets (app.style)
+    pn.config.js_files = {**pn.config.js_files, **PAGE_JS}
     parent = os.getpid()
     print(
         f"microdisk explorer at http://{a.address}:{a.port}/  (compute: {engine.describe()}; "
@@ -362,6 +368,8 @@ def main(argv: list[str] | None = None) -> None:
 
         exit_on_sigterm()
         allow_restarts()
+    from tornado.web import StaticFileHandler
+
     try:
         server = pn.serve(
             {"/": lambda: create_app(engine, limits, gl_message)},
@@ -372,7 +380,8 @@ def main(argv: list[str] | None = None) -> None:
             title="microdisk explorer",
             threaded=False,
             start=False,
-            extra_patterns=[(r"/health", health_handler(engine))],
+            extra_patterns=[(r"/health", health_handler(engine)),
+                            (rf"/{STATIC_ROUTE}/(.*)", StaticFileHandler, {"path": str(STATIC_DIR)})],
             num_procs=procs,
             # a closed tab's session (and its memory) goes 15-20 s after the close instead of
             # 15-32 s; the lifetime stays Bokeh's 15 s, which covers BokehJS's reconnection

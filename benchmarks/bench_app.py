@@ -14,6 +14,11 @@ protocol competes with the server), from the key press to:
 - *streamlines*: the field's streamlines (Bokeh model ``md-streamlines``, their own task after the
   field) have been redrawn.
 
+Each is printed from the watcher's start (as in every session before eighteen) and from the key
+event's own time stamp (``KeyboardEvent.timeStamp``: when the browser received the key); the
+difference is the test driver's dispatch of the key press (a DevTools round trip, 10-30 ms), which no
+user's key press goes through.
+
 Then *drag*: the gap slider's handle is dragged 240 px in 2 s (24 pointer moves, 83 ms apart, as a
 slow hand; dispatched by a timer in the page, so that no round trip of the test driver spaces them
 out), and the page logs every time the spectrum changes; printed: the updates shown during the
@@ -97,10 +102,13 @@ WATCH_JS = """
     }
     return [null, 0];
   };
-  const w = {t0: performance.now(), sent: null, readout0: text('md-readout', '.md-abs-nd'),
+  const w = {t0: performance.now(), key: null, sent: null, readout0: text('md-readout', '.md-abs-nd'),
              spectrum0: lowest(), streams0: streams()[0], readout: null, spectrum: null, field: null,
              streamlines: null, done: false, value: null};
   window.__md = w;
+  // when the key press reached the page (its event's time stamp, on the performance.now() clock)
+  document.addEventListener('keydown', (e) => { if (w.key === null) w.key = e.timeStamp - w.t0; },
+                            {capture: true, once: true});
   const tick = () => {
     const now = performance.now();
     if (w.readout === null) {
@@ -242,6 +250,7 @@ def main() -> None:
     port = free_port()
     proc = start_server(port, "--no-3d")
     times: dict[str, list[float]] = {"readout": [], "spectrum": [], "field": [], "streamlines": []}
+    keys: list[float] = []   # when the key event reached the page (s after the watcher started)
     pages: dict[str, list[float]] = {"default URL": [], "own ?eta2=": []}
     try:
         with sync_playwright() as p:
@@ -265,6 +274,7 @@ def main() -> None:
                 w = page.evaluate("() => window.__md")
                 for k in times:
                     times[k].append(w[k] / 1e3)
+                keys.append(w["key"] / 1e3)
                 if a.trace:  # perf_counter is CLOCK_MONOTONIC: comparable with the server's trace
                     with open(a.trace, "a") as f:
                         f.write(f"[trace {t0:.3f}] BENCH key press (message sent after {w['sent']:.0f} ms)\n")
@@ -301,11 +311,18 @@ def main() -> None:
         if not xs:
             continue
         p95 = statistics.quantiles(xs, n=20, method="inclusive")[-1] if len(xs) > 1 else xs[0]
+        from_key = [x - k for x, k in zip(xs, keys)]
+        p95_key = statistics.quantiles(from_key, n=20, method="inclusive")[-1] if len(xs) > 1 else from_key[0]
         print(
             f"slider -> {name}: median {1e3 * statistics.median(xs):.0f} ms, p95 {1e3 * p95:.0f} ms, "
             f"max {1e3 * max(xs):.0f} ms ("
-            + (f"target p95 {1e3 * target:.0f} ms, " if target else "no target, ") + f"n={len(xs)})"
+            + (f"target p95 {1e3 * target:.0f} ms, " if target else "no target, ") + f"n={len(xs)}); "
+            f"from the key event: median {1e3 * statistics.median(from_key):.0f} ms, "
+            f"p95 {1e3 * p95_key:.0f} ms"
         )
+    if keys:
+        print(f"the key event reached the page {1e3 * statistics.median(keys):.0f} ms (median; max "
+              f"{1e3 * max(keys):.0f} ms) after the watcher started: the test driver's dispatch")
     for shown, gap, duration, move_gap, lag in drags:
         print(f"drag of the gap slider for {duration / 1e3:.1f} s: {shown} spectra shown, longest wait "
               f"{gap:.0f} ms (target: an update at least every 150 ms); longest interval between two "

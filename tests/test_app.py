@@ -299,6 +299,59 @@ def test_a_key_press_paints_the_spectrum_before_the_complex_plane(server, page):
     assert abs_nd(page) != before
 
 
+#: every custom property the page's stylesheets (documents and shadow roots, nested rules) and
+#: inline styles define: [names starting with --bk-, how many custom properties were seen]
+CUSTOM_PROPERTIES_JS = """() => {
+  const bk = new Set(); let seen = 0;
+  const declarations = (style) => {
+    for (let i = 0; i < style.length; i++) {
+      const name = style.item(i);
+      if (name.startsWith('--')) { seen++; if (name.startsWith('--bk-')) bk.add(name); }
+    }
+  };
+  const rules = (list) => {
+    for (const rule of list) {
+      if (rule.style) declarations(rule.style);
+      if (rule.cssRules) rules(rule.cssRules);
+    }
+  };
+  const sheets = (root) => {
+    for (const sheet of [...root.styleSheets, ...(root.adoptedStyleSheets || [])]) {
+      try { rules(sheet.cssRules); } catch (e) { bk.add('unreadable sheet ' + sheet.href); }
+    }
+  };
+  const walk = (root) => {
+    sheets(root);
+    for (const el of root.querySelectorAll('*')) {
+      if (el.style) declarations(el.style);
+      if (el.shadowRoot) walk(el.shadowRoot);
+    }
+  };
+  walk(document);
+  return [[...bk], seen];
+}"""
+
+
+def test_bokehs_visual_css_lookups_are_skipped_and_no_stylesheet_defines_one(server, page):
+    """app/static/visual_css.js answers BokehJS's per-attribute lookup of --bk-* custom properties
+    with "" (what the lookup returns when none is defined: the model's value is used): exact only
+    while no stylesheet or inline style of the page defines one, checked here on every tab, in the
+    default and in the dark presentation page."""
+    for url in (server, server + "?present=1&theme=dark"):
+        page.goto(url)
+        wait_readout(page, 2)
+        wait_field(page)
+        for tab in ("3-D", "Sweep", "Roots table", "Profiles", "Map", "Finite elements"):
+            page.get_by_text(tab, exact=True).click()
+            page.wait_for_timeout(400)
+        assert page.evaluate("window.__md_visual_css") == page.evaluate("Bokeh.version")
+        assert page.evaluate("""() => Bokeh.require('core/visuals/visual').VisualProperties
+            .prototype._get_css_value.call({obj: {el: document.body}, css_prefix: '--bk-'}, 'x')""") == ""
+        defined, seen = page.evaluate(CUSTOM_PROPERTIES_JS)
+        assert seen > 50      # the scan reads the sheets (the template's design tokens)
+        assert defined == []
+
+
 def test_tap_in_spectrum_selects_mode(server, page):
     page.goto(server)
     before = wait_readout(page, 2)
