@@ -45,6 +45,30 @@ def _sin_factor(n: int, theta: np.ndarray) -> np.ndarray:
     return np.sin(n * theta) if n else np.ones_like(np.asarray(theta, dtype=float))
 
 
+class _Angles:
+    """The angular factors at points theta, each computed on first use: cos n(theta - shift),
+    sin n(theta - shift) (1 at n = 0, :func:`_sin_factor`), cos theta, sin theta."""
+
+    def __init__(self, n: int, theta: np.ndarray, shift: float) -> None:
+        self.n, self.theta, self.shift = n, theta, shift
+
+    @cached_property
+    def cos_n(self) -> np.ndarray:
+        return np.cos(self.n * (self.theta - self.shift))
+
+    @cached_property
+    def sin_n(self) -> np.ndarray:
+        return _sin_factor(self.n, self.theta - self.shift)
+
+    @cached_property
+    def cos(self) -> np.ndarray:
+        return np.cos(self.theta)
+
+    @cached_property
+    def sin(self) -> np.ndarray:
+        return np.sin(self.theta)
+
+
 @dataclass(frozen=True)
 class Frame:
     """What a quantity is evaluated from: the points (nondimensional r, theta, layer index
@@ -60,18 +84,30 @@ class Frame:
     d: dict[str, np.ndarray]
     phase: float | None
     shift: float = 0.0
+    #: the angular factors at theta (:class:`_Angles`; a grid's are shared, :meth:`ModeShape._grid_angles`)
+    angles: _Angles | None = None
 
     @property
     def jw(self) -> complex:
         return 1j * self.shape.omega
 
+    @cached_property
+    def _angles(self) -> _Angles:
+        return self.angles if self.angles is not None else _Angles(self.shape.n, self.theta, self.shift)
+
     def cos(self) -> np.ndarray:
-        return np.cos(self.shape.n * (self.theta - self.shift))
+        return self._angles.cos_n
 
     def sin(self) -> np.ndarray:
         """sin n(theta - shift); 1 for n = 0, where the (V, T) amplitudes are the torsion u_theta = V(r)
         (the n = 0 equations decouple: U, S breathe, V, T twist)."""
-        return _sin_factor(self.shape.n, self.theta - self.shift)
+        return self._angles.sin_n
+
+    def cos_theta(self) -> np.ndarray:
+        return self._angles.cos
+
+    def sin_theta(self) -> np.ndarray:
+        return self._angles.sin
 
     def real(self, a):
         return a if self.phase is None else (a * np.exp(1j * self.phase)).real
@@ -103,19 +139,28 @@ def _polar_parts(f: Frame, kind: str):
     return k * f.d["U"] * f.cos(), k * f.d["V"] * f.sin()
 
 
+def _component(ur: np.ndarray, ut: np.ndarray, f: Frame, component: str) -> np.ndarray:
+    """Component (r, theta, x, y) of the vector of polar components (ur, ut) at the frame's points."""
+    if component == "r":
+        return ur
+    if component == "theta":
+        return ut
+    c, s = f.cos_theta(), f.sin_theta()
+    return ur * c - ut * s if component == "x" else ur * s + ut * c
+
+
 def _vector(kind: str, component: str) -> Callable[[Frame], np.ndarray]:
     """A component (r, theta, x, y) of the displacement u or the velocity v = j omega u."""
     def evaluate(f: Frame) -> np.ndarray:
-        ur, ut = _polar_parts(f, kind)
-        c, s = np.cos(f.theta), np.sin(f.theta)
-        return {"r": ur, "theta": ut, "x": ur * c - ut * s, "y": ur * s + ut * c}[component]
+        return _component(*_polar_parts(f, kind), f, component)
     return evaluate
 
 
 def _magnitude(kind: str) -> Callable[[Frame], np.ndarray]:
     """|u| or |v| of the real field at the phase."""
     def evaluate(f: Frame) -> np.ndarray:
-        return np.hypot(f.real(_vector(kind, "x")(f)), f.real(_vector(kind, "y")(f)))
+        ur, ut = _polar_parts(f, kind)
+        return np.hypot(f.real(_component(ur, ut, f, "x")), f.real(_component(ur, ut, f, "y")))
     return evaluate
 
 
@@ -208,15 +253,24 @@ def _bary_weights(N: int) -> np.ndarray:
 
 
 def _interpolate(nodes: np.ndarray, weights: np.ndarray, values: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Barycentric interpolation of values (N, Q) at nodes to the points x (M,): (M, Q)."""
-    diff = x[:, None] - nodes[None, :]
-    exact = diff == 0
-    diff[exact] = 1.0
-    c = weights[None, :] / diff
-    out = (c @ values) / c.sum(axis=1)[:, None]
-    hit = exact.any(axis=1)
-    if hit.any():
-        out[hit] = values[np.argmax(exact[hit], axis=1)]
+    """Barycentric interpolation of values (N, Q) at the ascending nodes to the points x (M,):
+    (M, Q).  The weights' products run as real matrix products (complex values as pairs)."""
+    values = np.ascontiguousarray(values)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = weights / (x[:, None] - nodes)
+        if np.iscomplexobj(values):
+            num = (c @ values.view(float)).view(complex)
+        else:
+            num = c @ values
+        out = num / c.sum(axis=1)[:, None]
+    # a point on a node (1/0 above): the node's value
+    at = np.clip(np.searchsorted(nodes, x), 0, nodes.size - 1)
+    hit = nodes[at] == x
+    below = np.clip(at - 1, 0, nodes.size - 1)
+    hit_below = ~hit & (nodes[below] == x)
+    if hit.any() or hit_below.any():
+        out[hit] = values[at[hit]]
+        out[hit_below] = values[below[hit_below]]
     return out
 
 
@@ -311,12 +365,14 @@ class ModeShape:
                     out[sel] = self._rows(i, r[sel])
         return self._physical(out)
 
-    def _physical(self, rows: np.ndarray, keys=_ROWS) -> dict[str, np.ndarray]:
+    def _physical(self, rows: np.ndarray, keys=_ROWS, cols: list[int] | None = None) -> dict[str, np.ndarray]:
+        """Rows (points, len(cols)) of the _ROWS ``cols`` (default all) in physical units, by key."""
         A = self.amplitude
         stress = self.stack.stress * A / self.stack.length
         scale = {"U": A, "V": A, "S": stress, "T": stress, "e": A / self.stack.length,
                  "W": A / self.stack.length, "lam_e": stress, "Stt": stress, "p": stress}
-        return {k: rows[:, _ROWS.index(k)] * scale[k] for k in keys}
+        column = {c: j for j, c in enumerate(range(len(_ROWS)) if cols is None else cols)}
+        return {k: rows[:, column[_ROWS.index(k)]] * scale[k] for k in keys}
 
     def _region(self, r_nd: np.ndarray) -> np.ndarray:
         region = np.full(r_nd.shape, -1, int)
@@ -339,12 +395,48 @@ class ModeShape:
         return out
 
     def _rows_interp(self, r_nd: np.ndarray, region: np.ndarray, cols: list[int]) -> np.ndarray:
-        out = np.full((r_nd.size, len(_ROWS)), np.nan, complex)
+        """The rows ``cols`` (indices into _ROWS) interpolated at r_nd: (points, len(cols))."""
+        out = np.full((r_nd.size, len(cols)), np.nan, complex)
         for i, (nodes, w, vals) in enumerate(self._tables):
             sel = region == i
             if sel.any():
                 ru, inv = np.unique(r_nd[sel], return_inverse=True)
-                out[np.ix_(sel, cols)] = _interpolate(nodes, w, vals[:, cols], ru)[inv]
+                out[sel] = _interpolate(nodes, w, vals[:, cols], ru)[inv]
+        return out
+
+    def _grid_angles(self, key: tuple, shift: float) -> _Angles:
+        """The angular factors (:class:`_Angles`) at the points of the cached grid geometry ``key``."""
+        cache = self.__dict__.setdefault("_grid_angles_cache", {})
+        if (key, shift) not in cache:
+            cache[key, shift] = _Angles(self.n, self._grid_geometry(*key)[1], shift)
+        return cache[key, shift]
+
+    def _grid_rows(self, key: tuple, cols: list[int]) -> np.ndarray:
+        """The rows ``cols`` at the points of the cached grid geometry ``key``
+        (:meth:`_grid_geometry`), interpolated at its distinct radii only (a grid's 8-fold
+        symmetry: ~1/8 of its points) and kept per row: every quantity, phase and member drawn on
+        that grid shares them (a field's two arrow components, a streamline's)."""
+        r_nd, _, region, _ = self._grid_geometry(*key)
+        cache = self.__dict__.setdefault("_grid_rows_cache", {})
+        if key not in cache:
+            layers = []
+            for i in range(len(self.stack.layers)):
+                where = np.flatnonzero(region == i)
+                if where.size:
+                    ru, inv = np.unique(r_nd[where], return_inverse=True)
+                    layers.append((i, where, inv, ru))
+            cache[key] = (layers, {})
+        layers, done = cache[key]
+        missing = [c for c in cols if c not in done]
+        if missing:
+            per_layer = [_interpolate(*self._tables[i][:2], self._tables[i][2][:, missing], ru)
+                         for i, _, _, ru in layers]
+            for j, c in enumerate(missing):
+                done[c] = [rows[:, j] for rows in per_layer]
+        out = np.full((r_nd.size, len(cols)), np.nan, complex)
+        for j, c in enumerate(cols):
+            for (_, where, inv, _), rows in zip(layers, done[c]):
+                out[where, j] = rows[inv]
         return out
 
     # ---- fields ----------------------------------------------------------------------------
@@ -357,7 +449,8 @@ class ModeShape:
         return math.pi / (2 * self.n) if member == "sin" else 0.0
 
     def _field(self, quantity: str, r_nd: np.ndarray, theta: np.ndarray, region: np.ndarray,
-               exact: bool, phase: float | None, member: str = "cos") -> np.ndarray:
+               exact: bool, phase: float | None, member: str = "cos",
+               grid: tuple | None = None) -> np.ndarray:
         if quantity not in QUANTITIES:
             raise ValueError(f"quantity must be one of {', '.join(QUANTITIES)} (got {quantity!r})")
         shift = self._shift(member)
@@ -368,15 +461,18 @@ class ModeShape:
             raise ValueError("an overdamped mode does not oscillate: it has no phase (use phase 0)")
         cols = [_ROWS.index(k) for k in q.needs]
         if exact:
-            rows = np.full((r_nd.size, len(_ROWS)), np.nan, complex)
+            rows = np.full((r_nd.size, len(cols)), np.nan, complex)
             for i in range(len(self.stack.layers)):
                 sel = region == i
                 if sel.any():
                     ru, inv = np.unique(r_nd[sel], return_inverse=True)
-                    rows[sel] = self._rows(i, ru)[inv]
+                    rows[sel] = self._rows(i, ru)[:, cols][inv]
+        elif grid is not None:
+            rows = self._grid_rows(grid, cols)
         else:
             rows = self._rows_interp(r_nd, region, cols)
-        frame = Frame(self, r_nd, theta, region, self._physical(rows, q.needs), phase, shift)
+        angles = self._grid_angles(grid, shift) if grid is not None else None
+        frame = Frame(self, r_nd, theta, region, self._physical(rows, q.needs, cols), phase, shift, angles)
         value = q.evaluate(frame)
         if q.linear:
             value = frame.real(value)
@@ -469,7 +565,7 @@ class ModeShape:
         outer radius): complex amplitude (phase None) or the real field at phase omega t;
         ``member`` 'sin': the other member of the degenerate pair (n >= 1, the paper's Fig. 9)."""
         r_nd, theta, region, x = self._grid_geometry(size, extent)
-        vals = self._field(quantity, r_nd, theta, region, False, phase, member)
+        vals = self._field(quantity, r_nd, theta, region, False, phase, member, grid=(size, extent))
         return Grid(x, x.copy(), region.reshape(size, size), vals.reshape(size, size), quantity, phase)
 
     def _grid_geometry(self, size: int, extent: float | None):

@@ -131,6 +131,40 @@ def test_grid_interpolation_matches_exact(shape):
     assert np.abs(g.values[ok] - exact[ok]).max() <= 1e-8 * np.abs(exact[ok]).max()
 
 
+def test_a_grids_shared_rows_and_angles_give_every_quantity_as_a_fresh_shape_does():
+    """The rows interpolated on a grid and its angular factors are kept per grid and shared by every
+    quantity, phase and member drawn on it: in any order, each grid equals a fresh shape's (to
+    rounding: a row interpolated with others or alone goes through a matrix product of another
+    width)."""
+    ms = find_modes(preset("water"), "both", "elastic", 3, 1, high_precision=False)
+    order = ["speed", "pressure", "velocity_x", "vorticity", "velocity_y", "von_mises", "stress_rr"]
+    shared = mode_shape(preset("water"), "both", "elastic", ms.modes[0])
+    for member in ("cos", "sin"):
+        for phase in (0.0, 0.9):
+            for q in order:
+                fresh = mode_shape(preset("water"), "both", "elastic", ms.modes[0])
+                a = shared.grid(q, 37, phase, member=member).values
+                b = fresh.grid(q, 37, phase, member=member).values
+                assert np.array_equal(np.isnan(a), np.isnan(b))
+                ok = ~np.isnan(a)
+                assert np.abs(a[ok] - b[ok]).max() <= 1e-14 * np.abs(b[ok]).max(), (q, member, phase)
+
+
+def test_barycentric_interpolation_at_and_between_its_nodes():
+    """A point on a node takes the node's value (the formula's 1/0 there), others interpolate a
+    polynomial of degree < N exactly, complex values included."""
+    from solver.fields import _bary_weights, _cheb_nodes, _interpolate
+
+    nodes = _cheb_nodes(0.5, 2.0, 12)
+    values = np.stack([nodes**5 - 3j * nodes**2, 1 + 0 * nodes], axis=1)
+    x = np.concatenate([nodes[[0, 4, 11]], np.linspace(0.5, 2.0, 9)])
+    out = _interpolate(nodes, _bary_weights(12), values, x)
+    assert np.isfinite(out).all()
+    assert np.allclose(out[:, 0], x**5 - 3j * x**2, rtol=1e-13, atol=1e-13)
+    assert np.allclose(out[:, 1], 1.0, rtol=1e-14)
+    assert np.array_equal(out[:3, 0], values[[0, 4, 11], 0])
+
+
 def test_overdamped_has_no_phase_and_is_real():
     ms = find_modes(PAPER, "both", "rigid", 2, 1, high_precision=False)
     sh = mode_shape(PAPER, "both", "rigid", ms.modes[0])
