@@ -22,7 +22,7 @@ from .trace import trace
 from .views.complex_plane import HEIGHT as PLANE_HEIGHT
 from .views.complex_plane import ComplexPlaneView
 from .views.extras import TAB_TITLES
-from .views.readout import ReadoutView, StatusView
+from .views.readout import BUSY_AFTER_S, ReadoutView, StatusView
 from .views.roots import RootsView
 from .views.spectrum import SpectrumView
 
@@ -275,7 +275,12 @@ class Explorer:
             self._show_cached(req)
         self._live_in_flight = live
         self.jobs.run("spectrum", self._spectrum_work, req)
-        self.status.set("busy", "computing roots…")
+        self.jobs.apply_later(BUSY_AFTER_S, self._show_busy, self.jobs.current("spectrum"))
+
+    def _show_busy(self, gen: int) -> None:
+        """'computing roots…', when the spectrum job of generation ``gen`` is still running."""
+        if self.jobs.current("spectrum") == gen and self.jobs.running("spectrum"):
+            self.status.set("busy", "computing roots…")
 
     def _show_cached(self, req: SpectrumRequest) -> None:
         """The page's first roots, readout included, drawn into the document the browser first

@@ -26,6 +26,8 @@ ImageChops = pytest.importorskip("PIL.ImageChops")
 
 from conftest import CHROMIUM  # noqa: E402
 
+from app.views.readout import BUSY_AFTER_S  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 SHOTS = ROOT / "artifacts" / "screenshots"
 LOGS = ROOT / "artifacts" / "logs"
@@ -115,6 +117,7 @@ def wait_readout(page, n: int, timeout: float = 60_000) -> float:
 def wait_field(page, timeout: float = 60_000) -> None:
     page.locator(".md-field canvas").first.wait_for(timeout=timeout)
     page.wait_for_function("() => true")
+    page.wait_for_timeout(1e3 * BUSY_AFTER_S + 150)   # a field still pending says so by then
     deadline = time.time() + timeout / 1000
     while time.time() < deadline:       # the status shows 'computing field…' until it is drawn
         if "computing field" not in page.locator(".md-status div").first.inner_text():

@@ -194,6 +194,27 @@ def test_destroyed_session_cancels_its_jobs_and_drops_late_results(monkeypatch):
     run(main)
 
 
+def test_computing_roots_is_said_only_while_the_spectrum_job_runs(monkeypatch):
+    """'computing roots…' is set BUSY_AFTER_S after a request (at once without a server session,
+    as here) only if that request's job still runs: a spectrum shown sooner never announces it."""
+    async def main():
+        engine = GatedEngine()
+        ex, onload = explorer(engine, monkeypatch=monkeypatch)
+        onload[0]()
+        await settle()
+        assert "computing roots…" in ex.status.messages.get("busy", ("",))[0]   # gated: still running
+        engine.release()
+        for _ in range(300):
+            await asyncio.sleep(0.01)
+            if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
+                break
+        assert "busy" not in ex.status.messages
+        ex._show_busy(ex.jobs.current("spectrum"))   # its timer after the job ended: nothing said
+        assert "busy" not in ex.status.messages
+
+    run(main)
+
+
 def test_late_result_of_a_superseded_job_is_not_applied():
     async def main():
         jobs = SessionJobs()

@@ -13,6 +13,7 @@ from ..engine import FOREGROUND, work_key
 from ..state import TABS
 from ..trace import trace
 from .context import ModeContext, Services
+from .readout import BUSY_AFTER_S
 
 #: the tabs under the spectrum (their names are app.state.TABS, the URL's ``tab``): title of each
 TAB_TITLES = {"field": "Mode field", "3d": "3-D", "sweep": "Sweep", "roots": "Roots table",
@@ -126,10 +127,15 @@ class Extras:
                *self.field.request())
         if key != self._last.get("field"):
             self._last["field"] = key
-            self.ex.status.set("field", "computing field…")
             trace("field job submitted")
             self.field_pending = True
             self.ex.jobs.run("field", self._field_work, (ctx, self.field.request()))
+            self.ex.jobs.apply_later(BUSY_AFTER_S, self._show_busy, self.ex.jobs.current("field"))
+
+    def _show_busy(self, gen: int) -> None:
+        """'computing field…', when the field of job generation ``gen`` has not arrived yet."""
+        if self.field_pending and self.ex.jobs.current("field") == gen:
+            self.ex.status.set("field", "computing field…")
 
     async def _field_work(self, req) -> None:
         """The visible field of the selected mode, computed on the engine (foreground), in two steps:

@@ -10,6 +10,10 @@ from solver.modes import Mode
 from ..units import fmt_complex, si
 from .common import LiveHTML
 
+#: a 'computing…' message shows once its work has taken BUSY_AFTER_S (s): sent at once, the
+#: spectrum's went out ahead of a key press's roots (~0.1 s later) and the page laid it out first
+BUSY_AFTER_S = 0.15
+
 
 def readout_html(mode: Mode | None, certified: bool = True) -> str:
     if mode is None:
