@@ -106,6 +106,9 @@ LIVE_PLANE_S = 0.4
 #: and after the field the spectrum has started (its paint no longer competes with the field's
 #: computation and drawing on the 2 cores), at most PLANE_WAIT_S (s) later
 PLANE_AFTER_S = 0.04
+#: after a committed spectrum, the URL is written URL_AFTER_S (s) later: at once, its message and
+#: the browser's reply (its new location, a history entry) came while the field was computed
+URL_AFTER_S = 0.4
 PLANE_WAIT_S = 0.6
 LIVE_PRIORITY = FOREGROUND - 1
 #: the other n of a drag start after the selected n's first solve, or after this long (s)
@@ -516,6 +519,10 @@ class Explorer:
             # after the field job has started, and after the other sessions' pages (one at a time)
             self.jobs.apply_deferred("page", self._complete_page)
         self.extras.refresh()
+        if self._url_dirty:   # the browser's history entry: after the field's work
+            self.jobs.apply_later(URL_AFTER_S, self._update_url_if_dirty)
+
+    def _update_url_if_dirty(self) -> None:
         if self._url_dirty:
             self.update_url()
 
