@@ -8,6 +8,7 @@ draws, or PNG bytes.  Mode shapes are kept in a small per-worker cache, so the p
 from __future__ import annotations
 
 import json
+import threading
 import time
 from collections import OrderedDict
 
@@ -30,6 +31,7 @@ STREAM_DENSITY, STREAM_GRID = 1.0, 100  # VTK stream tracer: ~40 ms
 SHAPES_KEPT = 8
 
 _shapes: OrderedDict[tuple, object] = OrderedDict()
+_shapes_lock = threading.Lock()
 
 
 def preload() -> None:
@@ -56,7 +58,8 @@ def rest() -> None:
     collected, freed heap returned (``malloc_trim``)."""
     from .engine import release_memory
 
-    _shapes.clear()
+    with _shapes_lock:
+        _shapes.clear()
     release_memory()
 
 
@@ -86,17 +89,21 @@ def solve_modes_many(params: Parameters, case: str, vessel: str, ns: tuple[int, 
 
 
 def mode_shape(params: Parameters, case: str, vessel: str, mode: Mode):
-    """The solver's :class:`~solver.fields.ModeShape`, cached per worker."""
+    """The solver's :class:`~solver.fields.ModeShape`, cached per worker (the cache is shared by
+    the worker's task thread and its fast lane's thread: changed under a lock)."""
     from solver import fields
 
     key = (params, case, vessel, mode.n, mode.index, mode.Omega)
-    shape = _shapes.get(key)
-    if shape is None:
-        shape = _shapes[key] = fields.mode_shape(*configuration(params, case, vessel), mode)
+    with _shapes_lock:
+        shape = _shapes.get(key)
+        if shape is not None:
+            _shapes.move_to_end(key)
+            return shape
+    shape = fields.mode_shape(*configuration(params, case, vessel), mode)
+    with _shapes_lock:
+        _shapes[key] = shape
         while len(_shapes) > SHAPES_KEPT:
             _shapes.popitem(last=False)
-    else:
-        _shapes.move_to_end(key)
     return shape
 
 
