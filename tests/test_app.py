@@ -26,8 +26,6 @@ ImageChops = pytest.importorskip("PIL.ImageChops")
 
 from conftest import CHROMIUM  # noqa: E402
 
-from app.views.readout import BUSY_AFTER_S  # noqa: E402
-
 ROOT = Path(__file__).resolve().parents[1]
 SHOTS = ROOT / "artifacts" / "screenshots"
 LOGS = ROOT / "artifacts" / "logs"
@@ -115,12 +113,16 @@ def wait_readout(page, n: int, timeout: float = 60_000) -> float:
 
 
 def wait_field(page, timeout: float = 60_000) -> None:
+    """Until the field shows the readout's root (its caption names the readout's |ω| a1²/ν) and
+    says nothing is computing: a 'computing…' message appears only once its work has taken
+    BUSY_AFTER_S, so the messages alone do not tell a field that has not started yet."""
     page.locator(".md-field canvas").first.wait_for(timeout=timeout)
-    page.wait_for_function("() => true")
-    page.wait_for_timeout(1e3 * BUSY_AFTER_S + 150)   # a field still pending says so by then
     deadline = time.time() + timeout / 1000
-    while time.time() < deadline:       # the status shows 'computing field…' until it is drawn
-        if "computing field" not in page.locator(".md-status div").first.inner_text():
+    while time.time() < deadline:
+        value = page.locator(".md-readout .md-abs-nd").first.inner_text().strip()
+        caption = page.locator(".md-field-caption div").first.inner_text()
+        status = page.locator(".md-status div").first.inner_text()
+        if value and f"= {value}." in caption and "computing field" not in status:
             return
         page.wait_for_timeout(200)
     raise AssertionError("field view did not finish")
