@@ -160,7 +160,9 @@ def roomy_heap() -> Iterator[None]:
     is then a fresh mmap, page-faulted in on first touch, and the default view's field took 38.6 ms
     in a worker against 17.8 ms in a plain process.  Set for the whole worker (its environment),
     the same thresholds made the load benchmark's steps slower, so they hold only during a field's
-    computation; outside a process so started (no MALLOC_TRIM_THRESHOLD_), nothing changes."""
+    computation; outside a process so started (no MALLOC_TRIM_THRESHOLD_), nothing changes.  The
+    thresholds are the process's: with a lane call beside a task, the first to leave restores them
+    while the other runs (which is then slower, never wrong)."""
     trim = os.environ.get("MALLOC_TRIM_THRESHOLD_")
     libc = _libc() if trim is not None else None
     if libc is None:
@@ -476,14 +478,20 @@ class Engine:
             fetch.add_done_callback(_retrieved)
             entry = self._inflight[slot] = _InFlight(None, priority, fetch)
         elif entry is None:
-            self.submitted += 1
-            where = {"workers": [worker], "allow_other_workers": True} if worker else {}
-            future = client.submit(fn, *args, key=f"{slot}-{self.submitted}", priority=priority, pure=False,
-                                   **where)
+            future = self._submit(client, slot, fn, args, priority, worker)
             fetch = asyncio.ensure_future(self._fetch(key, future))
             fetch.add_done_callback(_retrieved)
             entry = self._inflight[slot] = _InFlight(future, priority, fetch)
         return entry, slot
+
+    def _submit(self, client: Any, slot: str, fn: Callable, args: tuple, priority: int,
+                worker: str | None) -> Any:
+        """``fn(*args)`` submitted through the scheduler under a Dask key of its own, on ``worker``
+        when it can (another if it is gone or busy)."""
+        self.submitted += 1
+        where = {"workers": [worker], "allow_other_workers": True} if worker else {}
+        return client.submit(fn, *args, key=f"{slot}-{self.submitted}", priority=priority, pure=False,
+                             **where)
 
     async def _fetch_lane(self, key: str, lane: _LaneSlot, fn: Callable, args: tuple, priority: int,
                           worker: str | None) -> Any:
@@ -495,10 +503,7 @@ class Engine:
             log.warning("fast lane on %s lost (%s): through the scheduler", lane.address, exc)
             if self._lanes.get(lane.address) is lane:
                 del self._lanes[lane.address]
-            self.submitted += 1
-            where = {"workers": [worker], "allow_other_workers": True} if worker else {}
-            future = self.client.submit(fn, *args, key=f"{key}-{self.submitted}", priority=priority,
-                                        pure=False, **where)
+            future = self._submit(self.client, key, fn, args, priority, worker)
             try:
                 return await self._fetch(key, future)
             finally:
