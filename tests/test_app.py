@@ -128,6 +128,16 @@ def wait_field(page, timeout: float = 60_000) -> None:
     raise AssertionError("field view did not finish")
 
 
+TABS = ("3-D", "Sweep", "Roots table", "Profiles", "Map", "Finite elements")
+
+
+def open_every_tab(page, pause_ms: float) -> None:
+    """Click each tab beside the field in turn, ``pause_ms`` on each (its content is built when shown)."""
+    for tab in TABS:
+        page.get_by_text(tab, exact=True).click()
+        page.wait_for_timeout(pause_ms)
+
+
 def difference(a: bytes, b: bytes) -> float:
     """Fraction of pixels that differ between two screenshots."""
     ia, ib = Image.open(io.BytesIO(a)).convert("RGB"), Image.open(io.BytesIO(b)).convert("RGB")
@@ -346,9 +356,7 @@ def test_bokehs_visual_css_lookups_are_skipped_and_no_stylesheet_defines_one(ser
         page.goto(url)
         wait_readout(page, 2)
         wait_field(page)
-        for tab in ("3-D", "Sweep", "Roots table", "Profiles", "Map", "Finite elements"):
-            page.get_by_text(tab, exact=True).click()
-            page.wait_for_timeout(400)
+        open_every_tab(page, 400)
         assert page.evaluate("window.__md_visual_css") == page.evaluate("Bokeh.version")
         assert page.evaluate("""() => Bokeh.require('core/visuals/visual').VisualProperties
             .prototype._get_css_value.call({obj: {el: document.body}, css_prefix: '--bk-'}, 'x')""") == ""
@@ -613,9 +621,7 @@ def test_the_page_needs_no_network(server, page):
     page.goto(server)
     wait_readout(page, 2)
     wait_field(page)
-    for tab in ("3-D", "Sweep", "Roots table", "Profiles", "Map", "Finite elements"):
-        page.get_by_text(tab, exact=True).click()
-        page.wait_for_timeout(700)
+    open_every_tab(page, 700)
     assert outside == []
     font = page.evaluate("getComputedStyle(document.body).fontFamily")
     assert font.rstrip().endswith("sans-serif")     # local fonts, with a generic fallback last
