@@ -22,7 +22,7 @@ from .trace import trace
 from .views.complex_plane import HEIGHT as PLANE_HEIGHT
 from .views.complex_plane import ComplexPlaneView
 from .views.extras import TAB_TITLES
-from .views.readout import BUSY_AFTER_S, ReadoutView, StatusView
+from .views.readout import ReadoutView, StatusView
 from .views.roots import RootsView
 from .views.spectrum import SpectrumView
 
@@ -106,10 +106,10 @@ LIVE_PLANE_S = 0.4
 #: and after the field the spectrum has started (its paint no longer competes with the field's
 #: computation and drawing on the 2 cores), at most PLANE_WAIT_S (s) later
 PLANE_AFTER_S = 0.04
+PLANE_WAIT_S = 0.6
 #: after a committed spectrum, the URL is written URL_AFTER_S (s) later: at once, its message and
 #: the browser's reply (its new location, a history entry) came while the field was computed
 URL_AFTER_S = 0.4
-PLANE_WAIT_S = 0.6
 LIVE_PRIORITY = FOREGROUND - 1
 #: the other n of a drag start after the selected n's first solve, or after this long (s)
 LIVE_HEAD_START_S = 0.15
@@ -278,12 +278,12 @@ class Explorer:
             self._show_cached(req)
         self._live_in_flight = live
         self.jobs.run("spectrum", self._spectrum_work, req)
-        self.jobs.apply_later(BUSY_AFTER_S, self._show_busy, self.jobs.current("spectrum"))
+        gen = self.jobs.current("spectrum")
+        self.status.set_later(self.jobs, "busy", "computing roots…", lambda: self._spectrum_running(gen))
 
-    def _show_busy(self, gen: int) -> None:
-        """'computing roots…', when the spectrum job of generation ``gen`` is still running."""
-        if self.jobs.current("spectrum") == gen and self.jobs.running("spectrum"):
-            self.status.set("busy", "computing roots…")
+    def _spectrum_running(self, gen: int) -> bool:
+        """The spectrum job of generation ``gen`` is still running."""
+        return self.jobs.current("spectrum") == gen and self.jobs.running("spectrum")
 
     def _show_cached(self, req: SpectrumRequest) -> None:
         """The page's first roots, readout included, drawn into the document the browser first

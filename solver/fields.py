@@ -394,14 +394,23 @@ class ModeShape:
             out.append((nodes, _bary_weights(N), self._rows(i, nodes)))
         return out
 
+    def _distinct_radii(self, r_nd: np.ndarray, region: np.ndarray) -> list[tuple]:
+        """Per layer that holds points: (layer index, the points' positions, each point's index into
+        the distinct radii, the distinct radii)."""
+        out = []
+        for i in range(len(self.stack.layers)):
+            where = np.flatnonzero(region == i)
+            if where.size:
+                ru, inv = np.unique(r_nd[where], return_inverse=True)
+                out.append((i, where, inv, ru))
+        return out
+
     def _rows_interp(self, r_nd: np.ndarray, region: np.ndarray, cols: list[int]) -> np.ndarray:
         """The rows ``cols`` (indices into _ROWS) interpolated at r_nd: (points, len(cols))."""
         out = np.full((r_nd.size, len(cols)), np.nan, complex)
-        for i, (nodes, w, vals) in enumerate(self._tables):
-            sel = region == i
-            if sel.any():
-                ru, inv = np.unique(r_nd[sel], return_inverse=True)
-                out[sel] = _interpolate(nodes, w, vals[:, cols], ru)[inv]
+        for i, where, inv, ru in self._distinct_radii(r_nd, region):
+            nodes, w, vals = self._tables[i]
+            out[where] = _interpolate(nodes, w, vals[:, cols], ru)[inv]
         return out
 
     def _grid_angles(self, key: tuple, shift: float) -> _Angles:
@@ -419,13 +428,7 @@ class ModeShape:
         r_nd, _, region, _ = self._grid_geometry(*key)
         cache = self.__dict__.setdefault("_grid_rows_cache", {})
         if key not in cache:
-            layers = []
-            for i in range(len(self.stack.layers)):
-                where = np.flatnonzero(region == i)
-                if where.size:
-                    ru, inv = np.unique(r_nd[where], return_inverse=True)
-                    layers.append((i, where, inv, ru))
-            cache[key] = (layers, {})
+            cache[key] = (self._distinct_radii(r_nd, region), {})
         layers, done = cache[key]
         missing = [c for c in cols if c not in done]
         if missing:
@@ -462,11 +465,8 @@ class ModeShape:
         cols = [_ROWS.index(k) for k in q.needs]
         if exact:
             rows = np.full((r_nd.size, len(cols)), np.nan, complex)
-            for i in range(len(self.stack.layers)):
-                sel = region == i
-                if sel.any():
-                    ru, inv = np.unique(r_nd[sel], return_inverse=True)
-                    rows[sel] = self._rows(i, ru)[:, cols][inv]
+            for i, where, inv, ru in self._distinct_radii(r_nd, region):
+                rows[where] = self._rows(i, ru)[:, cols][inv]
         elif grid is not None:
             rows = self._grid_rows(grid, cols)
         else:

@@ -209,7 +209,9 @@ def test_computing_roots_is_said_only_while_the_spectrum_job_runs(monkeypatch):
             if ex.shown is not None and not ex.shown.partial and not ex.jobs.running("spectrum"):
                 break
         assert "busy" not in ex.status.messages
-        ex._show_busy(ex.jobs.current("spectrum"))   # its timer after the job ended: nothing said
+        gen = ex.jobs.current("spectrum")   # its timer after the job ended: nothing said
+        ex.status.set_later(ex.jobs, "busy", "computing roots…", lambda: ex._spectrum_running(gen))
+        await settle()
         assert "busy" not in ex.status.messages
 
     run(main)

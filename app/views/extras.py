@@ -13,7 +13,6 @@ from ..engine import FOREGROUND, work_key
 from ..state import TABS
 from ..trace import trace
 from .context import ModeContext, Services
-from .readout import BUSY_AFTER_S
 
 #: the tabs under the spectrum (their names are app.state.TABS, the URL's ``tab``): title of each
 TAB_TITLES = {"field": "Mode field", "3d": "3-D", "sweep": "Sweep", "roots": "Roots table",
@@ -130,12 +129,9 @@ class Extras:
             trace("field job submitted")
             self.field_pending = True
             self.ex.jobs.run("field", self._field_work, (ctx, self.field.request()))
-            self.ex.jobs.apply_later(BUSY_AFTER_S, self._show_busy, self.ex.jobs.current("field"))
-
-    def _show_busy(self, gen: int) -> None:
-        """'computing field…', when the field of job generation ``gen`` has not arrived yet."""
-        if self.field_pending and self.ex.jobs.current("field") == gen:
-            self.ex.status.set("field", "computing field…")
+            gen = self.ex.jobs.current("field")
+            self.ex.status.set_later(self.ex.jobs, "field", "computing field…",
+                                     lambda: self.field_pending and self.ex.jobs.current("field") == gen)
 
     async def _field_work(self, req) -> None:
         """The visible field of the selected mode, computed on the engine (foreground), in two steps:

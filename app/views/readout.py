@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import html
 import math
+from collections.abc import Callable
 
 from solver.modes import Mode
 
@@ -72,6 +73,11 @@ class StatusView:
             sizing_mode="stretch_width",
             styles={"font-size": "0.9em", "padding": "2px 8px"},
         )
+
+    def set_later(self, jobs, source: str, text: str, still: Callable[[], bool]) -> None:
+        """``set(source, text)`` BUSY_AFTER_S from now (``jobs``: the session's
+        :class:`app.jobs.SessionJobs`), if the work is ``still()`` pending then."""
+        jobs.apply_later(BUSY_AFTER_S, lambda: self.set(source, text) if still() else None)
 
     def set(self, source: str, text: str = "", level: str = "info") -> None:
         if text:
