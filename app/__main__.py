@@ -281,6 +281,14 @@ def skip_mathjax() -> None:
         resources._panel_use_mathjax = lambda roots: False
 
 
+def skip_webgl() -> None:
+    """A Bokeh server sends BokehJS's WebGL bundle (0.19 MB) to every page, since it cannot know in
+    advance what a session will draw; no plot of the explorer asks for WebGL."""
+    from bokeh.resources import Resources
+
+    Resources._default_components = [c for c in Resources._default_components if c != "bokeh-gl"]
+
+
 def tune_gc() -> None:
     """After start-up: move the objects alive now (modules, classes, the cached page) out of the
     collector's reach and collect less often.  Building a page allocates ~10^5 objects, and with
@@ -306,6 +314,9 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--show", action="store_true", help="open a browser")
     ap.add_argument("--no-3d", action="store_true", help="skip the GL probe and disable the 3-D view")
+    ap.add_argument("--no-spare-page", action="store_true",
+                    help="build every page when its browser connects (default: each server process keeps "
+                    "one default page built in advance, app.spare)")
     ap.add_argument("--scheduler", default=None,
                     help="address of an existing Dask scheduler (default: $MICRODISK_SCHEDULER, else an "
                     "embedded LocalCluster)")
@@ -336,6 +347,7 @@ def main(argv: list[str] | None = None) -> None:
 
     from .engine import Engine
     from .gl import probe
+    from .spare import install as install_spare
     from .warmup import warm_cache, warm_page
 
     gl_message = "disabled by --no-3d" if a.no_3d else probe()
@@ -351,6 +363,7 @@ def main(argv: list[str] | None = None) -> None:
     pn.config.reuse_sessions = True
     pn.config.session_key_func = page_key
     skip_mathjax()
+    skip_webgl()
     pn.extension()
     pn.config.raw_css = [*pn.config.raw_css, PAGE_CSS]   # the page around the widgets (app.style)
     pn.config.js_files = {**pn.config.js_files, **PAGE_JS}
@@ -403,12 +416,16 @@ def main(argv: list[str] | None = None) -> None:
         if a.show and task_id() == 0:
             server.io_loop.add_callback(server.show, "/")
 
+    spare = None if a.no_spare_page else install_spare(server)
+
     async def startup() -> None:
         quiet_closed_websockets()
         await engine.connect()
         await warm_cache(engine)
         local = "127.0.0.1" if a.address in ("", "0.0.0.0", "::") else a.address
         await warm_page(f"http://{local}:{a.port}/", built=lambda: PAGES_BUILT[0] > 0)
+        if spare is not None:   # before the memory at rest is taken: it includes the spare
+            await spare.try_build()
         tune_gc()
         if recycler is not None:
             recycler.at_rest()

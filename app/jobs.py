@@ -49,6 +49,17 @@ def note_input() -> None:
     _last_input = time.monotonic()
 
 
+def idle(quiet: float) -> bool:
+    """No session of this process has had an input for ``quiet`` (s), and no deferred work waits."""
+    if time.monotonic() - _last_input < quiet:
+        return False
+    try:
+        queue = _DEFERRED.get(asyncio.get_running_loop())
+    except RuntimeError:
+        queue = None
+    return queue is None or not queue.items
+
+
 class SessionJobs:
     def __init__(self, doc: Any = None) -> None:
         self.doc = doc

@@ -607,22 +607,33 @@ def test_the_fem_tab_shows_the_split_pair_fields(server, page):
 
 def test_the_page_needs_no_network(server, page):
     """A lecture hall without a network: no request leaves the server (no web font, no CDN
-    stylesheet), on the first page and in every tab."""
+    stylesheet), on the first page and in every tab.  Nor does the page load BokehJS bundles it
+    never uses (WebGL, MathJax: ``skip_webgl``, ``skip_mathjax``), and no script fails without them."""
     outside: list[str] = []
+    scripts: list[str] = []
+    errors: list[str] = []
 
     def route(r):
+        if r.request.resource_type == "script":
+            scripts.append(r.request.url)
         if r.request.url.startswith(server):
             r.continue_()
         else:
             outside.append(r.request.url)
             r.abort()
 
+    page.on("pageerror", lambda e: errors.append(str(e)))
     page.route("**/*", route)
     page.goto(server)
     wait_readout(page, 2)
     wait_field(page)
     open_every_tab(page, 700)
     assert outside == []
+    assert any("bokeh.min.js" in u for u in scripts), scripts
+    assert not [u for u in scripts if "bokeh-gl" in u or "mathjax" in u], scripts
+    webgl = page.evaluate("""() => Bokeh.documents.flatMap(
+        (doc) => [...doc.all_models].filter((m) => m.output_backend === 'webgl').map((m) => m.type))""")
+    assert webgl == [] and errors == [], (webgl, errors)
     font = page.evaluate("getComputedStyle(document.body).fontFamily")
     assert font.rstrip().endswith("sans-serif")     # local fonts, with a generic fallback last
 

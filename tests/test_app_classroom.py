@@ -16,7 +16,7 @@ pytest.importorskip("panel")
 pytest.importorskip("playwright")
 pytest.importorskip("distributed")
 
-from test_app import CHROMIUM, free_port, shot, start_server, stop_server, wait_readout  # noqa: E402
+from test_app import CHROMIUM, abs_nd, free_port, shot, start_server, stop_server, wait_readout  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed")
 
@@ -102,6 +102,72 @@ def test_url_beyond_the_limits_is_clamped_and_reported(classroom, page):
     assert "count = 60 is above this server's limit of 6" in text, text
     wait_readout(page, 30, timeout=120_000)  # the clamped request is served
     shot(page, "classroom-limits")
+
+
+def spare_events(trace) -> dict[str, list[str]]:
+    """Per server process (pid): its spare page's events in order, 'built' or 'handed over'."""
+    events: dict[str, list[str]] = {}
+    text = trace.read_text() if trace.exists() else ""
+    for m in re.finditer(r"spare page (built|handed over) \(pid (\d+)\)", text):
+        events.setdefault(m.group(2), []).append(m.group(1))
+    return events
+
+
+def wait_spares(trace, timeout: float = 60) -> dict[str, list[str]]:
+    """Until every server process has a spare page ready."""
+    from app.__main__ import default_procs
+
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        events = spare_events(trace)
+        if len(events) == default_procs() and all(e[-1] == "built" for e in events.values()):
+            return events
+        time.sleep(0.3)
+    raise AssertionError(f"no spare page in every process: {spare_events(trace)}")
+
+
+def handed_over(events: dict[str, list[str]]) -> int:
+    return sum(e.count("handed over") for e in events.values())
+
+
+def test_the_default_url_takes_a_spare_page_that_works_and_is_replaced(classroom, browser):
+    """Each server process keeps the default page built in advance (app.spare): a browser opening
+    the default URL takes it over and uses it as its own session (its slider computes, its URL is
+    written, a reload works), a URL with arguments builds its own page, and a new spare is built
+    once the process is idle."""
+    url, trace, _ = classroom
+    before = wait_spares(trace)
+    own = browser.new_context(viewport={"width": 1400, "height": 1000})
+    page = own.new_page()
+    page.goto(f"{url}?n=2")    # arguments: a page of its own, the same root as the default URL's
+    reference = wait_readout(page, 2, timeout=90_000)
+    assert handed_over(spare_events(trace)) == handed_over(before)
+    own.close()
+    before = wait_spares(trace)
+    context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    page = context.new_page()
+    page.goto(url)
+    assert wait_readout(page, 2, timeout=90_000) == reference
+    after = spare_events(trace)
+    assert handed_over(after) == handed_over(before) + 1
+    taker = next(pid for pid in after if after[pid].count("handed over") > before[pid].count("handed over"))
+    # the taken page is a live session: a key press computes a new root and writes the URL
+    handle = page.locator(".md-slider-gap_um .noUi-handle").first
+    handle.focus()
+    handle.press("ArrowRight")
+    deadline = time.time() + 60
+    while abs_nd(page) == reference and time.time() < deadline:
+        time.sleep(0.1)
+    changed = abs_nd(page)
+    assert changed != reference
+    page.wait_for_url(re.compile(r"[?&]a3="), timeout=30_000)
+    shot(page, "classroom-spare-page")
+    page.reload()   # the URL now has arguments: a page of its own, the same root
+    assert abs(wait_readout(page, 2, timeout=90_000) - changed) < 1e-9 * changed
+    context.close()
+    # once the process is idle again, it has a new spare
+    events = wait_spares(trace)
+    assert events[taker].count("built") == after[taker].count("built") + 1
 
 
 def test_no_tracebacks_after_sessions_ended(classroom):

@@ -1212,3 +1212,27 @@ def test_a_field_task_reuses_its_heap_in_a_worker_and_nothing_changes_elsewhere(
         assert inside < 100                      # reused from the heap, not faulted in again
     else:   # no change: as glibc's own thresholds do it (this pattern is trimmed and regrown)
         assert abs(inside - outside) < 0.2 * max(outside, 100)
+
+
+def test_only_a_websocket_of_the_default_url_takes_the_spare_page():
+    """app.spare hands its page only to a websocket whose page had no query arguments, and to a
+    Bokeh client only without arguments of its own (Bokeh reads those where the token has none)."""
+    from bokeh.util.token import generate_jwt_token, generate_session_id
+
+    from app.spare import _default_websocket
+
+    class Request:
+        def __init__(self, path: str, arguments: dict) -> None:
+            self.path, self.arguments, self.cookies, self.headers = path, arguments, {}, {}
+
+    def token(**payload) -> str:
+        return generate_jwt_token(generate_session_id(), extra_payload=payload)
+
+    assert _default_websocket(Request("/ws", {}), token(arguments={}))
+    assert _default_websocket(Request("/ws", {}), token())
+    assert _default_websocket(Request("/ws", {"bokeh-session-id": [b"x"]}), token())
+    assert not _default_websocket(Request("/ws", {}), token(arguments={"n": [b"3"]}))
+    assert not _default_websocket(Request("/ws", {"eta2": [b"0.002"]}), token())
+    assert not _default_websocket(Request("/", {}), token())   # a GET's session
+    assert not _default_websocket(Request("/ws", {}), None)
+    assert not _default_websocket(None, token())
