@@ -49,6 +49,7 @@ class SparePage:
         self._original = context.create_session_if_needed
         context.create_session_if_needed = self.create_session_if_needed
         self._scheduled = False
+        self._building = False   # a build awaits Panel's session hooks: no second one meanwhile
 
     # ---- Bokeh's hook ------------------------------------------------------------------------
     async def create_session_if_needed(self, session_id: str, request: Any = None, token: str | None = None):
@@ -100,7 +101,7 @@ class SparePage:
 
     async def _maybe_build(self) -> None:
         self._scheduled = False
-        if self.spare is not None:
+        if self.spare is not None or self._building:
             return
         if time.monotonic() - self._last_session < SPARE_IDLE_S or not idle(SPARE_IDLE_S):
             self.schedule()
@@ -118,7 +119,16 @@ class SparePage:
 
     async def build(self) -> None:
         """Bokeh's steps of creating a session's document, under a placeholder session id and
-        with no request (the page of the default URL)."""
+        with no request (the page of the default URL); nothing while one is ready or being built."""
+        if self.spare is not None or self._building:
+            return
+        self._building = True
+        try:
+            await self._build()
+        finally:
+            self._building = False
+
+    async def _build(self) -> None:
         from bokeh.document import Document
         from bokeh.server.contexts import BokehSessionContext, _RequestProxy
 

@@ -4,8 +4,9 @@
 
 Starts ``python -m app`` on a free loopback port and moves the gap slider by the keyboard (one value
 change + release per step).  The times are taken in the page (``performance.now()``, a
-requestAnimationFrame watcher started just before the key press, so no polling over the DevTools
-protocol competes with the server), from the key press to:
+requestAnimationFrame watcher started just before the key press; the benchmark awaits the watcher's
+promise in one call, so no polling over the DevTools protocol competes with the page for its main
+thread), from the key press to:
 
 - *readout*: the selected mode's |ω| in ``md-readout`` shows the new root;
 - *spectrum*: the spectrum's lowest-root source (Bokeh model ``md-lowest``) holds the new values and
@@ -32,9 +33,11 @@ for every student after the first) and three times with a ``?eta2=`` of its own 
 readout's arrival is taken in the page, as the others: a requestAnimationFrame watcher (installed
 before the page's own scripts) notes the first frame in which the readout's |ω| is laid out,
 visible and not empty, on the page's clock (``performance.timeOrigin``), against the wall-clock
-time of ``goto``.  Playwright's own wait for the same element returns 0.5-1.2 s later (it polls
-at growing intervals, up to 1 s, and its round trips wait while the page renders); that time is
-printed too.
+time of ``goto``; the benchmark awaits the watcher's promise in one call (Playwright's own wait for
+the element, as before session nineteen, polled the page as it loaded and returned 0.5-1.2 s late).
+The fresh pages are opened 3.5 s apart, as students arriving one by one: each server process then
+has its spare default page ready (``app/spare.py``; a burst of arrivals takes the spares first and
+then has its pages built as they connect, as ``benchmarks/bench_load.py`` measures).
 
 Targets (issue 9): slider -> spectrum p95 <= 100 ms, slider -> field p95 <= 250 ms, fresh page
 <= 2 s.  First and last, a yardstick of the machine's phase (bench_solver's mpmath determinant:
@@ -105,6 +108,10 @@ WATCH_JS = """
   const w = {t0: performance.now(), key: null, sent: null, readout0: text('md-readout', '.md-abs-nd'),
              spectrum0: lowest(), streams0: streams()[0], readout: null, spectrum: null, field: null,
              streamlines: null, done: false, value: null};
+  // resolved when all four are shown (or after 30 s): the benchmark awaits it in one call, so that
+  // no DevTools round trip polls the page's main thread meanwhile (a poll every 100 ms took
+  // 4-19 ms of it, in a devtools timeline, beside the page's own work)
+  w.finished = new Promise((resolve) => { w.resolve = resolve; });
   window.__md = w;
   // when the key press reached the page (its event's time stamp, on the performance.now() clock)
   document.addEventListener('keydown', (e) => { if (w.key === null) w.key = e.timeStamp - w.t0; },
@@ -123,7 +130,7 @@ WATCH_JS = """
       if (d !== w.streams0 && length > 0) w.streamlines = now - w.t0;
     }
     w.done = w.readout !== null && w.spectrum !== null && w.field !== null && w.streamlines !== null;
-    if (!w.done && now - w.t0 < 30000) requestAnimationFrame(tick);
+    if (!w.done && now - w.t0 < 30000) requestAnimationFrame(tick); else w.resolve(w.done);
   };
   requestAnimationFrame(tick);
 }
@@ -149,6 +156,7 @@ DRAG_JS = """
   const box = handle.getBoundingClientRect();
   const x0 = box.left + box.width / 2, y0 = box.top + box.height / 2;
   const w = {t0: performance.now(), times: [], moves: [], last: lowest(), stop: false, done: false};
+  w.finished = new Promise((resolve) => { w.resolve = resolve; });   // awaited, never polled
   window.__drag = w;
   const tick = () => {
     const v = lowest();
@@ -170,6 +178,7 @@ DRAG_JS = """
       w.duration = performance.now() - w.t0;
       handle.dispatchEvent(new MouseEvent('mouseup', opts(x0 + step * i, 0)));
       w.done = true;
+      w.resolve(true);
     }, interval);
   };
   setTimeout(move, 0);
@@ -184,8 +193,9 @@ def drag(page, moves: int = 24, step_px: float = 10.0,
     one interval), drag duration (ms), longest interval between two moves (ms), longest wait from a
     move to the next update (ms))."""
     page.evaluate(DRAG_JS, [moves, step_px, interval_ms])
-    page.wait_for_function("() => window.__drag.done", timeout=60_000, polling=200)
-    w = page.evaluate("() => (window.__drag.stop = true, window.__drag)")
+    page.evaluate("() => window.__drag.finished")
+    w = page.evaluate(
+        "() => { window.__drag.stop = true; const {finished, resolve, ...w} = window.__drag; return w; }")
     start, duration = w["moves"][0], w["duration"]
     times = [t for t in w["times"] if start <= t <= duration]
     gaps = [b - a for a, b in zip([start, *times], [*times, duration])]
@@ -209,10 +219,15 @@ FRESH_JS = """
     const el = document.body ? find(document, '.md-abs-nd') : null;
     if (el && el.getBoundingClientRect().width > 0 && el.checkVisibility() && el.textContent.trim()) {
       window.__md_readout = performance.now();
-    } else {
+      shown(window.__md_readout);
+    } else if (performance.now() < 60000) {
       requestAnimationFrame(tick);
+    } else {
+      shown(null);
     }
   };
+  let shown = null;
+  window.__md_shown = new Promise((resolve) => { shown = resolve; });   // awaited, never polled
   requestAnimationFrame(tick);
 })();
 """
@@ -266,12 +281,10 @@ def main() -> None:
                 page.evaluate(WATCH_JS)
                 t0 = time.perf_counter()
                 handle.press("ArrowRight")
-                try:
-                    page.wait_for_function("() => window.__md.done", timeout=30_000, polling=100)
-                except Exception:
+                if not page.evaluate("() => window.__md.finished"):
                     print("watcher:", page.evaluate("() => window.__md"), file=sys.stderr)
-                    raise
-                w = page.evaluate("() => window.__md")
+                    raise TimeoutError("the key press was not shown within 30 s")
+                w = page.evaluate("() => { const {finished, resolve, ...w} = window.__md; return w; }")
                 for k in times:
                     times[k].append(w[k] / 1e3)
                 keys.append(w["key"] / 1e3)
@@ -293,13 +306,13 @@ def main() -> None:
                 context.add_init_script(FRESH_JS)
                 fresh = context.new_page()
                 query = "" if i < a.fresh else f"?eta2={0.00700 + 1e-5 * i:.5f}"
-                t0, wall = time.perf_counter(), time.time()
+                time.sleep(3.5)   # students one by one (the spare pages are ready again)
+                wall = time.time()
                 fresh.goto(f"http://127.0.0.1:{port}/{query}")
-                fresh.locator(".md-readout .md-abs-nd").wait_for(timeout=60_000)
-                waited = time.perf_counter() - t0
-                fresh.wait_for_function("() => window.__md_readout !== undefined", timeout=60_000)
+                if fresh.evaluate("() => window.__md_shown") is None:
+                    raise TimeoutError("the fresh page showed no readout within 60 s")
                 shown = fresh.evaluate("performance.timeOrigin + window.__md_readout") / 1e3 - wall
-                pages["default URL" if i < a.fresh else "own ?eta2="].append((shown, waited))
+                pages["default URL" if i < a.fresh else "own ?eta2="].append(shown)
                 context.close()
             browser.close()
     finally:
@@ -327,11 +340,9 @@ def main() -> None:
         print(f"drag of the gap slider for {duration / 1e3:.1f} s: {shown} spectra shown, longest wait "
               f"{gap:.0f} ms (target: an update at least every 150 ms); longest interval between two "
               f"moves {move_gap:.0f} ms, longest wait from a move to the next update {lag:.0f} ms")
-    for name, xs in pages.items():
-        shown = [x for x, _ in xs]
+    for name, shown in pages.items():
         print(f"fresh page ({name}) -> readout shown: {', '.join(f'{x:.2f}' for x in shown)} s, median "
-              f"{statistics.median(shown):.2f} s (target 2 s; Playwright's wait returned after "
-              f"{', '.join(f'{w:.2f}' for _, w in xs)} s)")
+              f"{statistics.median(shown):.2f} s (target 2 s)")
 
 
 if __name__ == "__main__":

@@ -1236,3 +1236,37 @@ def test_only_a_websocket_of_the_default_url_takes_the_spare_page():
     assert not _default_websocket(Request("/", {}), token())   # a GET's session
     assert not _default_websocket(Request("/ws", {}), None)
     assert not _default_websocket(None, token())
+
+
+def test_the_spare_page_is_built_once_at_a_time():
+    """A spare page's build awaits Panel's session hooks: a second build asked for meanwhile (the
+    start-up's and the idle timer's) does nothing, so no built page is thrown away."""
+    from app.spare import SparePage
+
+    class Application:
+        built = 0
+
+        async def on_session_created(self, session_context) -> None:
+            await asyncio.sleep(0.05)
+
+        def initialize_document(self, doc) -> None:
+            Application.built += 1
+
+    class Context:
+        _sessions: dict = {}
+        _pending_sessions: dict = {}
+        server_context = None
+        _logout_url = None
+        _application = Application()
+
+        async def create_session_if_needed(self, *args):
+            raise AssertionError("not called here")
+
+    async def main():
+        page = SparePage(Context(), io_loop=None)
+        assert await asyncio.gather(page.build(), page.try_build(), page.build()) == [None, True, None]
+        assert Application.built == 1 and page.built == 1 and page.spare is not None
+        await page.build()   # one is ready: nothing more
+        assert Application.built == 1
+
+    run(main)
