@@ -43,7 +43,6 @@ class SparePage:
         self.context = context
         self.io_loop = io_loop
         self.spare: tuple[Any, Any, Any] | None = None   # (document, session context, its Explorer)
-        self.handed_over = 0
         self.built = 0
         self._last_session = time.monotonic()
         self._original = context.create_session_if_needed
@@ -58,22 +57,21 @@ class SparePage:
         new = session_id not in ctx._sessions and session_id not in ctx._pending_sessions
         if new:
             self._last_session = time.monotonic()
-        if new and self.spare is not None and _default_websocket(request, token):
-            session = self._hand_over(session_id, request, token)
+        payload = _default_payload(request, token) if new and self.spare is not None else None
+        if payload is not None:
+            session = self._hand_over(session_id, request, token, payload)
         else:
             session = await self._original(session_id, request, token)
         if new:
             self.schedule()
         return session
 
-    def _hand_over(self, session_id: str, request: Any, token: str | None):
+    def _hand_over(self, session_id: str, request: Any, token: str | None, payload: dict):
         from bokeh.server.contexts import _RequestProxy
         from bokeh.server.session import ServerSession
-        from bokeh.util.token import get_token_payload
 
         doc, session_context, explorer = self.spare
         self.spare = None
-        payload = get_token_payload(token) if token else {}
         if "cookies" in payload and "headers" in payload and "Cookie" not in payload["headers"]:
             payload["headers"]["Cookie"] = "; ".join(f"{k}={v}" for k, v in payload["cookies"].items())
         session_context._id = session_id
@@ -88,7 +86,6 @@ class SparePage:
         ctx._session_contexts[session_id] = session_context
         if explorer is not None:
             LIVE.add(explorer)
-        self.handed_over += 1
         trace(f"spare page handed over (pid {os.getpid()})")
         return session
 
@@ -150,19 +147,21 @@ class SparePage:
         trace(f"spare page built (pid {os.getpid()}): {1e3 * (time.perf_counter() - t0):.0f} ms")
 
 
-def _default_websocket(request: Any, token: str | None) -> bool:
-    """A websocket opening the default URL: no query arguments, neither its page's (carried in the
-    token) nor its own (a Bokeh client's, read where the token has none, as Bokeh does)."""
+def _default_payload(request: Any, token: str | None) -> dict | None:
+    """The token's payload of a websocket opening the default URL, else None.  Default: no query
+    arguments, neither its page's (carried in the token) nor its own (a Bokeh client's, read where
+    the token has none, as Bokeh does)."""
     from bokeh.server.contexts import _RequestProxy
     from bokeh.util.token import get_token_payload
 
     if request is None or not str(getattr(request, "path", "")).endswith("/ws") or not token:
-        return False
+        return None
     try:
         payload = get_token_payload(token)
     except Exception:  # noqa: BLE001 - a token Bokeh will refuse itself
-        return False
-    return not _RequestProxy(request, arguments=payload.get("arguments"), cookies={}, headers={}).arguments
+        return None
+    own = _RequestProxy(request, arguments=payload.get("arguments"), cookies={}, headers={}).arguments
+    return None if own else payload
 
 
 def install(server: Any, path: str = "/") -> SparePage | None:

@@ -1219,7 +1219,7 @@ def test_only_a_websocket_of_the_default_url_takes_the_spare_page():
     Bokeh client only without arguments of its own (Bokeh reads those where the token has none)."""
     from bokeh.util.token import generate_jwt_token, generate_session_id
 
-    from app.spare import _default_websocket
+    from app.spare import _default_payload
 
     class Request:
         def __init__(self, path: str, arguments: dict) -> None:
@@ -1227,6 +1227,9 @@ def test_only_a_websocket_of_the_default_url_takes_the_spare_page():
 
     def token(**payload) -> str:
         return generate_jwt_token(generate_session_id(), extra_payload=payload)
+
+    def _default_websocket(request, token) -> bool:
+        return _default_payload(request, token) is not None
 
     assert _default_websocket(Request("/ws", {}), token(arguments={}))
     assert _default_websocket(Request("/ws", {}), token())
