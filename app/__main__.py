@@ -100,13 +100,10 @@ def create_app(engine, limits: Limits, gl_message: str | None = None) -> None:
     import panel as pn
     from bokeh.core.property.validation import validate
 
-    args = {
-        k: (v[-1].decode("utf-8", "replace") if isinstance(v[-1], bytes) else str(v[-1]))
-        for k, v in (pn.state.session_args or {}).items()
-        if v
-    }
+    from .state import query_values
+
     with validate(False):
-        build_page(args, engine, limits, gl_message)
+        build_page(query_values(pn.state.session_args), engine, limits, gl_message)
     PAGES_BUILT[0] += 1
 
 
@@ -416,7 +413,7 @@ def main(argv: list[str] | None = None) -> None:
         if a.show and task_id() == 0:
             server.io_loop.add_callback(server.show, "/")
 
-    spare = None if a.no_spare_page else install_spare(server)
+    spare = install_spare(server, spares=not a.no_spare_page)
 
     async def startup() -> None:
         quiet_closed_websockets()

@@ -16,8 +16,8 @@ from . import tasks
 from .engine import BACKGROUND, FOREGROUND, Engine, work_key
 from .jobs import SessionJobs, note_input
 from .limits import Limits
-from .sidebar import build_sidebar
-from .state import TABS, ExplorerState, apply_parameters, from_query, to_query
+from .sidebar import build_sidebar, settle_sliders
+from .state import TABS, ExplorerState, apply_parameters, copy_state, from_query, to_query
 from .trace import trace
 from .views.complex_plane import HEIGHT as PLANE_HEIGHT
 from .views.complex_plane import ComplexPlaneView
@@ -124,7 +124,10 @@ class Explorer:
     """The page of one browser session: its state, views and jobs (``sidebar``, ``main``).
 
     ``engine`` runs the solver work (shared by every session of the server); ``limits`` bound what
-    one request may ask.  Nothing is computed until the browser has connected."""
+    one request may ask.  The page is dormant until a browser opens its websocket
+    (:meth:`attached`): nothing is requested, computed or drawn, so a spare page can still take a
+    URL's arguments (:meth:`adopt`).  Its jobs start once the browser has rendered it (Panel's
+    onload)."""
 
     def __init__(self, args: dict[str, str] | None = None, gl_message: str | None = None,
                  engine: Engine | None = None, limits: Limits | None = None) -> None:
@@ -151,6 +154,7 @@ class Explorer:
         self._queued: str | None = None  # 'live' | 'committed': a spectrum request waiting for the next tick
         self._flush_scheduled = False
         self._url_dirty = False
+        self._started = False  # a browser has opened the page (attached): spectra are requested
         self._refining: str | None = None  # the key of the selected root's mpmath polish
         self._url_settled = False  # the URL has been rewritten from the state once (after connecting)
         self._live_in_flight = False  # the spectrum job running is a live one (a slider is dragged)
@@ -171,7 +175,7 @@ class Explorer:
         self._page_complete = False
         self._waiting = pn.pane.HTML("<i>the view of the selected root follows its spectrum…</i>",
                                      styles={"color": "#666"})
-        self._tab_slots[self.state.tab].objects = [self._waiting]
+        self._show_waiting()
         self.tabs = pn.Tabs(*((TAB_TITLES[name], slot) for name, slot in self._tab_slots.items()),
                             dynamic=False, sizing_mode="stretch_width", active=TABS.index(self.state.tab))
         self.tabs.param.watch(lambda e: setattr(self.state, "tab", TABS[e.new]), "active")
@@ -199,7 +203,6 @@ class Explorer:
             self._plane_slot = plots[1]
             self._plane_slot.objects = [pn.pane.HTML("", height=PLANE_HEIGHT)]
             self.main = [top, pn.FlexBox(*plots, flex_wrap="wrap", sizing_mode="stretch_width"), self.tabs]
-        self.request_spectrum(live=False)  # waits in self.jobs until the browser connects
         pn.state.onload(self._connected)
         if pn.state.curdoc is not None and pn.state.curdoc.session_context is not None:
             pn.state.on_session_destroyed(self._destroyed)
@@ -223,9 +226,42 @@ class Explorer:
             sub.param.watch(lambda *e: self.update_url(), list(sub.param)[1:])
 
     # ---- session life cycle ----------------------------------------------------------------------
+    def adopt(self, args: dict[str, str]) -> bool:
+        """Take a URL's query values before the page is opened (a spare page handed to a browser
+        that asked for ``?eta2=…``): the state, and with it every widget and view, as
+        ``Explorer(args)`` would have them, the URL's messages included.  False, and nothing
+        changed, once opened or where the URL asks for what is chosen when a page is built: another
+        layout or theme, or a stack of layers (the sidebar's layer editor is built for it)."""
+        target = ExplorerState()
+        target.apply_limits(self.limits)
+        messages = from_query(target, args, self.limits)
+        built_for = ("present", "theme", "stack")
+        if self._started or any(getattr(target, k) != getattr(self.state, k) for k in built_for):
+            return False
+        copy_state(target, self.state)
+        settle_sliders(self.sidebar)
+        for key in self._url_messages:
+            self.status.set(key)
+        self._url_messages = [f"url{i}" for i in range(len(messages))]
+        for key, m in zip(self._url_messages, messages):
+            self.status.set(key, m, "error")
+        self._url_dirty = bool(messages)
+        self._queued = None   # the watchers' requests: the page's first one is made when opened
+        return True
+
+    def attached(self) -> None:
+        """A browser has opened the page's websocket: its first spectrum is requested, the roots the
+        engine's cache holds drawn into the document the browser pulls next (:meth:`_show_cached`);
+        its jobs wait for the page to render (:meth:`_connected`)."""
+        if self._started:
+            return
+        self._started = True
+        self.request_spectrum(live=False)
+
     def _connected(self) -> None:
         """The browser has connected (Panel's onload): start the jobs asked for so far."""
         trace("session connected")
+        self.attached()   # a page served without the websocket hook (app.spare)
         self.jobs.connected()
         if self._url_dirty:
             self.update_url()
@@ -248,6 +284,8 @@ class Explorer:
         return p
 
     def request_spectrum(self, live: bool) -> None:
+        if not self._started:   # the page's first request is made when a browser opens it
+            return
         p = self.params()
         if p is None:
             self._complete_page()   # no spectrum is coming
@@ -639,9 +677,17 @@ class Explorer:
         if not slot.objects or slot.objects[0] is self._waiting:
             slot.objects = [self._roots_view().panel if tab == "roots" else self.extras.panel(tab)]
 
+    def _show_waiting(self) -> None:
+        """The visible tab holds a note until the page is completed (:meth:`_complete_page`)."""
+        for name, slot in self._tab_slots.items():
+            slot.objects = [self._waiting] if name == self.state.tab else []
+
     def _tab_changed(self, *_) -> None:
         tab = self.state.tab
         self.tabs.active = TABS.index(tab)
+        if not self._started:   # a spare page taking a URL (adopt): completed once opened
+            self._show_waiting()
+            return
         self._fill_tab(tab)
         if tab == "roots" and self.roots.stale and self._roots_args is not None:
             self.roots.update(*self._roots_args)
@@ -652,12 +698,14 @@ class Explorer:
 
     def _live(self, *events) -> None:
         trace(f"live input {[e.name for e in events]}")
-        note_input()
+        if self._started:   # not a spare page taking a URL (adopt)
+            note_input()
         self._queue_spectrum(live=True)
 
     def _committed(self, *events) -> None:
         trace(f"committed input {[e.name for e in events]}")
-        note_input()
+        if self._started:
+            note_input()
         self._url_dirty = True  # written once the lowest roots are shown (not on the critical path)
         self._queue_spectrum(live=False)
 
@@ -697,6 +745,8 @@ class Explorer:
         self.update_url()
 
     def update_url(self) -> None:
+        if not self._started:   # the browser's URL is the page's own until it is opened
+            return
         self._url_dirty = False
         if self._url_settled:   # a change by the user: the URL's own messages are history
             for key in self._url_messages:

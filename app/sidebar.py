@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import panel as pn
+import param
 from bokeh.models import CustomJSTickFormatter, Tooltip
 from bokeh.models.dom import HTML
 
@@ -14,7 +15,7 @@ from .layer_editor import build_layer_editor
 from .limits import DEFAULT, Limits
 from .state import ExplorerState
 from .units import SPEC, log_formatter
-from .views.common import button_group_stylesheet
+from .views.common import LiveHTML, button_group_stylesheet
 from .widgets import checkbox
 
 #: what each stack is made of, and which sliders act on it
@@ -54,6 +55,24 @@ def slider(state: ExplorerState, attr: str) -> pn.widgets.FloatSlider:
     return w
 
 
+_SLIDERS = (pn.widgets.FloatSlider, pn.widgets.IntSlider, pn.widgets.RangeSlider)
+
+
+def settle_sliders(objects: list) -> None:
+    """Each slider among ``objects`` (and their children) released where it stands
+    (``value_throttled = value``), as on a page built with its value: after the state moved them
+    before the page was opened (``Explorer.adopt``).  Else a release on the old value would be no
+    change, and commit nothing."""
+    for obj in objects:
+        if isinstance(obj, _SLIDERS) and obj.value_throttled != obj.value:
+            with param.edit_constant(obj):
+                obj.value_throttled = obj.value
+            released = obj._process_param_change({"value": obj.value})["value"]   # the model's form
+            for model, _ in obj._models.values():   # the browser's (read-only) property: as it sets it
+                model.set_from_json("value_throttled", released)
+        settle_sliders(getattr(obj, "objects", []))
+
+
 def choice(state: ExplorerState, attr: str, options: dict[str, str], description: str):
     """A button group made from ``state.attr`` (``options``: label -> value), the chosen button
     filled (:func:`app.views.common.button_group_stylesheet`), CSS class ``md-<attr>``."""
@@ -88,7 +107,7 @@ def _lazy_layer_editor(state: ExplorerState) -> pn.Column:
 def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     """The sidebar's objects (integer ranges bounded by the server's ``limits``)."""
     preset = pn.widgets.Select.from_param(state.param.preset, name="preset", css_classes=["md-preset"])
-    note = pn.pane.HTML(PRESET_NOTES.get(state.preset, ""), styles={"font-size": "0.8em"})
+    note = LiveHTML(PRESET_NOTES.get(state.preset, ""), styles={"font-size": "0.8em"})
     state.param.watch(lambda e: setattr(note, "object", PRESET_NOTES.get(e.new, "")), "preset")
     case = choice(state, "case", {"vacuum": "vacuum", "outer fluid": "outer", "both fluids": "both"},
                   "Where the fluid is: none (vacuum), only outside the ring (nothing inside), or inside "
@@ -107,7 +126,7 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
     stacks.param.watch(lambda e: setattr(state, "stack", e.new), "value")
     upload = pn.widgets.FileInput(accept=".json", multiple=False, css_classes=["md-stack-upload"],
                                   sizing_mode="stretch_width")
-    stack_note = pn.pane.HTML("", styles={"font-size": "0.8em"})
+    stack_note = LiveHTML("", styles={"font-size": "0.8em"})
 
     def _uploaded(event) -> None:
         try:
@@ -141,7 +160,7 @@ def build_sidebar(state: ExplorerState, limits: Limits = DEFAULT) -> list:
         sizing_mode="stretch_width",
     )
     nrange.param.watch(lambda e: state.param.update(n_min=e.new[0], n_max=e.new[1]), "value_throttled")
-    state.param.watch(lambda e: setattr(nrange, "value", (state.n_min, state.n_max)), ["n_min", "n_max"])
+    state.param.watch(lambda *e: setattr(nrange, "value", (state.n_min, state.n_max)), ["n_min", "n_max"])
     n = pn.widgets.IntInput.from_param(
         state.param.n, name="selected n", width=100,
         description="n: the number of waves around the ring (n = 0 breathes, n = 1 moves sideways, "

@@ -1,13 +1,18 @@
 """A spare page per server process: the default page, built while the process is idle and handed to
-the next browser that opens it.
+the next browser that opens a page.
 
 A new session's page is built when its browser opens the websocket (Panel's ``reuse_sessions``
-answers the GET from a cached page at once): ~0.3 s of the event loop while the browser, its
+answers the GET from a cached page at once): ~0.3-0.5 s of the event loop while the browser, its
 scripts loaded, waits with nothing to do.  Here each server process keeps one default page built
 in advance (Bokeh's own steps of ``ApplicationContext.create_session_if_needed``, with a
-placeholder session id); a websocket that opens a new session of the default URL (no query
-arguments) takes it over: its session id, request and token are set, and the session starts with
-its page already built.  Any other URL, a reconnection, or no spare ready: Bokeh's own path.
+placeholder session id).  A websocket that opens a new session takes it over: its session id,
+request and token are set, and the session starts with its page already built.  A page is dormant
+until a browser opens it (``Explorer.attached``: nothing computed or drawn), so a URL with query
+arguments is applied to the spare first (``Explorer.adopt``: the state, and every widget and view
+with it, as a page built for that URL), unless it asks for what is chosen when a page is built (a
+layout, a theme, a stack of layers).  A reconnection, such a URL, or no spare ready: Bokeh's own
+path.  Either way, the page is opened (``Explorer.attached``) before the browser pulls its
+document.
 
 A spare is built once the process has been idle for :data:`SPARE_IDLE_S` (no new session, no
 input, no page waiting to be completed), so that a classroom's burst of arrivals and its students'
@@ -20,6 +25,7 @@ from __future__ import annotations
 import logging
 import os
 import time
+import traceback
 import weakref
 from typing import Any
 
@@ -37,11 +43,13 @@ _PLACEHOLDER = "microdisk-spare-page"
 
 
 class SparePage:
-    """The spare default page of one application context (one server process's ``/``)."""
+    """The new sessions of one application context (one server process's ``/``): each opened as
+    its websocket opens, and the spare default page (unless ``spares`` is False)."""
 
-    def __init__(self, context: Any, io_loop: Any) -> None:
+    def __init__(self, context: Any, io_loop: Any, spares: bool = True) -> None:
         self.context = context
         self.io_loop = io_loop
+        self.spares = spares
         self.spare: tuple[Any, Any, Any] | None = None   # (document, session context, its Explorer)
         self.built = 0
         self._last_session = time.monotonic()
@@ -57,14 +65,34 @@ class SparePage:
         new = session_id not in ctx._sessions and session_id not in ctx._pending_sessions
         if new:
             self._last_session = time.monotonic()
-        payload = _default_payload(request, token) if new and self.spare is not None else None
-        if payload is not None:
-            session = self._hand_over(session_id, request, token, payload)
+        found = _page_payload(request, token) if new and self.spare is not None else None
+        if found is not None and self._adopted(found[1]):
+            session = self._hand_over(session_id, request, token, found[0])
         else:
             session = await self._original(session_id, request, token)
+        if _websocket(request):
+            _open(session)
         if new:
             self.schedule()
         return session
+
+    def _adopted(self, args: dict[str, str]) -> bool:
+        """The spare page has taken the URL's values ``args`` (none: the default page)."""
+        if not args:
+            return True
+        from bokeh.core.property.validation import validate
+        from panel.io.state import set_curdoc
+
+        doc, _, explorer = self.spare
+        if explorer is None:
+            return False
+        try:
+            with set_curdoc(doc), validate(False):   # as when a page is built (app.__main__.create_app)
+                return explorer.adopt(args)
+        except Exception:  # noqa: BLE001 - a page half changed is no spare: Bokeh's path builds one
+            log.warning("spare page could not take %s", args, exc_info=True)
+            self.spare = None
+            return False
 
     def _hand_over(self, session_id: str, request: Any, token: str | None, payload: dict):
         from bokeh.server.contexts import _RequestProxy
@@ -92,7 +120,7 @@ class SparePage:
     # ---- building ----------------------------------------------------------------------------
     def schedule(self) -> None:
         """Build a spare once the process is idle (:data:`SPARE_IDLE_S`), unless one is ready."""
-        if self.spare is None and not self._scheduled:
+        if self.spares and self.spare is None and not self._scheduled:
             self._scheduled = True
             self.io_loop.call_later(SPARE_CHECK_S, self._maybe_build)
 
@@ -117,7 +145,7 @@ class SparePage:
     async def build(self) -> None:
         """Bokeh's steps of creating a session's document, under a placeholder session id and
         with no request (the page of the default URL); nothing while one is ready or being built."""
-        if self.spare is not None or self._building:
+        if not self.spares or self.spare is not None or self._building:
             return
         self._building = True
         try:
@@ -147,26 +175,51 @@ class SparePage:
         trace(f"spare page built (pid {os.getpid()}): {1e3 * (time.perf_counter() - t0):.0f} ms")
 
 
-def _default_payload(request: Any, token: str | None) -> dict | None:
-    """The token's payload of a websocket opening the default URL, else None.  Default: no query
-    arguments, neither its page's (carried in the token) nor its own (a Bokeh client's, read where
-    the token has none, as Bokeh does)."""
+def _websocket(request: Any) -> bool:
+    """``request`` is a websocket's (Bokeh's ``/ws``), not a page's GET."""
+    return request is not None and str(getattr(request, "path", "")).endswith("/ws")
+
+
+def _open(session: Any) -> None:
+    """A browser has opened ``session``'s websocket: its page is opened (``Explorer.attached``)
+    before the browser pulls the document."""
+    import panel as pn
+    from panel.io.state import set_curdoc
+
+    doc = session.document
+    explorer = next((e for e in list(LIVE) if e.jobs.doc is doc), None)
+    if explorer is None:
+        return
+    try:
+        with set_curdoc(doc), pn.io.hold(doc):
+            explorer.attached()
+    except Exception:  # noqa: BLE001 - the page is served all the same; the status says what failed
+        log.warning("page not opened: %s", traceback.format_exc(limit=3))
+
+
+def _page_payload(request: Any, token: str | None) -> tuple[dict, dict[str, str]] | None:
+    """A websocket's token payload and its URL's query values, else None.  The query values are its
+    page's (carried in the token), or a Bokeh client's own, read where the token has none, as Bokeh
+    does."""
     from bokeh.server.contexts import _RequestProxy
     from bokeh.util.token import get_token_payload
 
-    if request is None or not str(getattr(request, "path", "")).endswith("/ws") or not token:
+    from .state import query_values
+
+    if not _websocket(request) or not token:
         return None
     try:
         payload = get_token_payload(token)
     except Exception:  # noqa: BLE001 - a token Bokeh will refuse itself
         return None
     own = _RequestProxy(request, arguments=payload.get("arguments"), cookies={}, headers={}).arguments
-    return None if own else payload
+    return payload, query_values(own)
 
 
-def install(server: Any, path: str = "/") -> SparePage | None:
-    """Keep a spare page of ``path`` in this process's server (a Bokeh ``Server``)."""
+def install(server: Any, path: str = "/", spares: bool = True) -> SparePage | None:
+    """Open the new sessions of ``path`` in this process's server (a Bokeh ``Server``) as their
+    websockets open, and keep a spare page of it unless ``spares`` is False."""
     context = server._tornado._applications.get(path)
     if context is None:
         return None
-    return SparePage(context, server.io_loop)
+    return SparePage(context, server.io_loop, spares)

@@ -325,6 +325,13 @@ def _set_field(state: ExplorerState, key: str, text: str, limits: Limits) -> lis
         return [f"URL: {key} must be {rule} (got {text[:40]!r}); using the default {getattr(owner, attr)}"]
 
 
+def query_values(arguments: dict | None) -> dict[str, str]:
+    """A request's query arguments (Bokeh's ``{key: [bytes or str, ...]}``) as URL values: the
+    last value of each key, decoded."""
+    return {k: (v[-1].decode("utf-8", "replace") if isinstance(v[-1], bytes) else str(v[-1]))
+            for k, v in (arguments or {}).items() if v}
+
+
 def from_query(state: ExplorerState, args: dict[str, str], limits: Limits = DEFAULT) -> list[str]:
     """Set ``state`` from URL query values; returns one message per value that was invalid (that
     value keeps its default) or beyond the server's ``limits`` (clamped).  The fields of
@@ -388,6 +395,29 @@ def _physical_from_query(state: ExplorerState, preset: str, args: dict[str, str]
     return messages
 
 
+def copy_state(source: ExplorerState, target: ExplorerState) -> None:
+    """Give ``target`` every value of ``source`` (its settings' too), changing only what differs:
+    the preset first (a session's preset watcher then sets the preset's values), then the rest in
+    one update per object (each watcher called once).  Bounds are not copied: both states must
+    have the same limits."""
+    if target.preset != source.preset:
+        target.preset = source.preset
+    for owner, other in _owners(source, target):
+        changed = {name: getattr(owner, name) for name, p in owner.param.objects().items()
+                   if name not in ("name", "preset") and not isinstance(p, (param.Event, param.ClassSelector))
+                   and getattr(owner, name) != getattr(other, name)}
+        if changed:
+            other.param.update(**changed)
+
+
+def _owners(source: ExplorerState, target: ExplorerState):
+    """(source, target) pairs: the states, then each of their settings objects."""
+    yield source, target
+    for name, p in source.param.objects().items():
+        if isinstance(p, param.ClassSelector):
+            yield getattr(source, name), getattr(target, name)
+
+
 def _serialize(value) -> str:
     if isinstance(value, list):
         return ",".join(map(str, value))
@@ -423,4 +453,5 @@ def to_query(state: ExplorerState) -> str:
     return "?" + urlencode(q)
 
 
-__all__ = ["ExplorerState", "from_query", "to_query", "apply_parameters", "slider_values", "SLIDERS"]
+__all__ = ["ExplorerState", "query_values", "from_query", "to_query", "copy_state", "apply_parameters",
+           "slider_values", "SLIDERS"]

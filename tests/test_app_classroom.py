@@ -4,6 +4,7 @@ values beyond the server's limits (Playwright in Debian's headless Chromium)."""
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import time
@@ -130,24 +131,69 @@ def handed_over(events: dict[str, list[str]]) -> int:
     return sum(e.count("handed over") for e in events.values())
 
 
-def test_the_default_url_takes_a_spare_page_that_works_and_is_replaced(classroom, browser):
-    """Each server process keeps the default page built in advance (app.spare): a browser opening
-    the default URL takes it over and uses it as its own session (its slider computes, its URL is
-    written, a reload works), a URL with arguments builds its own page, and a new spare is built
-    once the process is idle."""
-    url, trace, _ = classroom
-    before = wait_spares(trace)
-    own = browser.new_context(viewport={"width": 1400, "height": 1000})
-    page = own.new_page()
-    page.goto(f"{url}?n=2")    # arguments: a page of its own, the same root as the default URL's
-    reference = wait_readout(page, 2, timeout=90_000)
-    assert handed_over(spare_events(trace)) == handed_over(before)
-    own.close()
-    before = wait_spares(trace)
+#: installed before a page's scripts: every readout |omega| a1^2/nu the page ever shows, in order
+READOUTS_JS = """
+(() => {
+  const seen = window.__readouts = [];
+  const find = (root) => {
+    const hit = root.querySelector('.md-abs-nd');
+    if (hit) return hit;
+    for (const el of root.querySelectorAll('*')) {
+      if (el.shadowRoot) { const h = find(el.shadowRoot); if (h) return h; }
+    }
+    return null;
+  };
+  const tick = () => {
+    const el = document.body ? find(document) : null;
+    const text = el ? el.textContent.trim() : '';
+    if (text && seen[seen.length - 1] !== text) seen.push(text);
+    if (performance.now() < 120000) requestAnimationFrame(tick);
+  };
+  requestAnimationFrame(tick);
+})();
+"""
+
+
+def open_fresh(browser, url: str):
+    """A new browser context (a student's browser) on ``url``, recording its readouts."""
     context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    context.add_init_script(READOUTS_JS)
     page = context.new_page()
     page.goto(url)
-    assert wait_readout(page, 2, timeout=90_000) == reference
+    return context, page
+
+
+def test_a_fresh_page_takes_a_spare_page_that_works_and_is_replaced(classroom, browser):
+    """Each server process keeps the default page built in advance (app.spare).  A browser opening
+    the default URL takes it over and uses it as its own session (its slider computes, its URL is
+    written, a reload works); one opening a URL with query values takes it too, with those values
+    (its readout, its sliders, never the default's root shown first); a URL of another layout builds
+    its own page; and a new spare is built once the process is idle."""
+    url, trace, _ = classroom
+    query = "eta2=0.004&n=3&units=Hz"
+    # presentation: another layout, a page of its own (the root the same URL's spare must show)
+    before = wait_spares(trace)
+    context, page = open_fresh(browser, f"{url}?present=1&{query}")
+    reference = wait_readout(page, 3, timeout=90_000)
+    assert handed_over(spare_events(trace)) == handed_over(before)
+    context.close()
+    # query values: the spare page takes them
+    before = wait_spares(trace)
+    context, page = open_fresh(browser, f"{url}?{query}")
+    assert wait_readout(page, 3, timeout=90_000) == reference
+    assert handed_over(spare_events(trace)) == handed_over(before) + 1
+    page.wait_for_timeout(500)
+    seen = page.evaluate("() => window.__readouts")
+    assert seen and all(float(x) == reference for x in seen), seen   # never the default's root
+    handle = page.locator(".md-slider-log_eta2 .noUi-handle").first
+    assert abs(float(handle.get_attribute("aria-valuenow")) - math.log10(0.004)) < 0.01
+    assert page.locator(".md-units .bk-btn.bk-active").inner_text() == "Hz"
+    context.close()
+    # the default URL
+    before = wait_spares(trace)
+    context, page = open_fresh(browser, url)
+    default = wait_readout(page, 2, timeout=90_000)
+    assert abs(default - 0.0406665) < 1e-6   # Table 2, both fluids, n = 2
     after = spare_events(trace)
     assert handed_over(after) == handed_over(before) + 1
     taker = next(pid for pid in after if after[pid].count("handed over") > before[pid].count("handed over"))
@@ -156,18 +202,18 @@ def test_the_default_url_takes_a_spare_page_that_works_and_is_replaced(classroom
     handle.focus()
     handle.press("ArrowRight")
     deadline = time.time() + 60
-    while abs_nd(page) == reference and time.time() < deadline:
+    while abs_nd(page) == default and time.time() < deadline:
         time.sleep(0.1)
     changed = abs_nd(page)
-    assert changed != reference
+    assert changed != default
     page.wait_for_url(re.compile(r"[?&]a3="), timeout=30_000)
     shot(page, "classroom-spare-page")
-    page.reload()   # the URL now has arguments: a page of its own, the same root
+    page.reload()   # the URL now has query values: the same root
     assert abs(wait_readout(page, 2, timeout=90_000) - changed) < 1e-9 * changed
     context.close()
     # once the process is idle again, it has a new spare
     events = wait_spares(trace)
-    assert events[taker].count("built") == after[taker].count("built") + 1
+    assert events[taker].count("built") > after[taker].count("built")
 
 
 def test_no_tracebacks_after_sessions_ended(classroom):

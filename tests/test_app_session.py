@@ -122,9 +122,12 @@ def test_no_work_before_the_browser_connects(monkeypatch):
         engine = GatedEngine()
         ex, onload = explorer(engine, monkeypatch=monkeypatch)
         await settle()
-        assert engine.calls == []           # a plain GET: page built, nothing computed
+        assert engine.calls == [] and not ex.jobs.running("spectrum")   # page built, dormant
+        ex.attached()                       # a browser opened its websocket
+        await settle()
+        assert engine.calls == []           # nothing computed yet ...
         assert ex.jobs.running("spectrum")  # ... but the request is waiting
-        onload[0]()                         # the browser connected
+        onload[0]()                         # the browser rendered the page
         await settle()
         assert {c[0] for c in engine.calls} == {0, 1, 2, 3}
         assert all(c[2] == FOREGROUND for c in engine.calls)
@@ -142,8 +145,9 @@ def test_no_work_before_the_browser_connects(monkeypatch):
 
 def test_cached_roots_are_in_the_first_document(monkeypatch):
     """When the engine's cache holds the page's lowest roots (the default page, for every student
-    after the first), the readout and the spectrum are drawn while the page is built, before the
-    browser connects; the job started on connection goes on from there."""
+    after the first), the readout and the spectrum are drawn when the browser opens the page's
+    websocket, before it pulls the document; the job started on connection goes on from there.
+    Before, the page is dormant: nothing drawn (a spare page may still take a URL's values)."""
 
     class CachedEngine(GatedEngine):
         def __init__(self) -> None:
@@ -158,6 +162,8 @@ def test_cached_roots_are_in_the_first_document(monkeypatch):
     async def main():
         engine = CachedEngine()
         ex, onload = explorer(engine, monkeypatch=monkeypatch)
+        assert ex.shown is None and "0.0406665" not in ex.readout.panel.object   # dormant
+        ex.attached()
         assert "0.0406665" in ex.readout.panel.object        # before any computation or connection
         assert ex.shown is not None and ex.shown.partial and engine.calls == []
         onload[0]()
@@ -168,6 +174,7 @@ def test_cached_roots_are_in_the_first_document(monkeypatch):
                 break
         assert not ex.shown.partial and ex.shown.count == 3  # the higher roots followed
         ex, _ = explorer(engine, {"eta2": "0.007"}, monkeypatch)   # not in the cache: drawn later
+        ex.attached()
         assert ex.shown is None and "0.0406665" not in ex.readout.panel.object
 
     run(main)
@@ -281,6 +288,7 @@ def test_page_models_pass_bokehs_integrity_checks_and_hidden_tabs_are_built_when
             create_app(GatedEngine(), Limits(), "3-D disabled in tests")
             ex = next(e for e in LIVE if e.jobs.doc is doc)
             assert ex.roots is None and ex.extras._sweep is None  # hidden tabs: not built yet
+            ex.attached()   # a browser opened the page
             before = len(doc.models)
             for tab in range(1, len(ex.tabs)):
                 ex.tabs.active = tab
@@ -299,13 +307,28 @@ def _page_json(monkeypatch, args: dict[str, str], validated: bool) -> str:
     import json
     import re
 
+    text = json.dumps(_built_page(monkeypatch, args, validated, lambda doc: doc.to_json(deferred=False)),
+                      sort_keys=True, default=str)
+    ids: dict[str, str] = {}
+
+    def renumber(m: re.Match) -> str:
+        return f'{m.group(1)}{ids.setdefault(m.group(2), len(ids))}"'
+
+    text = re.sub(r'("id": "|"__ref:)(p\d+)"', renumber, text)
+    return re.sub(r'"name": "([A-Za-z]+)[-0-9]+"', r'"name": "\1#"', text)
+
+
+def _built_page(monkeypatch, args: dict[str, str], validated: bool, read, adopt: dict[str, str] | None = None,
+                opened: bool = False):
+    """``read(doc)`` of the page built for ``args``; ``adopt``: a page then given these URL
+    values (a spare page, app.spare); ``opened``: then opened by a browser (Explorer.attached)."""
     from bokeh.core.property.validation import validate
     from bokeh.document import Document
 
     from app.__main__ import build_page
 
     monkeypatch.setattr(pn.state, "onload", lambda cb, threaded=False: None)
-    out: list[str] = []
+    out: list = []
 
     async def main():
         doc = Document()
@@ -313,17 +336,58 @@ def _page_json(monkeypatch, args: dict[str, str], validated: bool) -> str:
         try:
             with validate(validated):
                 build_page(args, GatedEngine(), Limits(), "3-D disabled in tests")
-            out.append(json.dumps(doc.to_json(deferred=False), sort_keys=True, default=str))
+                ex = next(e for e in LIVE if e.jobs.doc is doc)
+                if adopt is not None:
+                    assert ex.adopt(adopt)
+                if opened:
+                    ex.attached()
+            out.append(read(doc))
         finally:
             pn.state._curdoc.reset(token)
 
     run(main)
-    ids: dict[str, str] = {}
-    def renumber(m: re.Match) -> str:
-        return f'{m.group(1)}{ids.setdefault(m.group(2), len(ids))}"'
+    return out[0]
 
-    text = re.sub(r'("id": "|"__ref:)(p\d+)"', renumber, out[0])
-    return re.sub(r'"name": "([A-Za-z]+)[-0-9]+"', r'"name": "\1#"', text)
+
+def _page_values(doc) -> list:
+    """Every model of ``doc``, in the order met from its roots: its type and the value of every
+    property, defaults included (a property set back to its default is the same page), models
+    as their order, generated names without their number."""
+    import re
+
+    from bokeh.core.property.descriptors import UnsetValueError
+    from bokeh.model import Model
+
+    order: dict[str, int] = {}
+    rows: list = []
+
+    def value(v):
+        if isinstance(v, Model):
+            return ("model", visit(v))
+        if isinstance(v, dict):
+            return {k: value(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [value(x) for x in v]
+        if isinstance(v, str):   # a generated name, a model's id in a tag
+            return re.sub(r"^([A-Za-z]+)[-0-9]+$", r"\1#", re.sub(r"^__ref:p\d+$", "__ref:#", v))
+        return repr(v)
+
+    def visit(model) -> int:
+        if model.id in order:
+            return order[model.id]
+        order[model.id] = len(order)
+        row: dict = {"type": type(model).__name__}
+        rows.append(row)
+        for name in sorted(model.properties()):
+            try:
+                row[name] = value(getattr(model, name)) if name != "id" else None
+            except UnsetValueError:   # a value the browser computes (a plot's inner size)
+                pass
+        return order[model.id]
+
+    for root in doc.roots:
+        visit(root)
+    return rows
 
 
 @pytest.mark.parametrize("args", [{}, {"case": "outer", "vessel": "elastic", "n": "3", "unit": "Hz"}])
@@ -334,6 +398,59 @@ def test_page_is_the_same_without_property_validation(monkeypatch, args):
     with_validation = _page_json(monkeypatch, args, True)
     assert '"name": "Title"' in with_validation
     assert _page_json(monkeypatch, args, False) == with_validation
+
+
+ADOPTED_URLS = [
+    {"eta2": "0.002"},
+    {"preset": "water", "n": "3", "index": "1", "units": "Hz"},
+    {"case": "outer", "vessel": "elastic", "count": "5", "nmin": "2", "nmax": "14", "overlay": "1"},
+    {"tab": "roots", "quantity": "vorticity", "phase": "1.5", "arrows": "0", "member": "sin"},
+    {"tab": "sweep", "sweep": "eta2", "sweep_points": "12", "map_x": "a1", "profiles_theta": "0.5"},
+    {"tab": "map", "map_quantity": "quality_factor", "case": "vacuum"},
+    {"preset": "glycerol", "rho_f1": "1100", "eta2": "banana", "n": "99999", "colour": "red"},
+    {"a1": "1e-3", "a2": "1e-4"},                         # impossible radii: the page says so
+]
+
+
+@pytest.mark.parametrize("args", ADOPTED_URLS)
+def test_a_spare_page_that_takes_a_url_is_the_page_built_for_it(monkeypatch, args):
+    """A spare page (the default page, dormant) that takes a URL's values (Explorer.adopt) is,
+    model for model and value for value, the page built for that URL: its widgets, tabs, status
+    messages and views; and so once opened by the browser (Explorer.attached)."""
+    def page(built_for, **kw):
+        return _built_page(monkeypatch, built_for, False, _page_values, **kw)
+
+    built = page(args)
+    assert page({}, adopt=args) == built
+    assert page({}, adopt=args, opened=True) == page(args, opened=True)
+
+
+def test_a_spare_page_takes_no_url_of_another_layout_theme_or_stack_and_none_once_opened(monkeypatch):
+    """The layout (presentation), the theme and a stack's layer editor are chosen when a page is
+    built: a spare page refuses such a URL, unchanged; an opened page takes none."""
+    monkeypatch.setattr(pn.state, "onload", lambda cb, threaded=False: None)
+
+    async def main():
+        from bokeh.document import Document
+
+        from app.__main__ import build_page
+
+        doc = Document()
+        token = pn.state._curdoc.set(doc)
+        try:
+            build_page({}, GatedEngine(), Limits(), "3-D disabled in tests")
+            ex = next(e for e in LIVE if e.jobs.doc is doc)
+            assert not ex.adopt({"present": "1", "eta2": "0.002"})
+            assert not ex.adopt({"theme": "dark"})
+            assert not ex.adopt({"stack": "coated-ring", "tab": "map"})
+            assert ex.state.eta_linked and abs(ex.state.log_eta2 + 2) < 1e-12 and not ex.state.present
+            assert ex.state.tab == "field" and not ex.state.stack
+            ex.attached()
+            assert not ex.adopt({"eta2": "0.002"})
+        finally:
+            pn.state._curdoc.reset(token)
+
+    run(main)
 
 
 def test_url_values_beyond_the_limits_are_clamped_with_a_message():
@@ -1214,12 +1331,12 @@ def test_a_field_task_reuses_its_heap_in_a_worker_and_nothing_changes_elsewhere(
         assert abs(inside - outside) < 0.2 * max(outside, 100)
 
 
-def test_only_a_websocket_of_the_default_url_takes_the_spare_page():
-    """app.spare hands its page only to a websocket whose page had no query arguments, and to a
-    Bokeh client only without arguments of its own (Bokeh reads those where the token has none)."""
+def test_a_websocket_takes_the_spare_page_with_its_urls_query_values():
+    """app.spare hands its page only to a websocket, with the query values of its page (carried in
+    the token), or of a Bokeh client's own URL where the token has none (as Bokeh reads them)."""
     from bokeh.util.token import generate_jwt_token, generate_session_id
 
-    from app.spare import _default_payload
+    from app.spare import _page_payload
 
     class Request:
         def __init__(self, path: str, arguments: dict) -> None:
@@ -1228,17 +1345,19 @@ def test_only_a_websocket_of_the_default_url_takes_the_spare_page():
     def token(**payload) -> str:
         return generate_jwt_token(generate_session_id(), extra_payload=payload)
 
-    def _default_websocket(request, token) -> bool:
-        return _default_payload(request, token) is not None
+    def values(request, token):
+        found = _page_payload(request, token)
+        return None if found is None else found[1]
 
-    assert _default_websocket(Request("/ws", {}), token(arguments={}))
-    assert _default_websocket(Request("/ws", {}), token())
-    assert _default_websocket(Request("/ws", {"bokeh-session-id": [b"x"]}), token())
-    assert not _default_websocket(Request("/ws", {}), token(arguments={"n": [b"3"]}))
-    assert not _default_websocket(Request("/ws", {"eta2": [b"0.002"]}), token())
-    assert not _default_websocket(Request("/", {}), token())   # a GET's session
-    assert not _default_websocket(Request("/ws", {}), None)
-    assert not _default_websocket(None, token())
+    assert values(Request("/ws", {}), token(arguments={})) == {}
+    assert values(Request("/ws", {}), token()) == {}
+    assert values(Request("/ws", {"bokeh-session-id": [b"x"]}), token()) == {}
+    assert values(Request("/ws", {}), token(arguments={"n": [b"3"]})) == {"n": "3"}
+    assert values(Request("/ws", {}), token(arguments={"n": ["2", "3"]})) == {"n": "3"}   # the last
+    assert values(Request("/ws", {"eta2": [b"0.002"]}), token()) == {"eta2": "0.002"}
+    assert values(Request("/", {}), token()) is None   # a GET's session
+    assert values(Request("/ws", {}), None) is None
+    assert values(None, token()) is None
 
 
 def test_the_spare_page_is_built_once_at_a_time():

@@ -76,7 +76,7 @@ class FieldView:
         self.decay.param.watch(lambda e: setattr(state, "decay", e.new), "value_throttled")
         state.param.watch(lambda e: setattr(self.decay, "value", e.new), "decay")
         state.param.watch(lambda e: pn.state.execute(self._redraw_decay, schedule=True), "decay")
-        state.param.watch(lambda e: on_change(), ["quantity", "arrows", "streamlines", "member"])
+        state.param.watch(lambda *e: on_change(), ["quantity", "arrows", "streamlines", "member"])
         self.phase.param.watch(lambda e: on_change(), "value_throttled")
         self.phase.param.watch(lambda e: on_change() if self.player.visible else None, "value")
         self.fig = figure(

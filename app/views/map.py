@@ -80,7 +80,7 @@ class MapView:
             widget.css_classes = [f"md-map-{key.replace('_', '-')}"]
         self.widgets = w
         self._labels = labels
-        s.param.watch(lambda e: self._axis_defaults(e.name), ["x", "y"])
+        s.param.watch(lambda *events: [self._axis_defaults(e.name) for e in events], ["x", "y"])
         s.param.watch(lambda e: self._redraw(), "quantity")
         self.run = pn.widgets.Button(name="Run map", button_type="primary", width=110,
                                      css_classes=["md-map-run"])

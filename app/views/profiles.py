@@ -58,7 +58,7 @@ class ProfilesView:
         self.caption = LiveHTML("", css_classes=["md-profiles-caption"])
         self.table = pn.pane.HTML("", css_classes=["md-profiles-continuity"])
         self.figures = pn.Column(pn.pane.HTML("<i>computing…</i>"), sizing_mode="stretch_width")
-        st.param.watch(lambda e: self.services.refresh(), ["quantities", "show", "theta"])
+        st.param.watch(lambda *e: self.services.refresh(), ["quantities", "show", "theta"])
         self.panel = pn.Column(
             pn.Row(self.quantities, sizing_mode="stretch_width"),
             pn.Row(self.theta, self.show, self.csv),
