@@ -8,8 +8,8 @@ DOMContentLoaded (the scripts have run), the websocket's creation, open and firs
 the open and the first message the server builds the session's page, unless a spare page is ready:
 ``app/spare.py``), the first large message (the document), the first frame with the readout shown
 (``bench_app``'s watcher), and the main thread's long tasks (PerformanceObserver 'longtask': their
-count and sum).  ``--own``: each page with a ``?eta2=`` of its own (no spare, its roots computed).
-Without ``--url`` it starts ``python -m app --no-3d`` on a free port."""
+count and sum).  ``--own``: each page with a ``?eta2=`` of its own (a spare page takes its values; its
+roots are computed).  Without ``--url`` it starts ``python -m app --no-3d`` on a free port."""
 
 from __future__ import annotations
 
