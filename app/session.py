@@ -214,6 +214,7 @@ class Explorer:
         if field is None:
             return
         field.phase.value = st.phase
+        settle_sliders([field.phase])   # released there, as a slider built with that value
         field.phase.param.watch(lambda e: setattr(st, "phase", e.new), "value_throttled")
         st.param.watch(lambda e: setattr(field.phase, "value", e.new), "phase")
 
@@ -239,7 +240,8 @@ class Explorer:
         if self._started or any(getattr(target, k) != getattr(self.state, k) for k in built_for):
             return False
         copy_state(target, self.state)
-        settle_sliders(self.sidebar)
+        field = self.extras.field
+        settle_sliders([*self.sidebar, *((field.phase, field.decay) if field is not None else ())])
         for key in self._url_messages:
             self.status.set(key)
         self._url_messages = [f"url{i}" for i in range(len(messages))]

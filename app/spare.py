@@ -91,8 +91,21 @@ class SparePage:
                 return explorer.adopt(args)
         except Exception:  # noqa: BLE001 - a page half changed is no spare: Bokeh's path builds one
             log.warning("spare page could not take %s", args, exc_info=True)
+            self.io_loop.add_callback(self._discard, self.spare)
             self.spare = None
             return False
+
+    async def _discard(self, spare: tuple[Any, Any, Any]) -> None:
+        """A spare page that will never be a session: its session hooks run (Panel forgets its
+        views, the explorer its jobs) and its document is destroyed, as Bokeh discards a session."""
+        from bokeh.server.session import ServerSession
+
+        doc, session_context, _ = spare
+        try:
+            ServerSession(_PLACEHOLDER, doc, io_loop=self.io_loop).destroy()
+            await self.context._application.on_session_destroyed(session_context)
+        except Exception:  # noqa: BLE001 - best effort: the page is already out of use
+            log.warning("spare page not discarded cleanly", exc_info=True)
 
     def _hand_over(self, session_id: str, request: Any, token: str | None, payload: dict):
         from bokeh.server.contexts import _RequestProxy

@@ -409,6 +409,7 @@ ADOPTED_URLS = [
     {"tab": "map", "map_quantity": "quality_factor", "case": "vacuum"},
     {"preset": "glycerol", "rho_f1": "1100", "eta2": "banana", "n": "99999", "colour": "red"},
     {"a1": "1e-3", "a2": "1e-4"},                         # impossible radii: the page says so
+    {"decay": "1.5", "phase": "1.5", "nmin": "1"},
 ]
 
 
@@ -423,6 +424,14 @@ def test_a_spare_page_that_takes_a_url_is_the_page_built_for_it(monkeypatch, arg
     built = page(args)
     assert page({}, adopt=args) == built
     assert page({}, adopt=args, opened=True) == page(args, opened=True)
+
+    def view_sliders(doc):   # the field view's sliders, not in the document before it is complete
+        field = next(e for e in LIVE if e.jobs.doc is doc).extras.field
+        return [(w.value, w.value_throttled) for w in (field.phase, field.decay)]
+
+    sliders = _built_page(monkeypatch, args, False, view_sliders)
+    assert _built_page(monkeypatch, {}, False, view_sliders, adopt=args) == sliders
+    assert all(value == released for value, released in sliders)   # a release anywhere is a change
 
 
 def test_a_spare_page_takes_no_url_of_another_layout_theme_or_stack_and_none_once_opened(monkeypatch):
@@ -1358,6 +1367,47 @@ def test_a_websocket_takes_the_spare_page_with_its_urls_query_values():
     assert values(Request("/", {}), token()) is None   # a GET's session
     assert values(Request("/ws", {}), None) is None
     assert values(None, token()) is None
+
+
+def test_a_spare_page_that_failed_to_take_a_url_is_discarded():
+    """Should taking a URL's values raise, the half-changed spare is never handed over: it is
+    dropped (Bokeh's path builds the page), its document destroyed and its session hooks run (Panel
+    then forgets its views), as Bokeh discards a session."""
+    from bokeh.document import Document
+    from bokeh.models import Div
+    from tornado.ioloop import IOLoop
+
+    from app.spare import SparePage
+
+    destroyed: list = []
+
+    class Application:
+        async def on_session_destroyed(self, session_context) -> None:
+            destroyed.append(session_context)
+
+    class Context:
+        _application = Application()
+
+        async def create_session_if_needed(self, *args):
+            raise AssertionError("not called here")
+
+    class Broken:
+        def adopt(self, args):
+            raise RuntimeError("a view failed")
+
+    async def main():
+        page = SparePage(Context(), io_loop=IOLoop.current())
+        doc, session_context = Document(), object()
+        doc.add_root(Div(text="the spare page"))
+        page.spare = (doc, session_context, Broken())
+        assert page._adopted({}) is True          # the default URL: nothing to take
+        assert not page._adopted({"eta2": "0.002"})
+        assert page.spare is None
+        for _ in range(20):
+            await asyncio.sleep(0.01)
+        assert destroyed == [session_context] and not hasattr(doc, "_roots")
+
+    run(main)
 
 
 def test_the_spare_page_is_built_once_at_a_time():
