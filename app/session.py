@@ -140,9 +140,8 @@ class Explorer:
         self.status = StatusView()
         self.state.apply_limits(self.limits)
         messages = from_query(self.state, args or {}, self.limits)   # before the views: they read it
-        self._url_messages = [f"url{i}" for i in range(len(messages))]
-        for key, m in zip(self._url_messages, messages):
-            self.status.set(key, m, "error")
+        self._url_messages: list[str] = []
+        self._show_url_messages(messages)
         self.readout = ReadoutView()
         self.spectrum = SpectrumView(self.select)
         self.plane = ComplexPlaneView(self.select)
@@ -242,14 +241,18 @@ class Explorer:
         copy_state(target, self.state)
         field = self.extras.field
         settle_sliders([*self.sidebar, *((field.phase, field.decay) if field is not None else ())])
+        self._show_url_messages(messages)
+        self._url_dirty = bool(messages)
+        self._queued = None   # the watchers' requests: the page's first one is made when opened
+        return True
+
+    def _show_url_messages(self, messages: list[str]) -> None:
+        """The URL's messages (invalid or clamped values) in the status, instead of any before."""
         for key in self._url_messages:
             self.status.set(key)
         self._url_messages = [f"url{i}" for i in range(len(messages))]
         for key, m in zip(self._url_messages, messages):
             self.status.set(key, m, "error")
-        self._url_dirty = bool(messages)
-        self._queued = None   # the watchers' requests: the page's first one is made when opened
-        return True
 
     def attached(self) -> None:
         """A browser has opened the page's websocket: its first spectrum is requested, the roots the

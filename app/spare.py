@@ -180,7 +180,7 @@ class SparePage:
         t0 = time.perf_counter()
         await ctx._application.on_session_created(session_context)
         ctx._application.initialize_document(doc)
-        explorer = next((e for e in LIVE if e.jobs.doc is doc), None)
+        explorer = _explorer_of(doc)
         if explorer is not None:
             LIVE.discard(explorer)   # not a session until a browser takes it
         self.spare = doc, session_context, explorer
@@ -193,6 +193,11 @@ def _websocket(request: Any) -> bool:
     return request is not None and str(getattr(request, "path", "")).endswith("/ws")
 
 
+def _explorer_of(doc: Any):
+    """The explorer (``app.session.Explorer``) whose page is ``doc``, or None."""
+    return next((e for e in list(LIVE) if e.jobs.doc is doc), None)
+
+
 def _open(session: Any) -> None:
     """A browser has opened ``session``'s websocket: its page is opened (``Explorer.attached``)
     before the browser pulls the document."""
@@ -200,7 +205,7 @@ def _open(session: Any) -> None:
     from panel.io.state import set_curdoc
 
     doc = session.document
-    explorer = next((e for e in list(LIVE) if e.jobs.doc is doc), None)
+    explorer = _explorer_of(doc)
     if explorer is None:
         return
     try:
