@@ -476,11 +476,13 @@ def find_modes(config, *args, n=None, count=None, guesses=None, high_precision=N
     stack = system.model(description)
     vacuum = not description.indices("fluid")   # undamped: the roots are real
 
+    assembler = system.assembler(stack, n)
+
     def logf(z):
-        return system.log_det(stack, n, z)
+        return assembler.log_det(z)
 
     def counting_logf(z):   # a warm circle's: its count and moments need ~1e-10 only
-        return system.log_det(stack, n, z, wide=True)
+        return assembler.log_det(z, wide=True)
 
     scale = omega_scale(description)
     key = (topology(description), n)
@@ -590,6 +592,8 @@ def _mode(stack: system.Model, n: int, index: int, z: complex, residual: float, 
 def _polish_mp(stack: system.Model, n: int, z: complex, err: float, digits: int | None):
     """The mpmath polish of root z (double-precision error estimate ``err``): (root, error
     estimate, 'mp<digits>', all agreeing digits as text), or None when it does not improve z."""
+    import mpmath
+
     from .mp import digits_text, polish_root_mp
 
     z_mp, agree = polish_root_mp(stack, n, z, digits, as_mp=True)
@@ -597,7 +601,11 @@ def _polish_mp(stack: system.Model, n: int, z: complex, err: float, digits: int 
     if z_hp is None or abs(z_hp - z) > 1e-6 * abs(z) or 10.0 ** (-agree) >= err:
         return None
     if z.real == 0 or abs(z_hp.real) < 10.0 ** (2 - agree) * abs(z_hp):
-        z_hp, z_mp = complex(0.0, z_hp.imag), 1j * z_mp.imag   # on the imaginary axis
+        # on the imaginary axis, at the root's own precision (``1j * z_mp.imag`` rounded it to
+        # mpmath's working precision, 53 bits: the digits shown past the 16th were a double's)
+        with mpmath.workdps(agree + 10):
+            z_mp = mpmath.mpc(0, z_mp.imag)
+        z_hp = complex(0.0, z_hp.imag)
     # Omega is a double: rounded to 1e-16 at best
     return z_hp, max(10.0 ** (-agree), EPS), f"mp{agree}", digits_text(z_mp, agree)
 

@@ -36,6 +36,22 @@ def test_high_precision_above_150_digits_keeps_the_oscillatory_root():
     assert abs(complex(w).real - 16.523001523) < 1e-8
 
 
+def test_polished_digits_of_a_root_on_the_imaginary_axis_are_its_own():
+    """``--precision 40``, both/rigid n = 2: the overdamped roots were printed to 30 digits
+    ('mp30'), but the digits past the 16th were those of the double nearest the root (the axis
+    root was rebuilt as ``1j * imag`` at mpmath's working precision, 53 bits)."""
+    stack = system.build_stack(PAPER, "both", "rigid")
+    ms = find_modes(PAPER, "both", "rigid", 2, 2, high_precision=True, digits=40)
+    for m in ms.modes:
+        assert m.kind == "overdamped" and m.precision.startswith("mp")
+        agree = int(m.precision[2:])
+        assert agree >= 28
+        with mp.workdps(60):
+            shown = mp.mpf(m.digits.split("+")[1].rstrip("j"))
+            ref = _reference_on_axis(stack, 2, m.Omega.imag, 60)
+            assert abs(shown - ref) / ref < mp.mpf(10) ** (2 - agree)
+
+
 def test_tiny_root_error_estimate_is_not_a_false_precision_claim():
     """Gap a3 = a2 (1 + 1e-3): the lowest root (1.3e-10) was reported 'mp24' with a true error of
     7e-12 (mpmath's findroot, unscaled, stopped on |D| < tol after one step at 44 and 64 digits)."""
