@@ -37,7 +37,7 @@ from .layers import (
 )
 from .params import Parameters
 from .stack import Stack, paper
-from .transfer import transfer_block, transfer_columns, uses_transfer
+from .transfer import LOW_DEGREE, transfer_block, transfer_columns, transfer_plan, uses_transfer
 
 
 @dataclass(frozen=True)
@@ -215,6 +215,8 @@ def assembler(stack: Model, n: int) -> Assembler:
 
 
 _NO_MAGNITUDES = np.empty((1, 1))
+#: the row of rho omega^2 in a batch's medium fields (:class:`solver.media.MediumState`'s order)
+_RHO_OM2 = media.MediumState._fields.index("rho_om2")
 
 
 @lru_cache(maxsize=256)
@@ -255,6 +257,9 @@ class Assembler:
         #: V at r_in reaches only the rows at r_out), whose own scale would divide out a root
         self.unscaled = np.repeat(np.array(self.transfer, dtype=bool),
                                   [layer.ncols for layer in stack.layers])
+        #: per transfer layer: its low-degree polynomial plan (:func:`solver.transfer.transfer_block`'s
+        #: first way), built at the first batch (its constants are those of any frequency)
+        self._low_plans: list = [None] * len(stack.layers)
 
     def plan(self, i: int):
         """The series plan of layer i (built on first use, shared through
@@ -266,6 +271,39 @@ class Assembler:
                 self.n, layer.regular, tuple(float(v) for v in self.radii[i]),
                 basis_centre(layer.r_in, layer.r_out))
         return plan
+
+    def _transfer_entries(self, i: int, fields: np.ndarray, M: np.ndarray, mags: np.ndarray | None) -> bool:
+        """Place transfer layer i's block from its low-degree plan where that plan suffices at
+        every point of the batch (the usual case; then True): the first way of
+        :func:`solver.transfer.transfer_block`, the same bits, without its Python steps."""
+        plan = self._low_plans[i]
+        if plan is None:
+            layer = self.stack.layers[i]
+            plan = self._low_plans[i] = transfer_plan(self.n, media.MediumState(*fields), layer.r_in,
+                                                      layer.r_out, LOW_DEGREE)
+        magnitudes = mags is not None
+        vals, block_mags, beyond = compiled().transfer_polynomial_block(
+            fields[_RHO_OM2], plan.flat, plan.flat_abs, plan.top, plan.basis, magnitudes)
+        if beyond.any():
+            return False
+        src, dst, sign = self.places[i]
+        P = vals.shape[0]
+        M[:, dst] = sign * vals.reshape(P, -1)[:, src]
+        if magnitudes:
+            mags[:, dst] = block_mags.reshape(P, -1)[:, src]
+        return True
+
+    def log_det(self, Omega, wide: bool = False) -> np.ndarray:
+        """:func:`log_det` of this model and n (a caller that evaluates many batches keeps the
+        assembler: :func:`assembler`'s cache hashes the model at every call)."""
+        budget.check()
+        M, logscale, _ = self(Omega, wide=wide)
+        sign, logabs = np.linalg.slogdet(M)
+        if sign.all():   # the usual case, without np.errstate's cost (~5 us a call); + 0j turns a
+            # sign's imaginary -0 into +0 (the branch of log on the negative real axis)
+            return logabs + np.log(sign + 0j) + logscale
+        with np.errstate(divide="ignore"):
+            return logabs + np.log(sign + 0j) + logscale
 
     def __call__(self, Omega, magnitudes: bool = False, wide: bool = False):
         stack, N = self.stack, self.N
@@ -282,6 +320,8 @@ class Assembler:
             src, dst, sign = self.places[i]
             if self.transfer[i]:
                 kernels.medium_state(omega, *self.constants[i], fields)
+                if P and self._transfer_entries(i, fields, M, mags):
+                    continue
             else:
                 codes = self.weight_codes[i]
                 y, w = np.empty((P, 2), complex), np.empty((P, codes.shape[0]), complex)
@@ -335,11 +375,4 @@ def log_det(stack: Model, n: int, Omega, wide: bool = False) -> np.ndarray:
     ``wide``: the series over its wide range (~1e-10 relative, :func:`solver.layers.series_limit`),
     for a circle that counts and locates roots.  Raises :class:`solver.budget.ComputationTimeout`
     past the caller's time limit."""
-    budget.check()
-    M, logscale = assemble(stack, n, Omega, wide=wide)
-    sign, logabs = np.linalg.slogdet(M)
-    if sign.all():   # the usual case, without np.errstate's cost (~5 us a call); + 0j turns a
-        # sign's imaginary -0 into +0 (the branch of log on the negative real axis)
-        return logabs + np.log(sign + 0j) + logscale
-    with np.errstate(divide="ignore"):
-        return logabs + np.log(sign + 0j) + logscale
+    return assembler(stack, n).log_det(Omega, wide)

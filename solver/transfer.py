@@ -256,7 +256,8 @@ def polynomial_plan(n: int, q_l: float, w: float, inv_M: float, inv_mu: float, r
     return _PolynomialPlan(n, q_l, w, inv_M, inv_mu, r_in, r_out, degree)
 
 
-def _plan_of(n: int, st: MediumState, r_in: float, r_out: float, degree: int = DEGREE) -> _PolynomialPlan:
+def transfer_plan(n: int, st: MediumState, r_in: float, r_out: float,
+                  degree: int = DEGREE) -> _PolynomialPlan:
     """The polynomial plan of the solid whose state is ``st`` (constant but for rho omega^2)."""
     w = 4 * st.mu[0] * (1 - st.q[0])
     return polynomial_plan(n, float(st.lam_over_M[0].real), float(w.real), float(st.inv_M[0].real),
@@ -273,10 +274,10 @@ def transfer_block(n: int, st: MediumState, r_in: float, r_out: float, magnitude
     if st.mu.shape[0] == 0:
         vals = np.zeros((0, 2, 4, 4), complex)
         return (vals, vals.real) if magnitudes else vals
-    vals, mags, beyond = _plan_of(n, st, r_in, r_out, LOW_DEGREE).block(st.rho_om2, magnitudes)
+    vals, mags, beyond = transfer_plan(n, st, r_in, r_out, LOW_DEGREE).block(st.rho_om2, magnitudes)
     idx = np.flatnonzero(beyond)   # the points each next way is tried at
     if idx.size:
-        v, m, beyond = _plan_of(n, st, r_in, r_out).block(st.rho_om2[idx], magnitudes)
+        v, m, beyond = transfer_plan(n, st, r_in, r_out).block(st.rho_om2[idx], magnitudes)
         vals[idx], mags[idx] = v, m
         idx = idx[beyond]
     if idx.size:

@@ -57,7 +57,7 @@ def test_high_frequency_leaves_the_polynomial_for_the_steps():
     layer = stack.layers[1]
     Omega = np.array([0.5 + 0.7j, 3000 + 100j])
     st = _state(stack, layer, Omega)
-    plan = transfer._plan_of(2, st, layer.r_in, layer.r_out)
+    plan = transfer.transfer_plan(2, st, layer.r_in, layer.r_out)
     assert plan.block(st.rho_om2, False)[2].tolist() == [False, True]
     vals, mags = transfer.transfer_block(2, st, layer.r_in, layer.r_out, magnitudes=True)
     for p, z in enumerate(Omega):
@@ -71,8 +71,8 @@ def test_the_low_degree_plan_serves_where_its_terms_fall_off_and_hands_over_else
     stack = system.build_stack(PAPER, "both", "elastic")
     layer = stack.layers[3]
     st = _state(stack, layer, np.array([0.5 + 0.7j]))
-    low = transfer._plan_of(2, st, layer.r_in, layer.r_out, transfer.LOW_DEGREE)
-    full = transfer._plan_of(2, st, layer.r_in, layer.r_out)
+    low = transfer.transfer_plan(2, st, layer.r_in, layer.r_out, transfer.LOW_DEGREE)
+    full = transfer.transfer_plan(2, st, layer.r_in, layer.r_out)
     J = transfer.LOW_DEGREE + 1
     assert low.A.shape[0] == J
     assert np.all(np.abs(low.A - full.A[:J]) <= 4 * EPS * np.abs(full.A[:J]).max(axis=(1, 2))[:, None, None])
@@ -98,7 +98,7 @@ def test_compiled_transfer_kernels_equal_the_numpy_references():
         ref = transfer.transfer_columns_reference(n, st, layer.r_in, r)
         assert np.max(np.abs(kernel - ref)) <= 64 * EPS * np.max(np.abs(ref))
         assert np.all(kernel[:, 0] == transfer.initial_basis(n))
-        plan = transfer._plan_of(n, st, layer.r_in, layer.r_out)
+        plan = transfer.transfer_plan(n, st, layer.r_in, layer.r_out)
         E = np.zeros((4, 4))
         E[2, 0] = E[3, 1] = -1.0
         r0 = layer.r_in
