@@ -105,13 +105,24 @@ def test_url_beyond_the_limits_is_clamped_and_reported(classroom, page):
     shot(page, "classroom-limits")
 
 
+def _alive(pid: str) -> bool:
+    import psutil
+
+    try:
+        return psutil.Process(int(pid)).status() != psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return False
+
+
 def spare_events(trace) -> dict[str, list[str]]:
-    """Per server process (pid): its spare page's events in order, 'built' or 'handed over'."""
+    """Per live server process (pid): its spare page's events in order, 'built' or 'handed over'.
+    (An idle process whose memory has grown is replaced by a new one, app.recycle: the trace then
+    holds the events of processes that have exited.)"""
     events: dict[str, list[str]] = {}
     text = trace.read_text() if trace.exists() else ""
     for m in re.finditer(r"spare page (built|handed over) \(pid (\d+)\)", text):
         events.setdefault(m.group(2), []).append(m.group(1))
-    return events
+    return {pid: e for pid, e in events.items() if _alive(pid)}
 
 
 def wait_spares(trace, timeout: float = 60) -> dict[str, list[str]]:
@@ -127,8 +138,10 @@ def wait_spares(trace, timeout: float = 60) -> dict[str, list[str]]:
     raise AssertionError(f"no spare page in every process: {spare_events(trace)}")
 
 
-def handed_over(events: dict[str, list[str]]) -> int:
-    return sum(e.count("handed over") for e in events.values())
+def handed_over_since(before: dict[str, list[str]], after: dict[str, list[str]]) -> int:
+    """Spare pages handed over between two readings of :func:`spare_events` (by the processes
+    alive at the second)."""
+    return sum(e.count("handed over") - before.get(pid, []).count("handed over") for pid, e in after.items())
 
 
 #: installed before a page's scripts: every readout |omega| a1^2/nu the page ever shows, in order
@@ -175,13 +188,13 @@ def test_a_fresh_page_takes_a_spare_page_that_works_and_is_replaced(classroom, b
     before = wait_spares(trace)
     context, page = open_fresh(browser, f"{url}?present=1&{query}")
     reference = wait_readout(page, 3, timeout=90_000)
-    assert handed_over(spare_events(trace)) == handed_over(before)
+    assert handed_over_since(before, spare_events(trace)) == 0
     context.close()
     # query values: the spare page takes them
     before = wait_spares(trace)
     context, page = open_fresh(browser, f"{url}?{query}")
     assert wait_readout(page, 3, timeout=90_000) == reference
-    assert handed_over(spare_events(trace)) == handed_over(before) + 1
+    assert handed_over_since(before, spare_events(trace)) == 1
     page.wait_for_timeout(500)
     seen = page.evaluate("() => window.__readouts")
     assert seen and all(float(x) == reference for x in seen), seen   # never the default's root
@@ -195,8 +208,9 @@ def test_a_fresh_page_takes_a_spare_page_that_works_and_is_replaced(classroom, b
     default = wait_readout(page, 2, timeout=90_000)
     assert abs(default - 0.0406665) < 1e-6   # Table 2, both fluids, n = 2
     after = spare_events(trace)
-    assert handed_over(after) == handed_over(before) + 1
-    taker = next(pid for pid in after if after[pid].count("handed over") > before[pid].count("handed over"))
+    assert handed_over_since(before, after) == 1
+    taker = next(pid for pid in after
+                 if after[pid].count("handed over") > before.get(pid, []).count("handed over"))
     # the taken page is a live session: a key press computes a new root and writes the URL
     handle = page.locator(".md-slider-gap_um .noUi-handle").first
     handle.focus()
@@ -211,9 +225,9 @@ def test_a_fresh_page_takes_a_spare_page_that_works_and_is_replaced(classroom, b
     page.reload()   # the URL now has query values: the same root
     assert abs(wait_readout(page, 2, timeout=90_000) - changed) < 1e-9 * changed
     context.close()
-    # once the process is idle again, it has a new spare
+    # once the process is idle again, it has a new spare (or, recycled, its successor has one)
     events = wait_spares(trace)
-    assert events[taker].count("built") > after[taker].count("built")
+    assert taker not in events or events[taker].count("built") > after[taker].count("built")
 
 
 def test_no_tracebacks_after_sessions_ended(classroom):
