@@ -163,6 +163,7 @@ class Explorer:
         #                         different positions)
         self._live_req: SpectrumRequest | None = None  # the drag's newest position
         self._commit_after_live: SpectrumRequest | None = None  # a release at that position
+        self._head_task: asyncio.Task | None = None  # the selected n's first solve (_start_head)
         from .views import extras
 
         self.extras = extras.Extras(self, _fields, gl_message)
@@ -254,19 +255,67 @@ class Explorer:
         for key, m in zip(self._url_messages, messages):
             self.status.set(key, m, "error")
 
-    def attached(self) -> None:
+    def attached(self, rendered: bool = False) -> None:
         """A browser has opened the page's websocket: its first spectrum is requested, the roots the
-        engine's cache holds drawn into the document the browser pulls next (:meth:`_show_cached`);
-        its jobs wait for the page to render (:meth:`_connected`)."""
+        engine's cache holds drawn into the document the browser pulls next (:meth:`_show_cached`),
+        else the selected n's solved at once (:meth:`_start_head`); its jobs wait for the page to
+        render (:meth:`_connected`; ``rendered``: it has, and they start now)."""
         if self._started:
             return
         self._started = True
         self.request_spectrum(live=False)
+        if self.shown is None and not rendered:
+            self._start_head()
+
+    def _start_head(self) -> None:
+        """A page opened with roots the engine's cache does not hold (its own URL, or the first
+        page of a configuration): the selected n's lowest roots are computed at once, alone (one
+        solve, a few ms on a worker), and shown with the readout while the browser renders
+        the page, instead of after it has rendered and the spectrum job has solved every n.  The
+        spectrum job (started on connection) finds that n in the cache and draws the whole
+        spectrum as before.  Nothing else is started before the page has rendered: the whole
+        first spectrum there competed with the browser for the 2 cores (session twenty)."""
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:   # not on an event loop (a page built in a script)
+            return
+        p = self.params()
+        if p is None or self.jobs.closed:
+            return
+        st = self.state
+        first, _ = _first_phase(SpectrumRequest(p, st.configuration, st.vessel, (st.n,),
+                                                max(st.count, st.index + 1), (st.configuration,), False,
+                                                index=st.index))
+        head = replace(first, partial=True)
+
+        async def solve() -> None:
+            t0 = time.perf_counter()
+            try:
+                ms = await self.engine.modes(p, head.case, head.vessel, st.n, head.count, FOREGROUND,
+                                             self._guesses.get((head.case, head.vessel, st.n)))
+            except Exception:  # noqa: BLE001 - the spectrum job solves it again and reports it
+                return
+            trace(f"selected n's roots at the page's opening: {1e3 * (time.perf_counter() - t0):.0f} ms")
+            self.jobs.apply("head", None, self._show_head, head, ms)
+
+        self._head_task = loop.create_task(solve())
+
+    def _show_head(self, head: SpectrumRequest, ms) -> None:
+        """The selected n's roots from :meth:`_start_head`, unless a spectrum is shown already or
+        the page's inputs have changed since."""
+        st = self.state
+        try:
+            same = (st.parameters(), st.configuration, st.vessel, st.n) == (head.params, head.case,
+                                                                            head.vessel, head.ns[0])
+        except ParameterError:
+            same = False
+        if self.shown is None and ms.modes and same:
+            self._spectrum_apply(head, {head.case: {head.ns[0]: ms}}, {})
 
     def _connected(self) -> None:
         """The browser has connected (Panel's onload): start the jobs asked for so far."""
         trace("session connected")
-        self.attached()   # a page served without the websocket hook (app.spare)
+        self.attached(rendered=True)   # a page served without the websocket hook (app.spare)
         self.jobs.connected()
         if self._url_dirty:
             self.update_url()
@@ -275,6 +324,8 @@ class Explorer:
     def _destroyed(self, session_context) -> None:
         """Tab closed, reload, or a page that never connected: cancel everything of this session."""
         self.jobs.close()
+        if self._head_task is not None:
+            self._head_task.cancel()
         self.spectra, self._roots_args = {}, None
         self.engine.session_ended()
 

@@ -125,8 +125,8 @@ def test_no_work_before_the_browser_connects(monkeypatch):
         assert engine.calls == [] and not ex.jobs.running("spectrum")   # page built, dormant
         ex.attached()                       # a browser opened its websocket
         await settle()
-        assert engine.calls == []           # nothing computed yet ...
-        assert ex.jobs.running("spectrum")  # ... but the request is waiting
+        assert engine.calls == [(2, 1, FOREGROUND)]   # the selected n's lowest root alone ...
+        assert ex.jobs.running("spectrum")  # ... and the spectrum's request is waiting
         onload[0]()                         # the browser rendered the page
         await settle()
         assert {c[0] for c in engine.calls} == {0, 1, 2, 3}
@@ -176,6 +176,48 @@ def test_cached_roots_are_in_the_first_document(monkeypatch):
         ex, _ = explorer(engine, {"eta2": "0.007"}, monkeypatch)   # not in the cache: drawn later
         ex.attached()
         assert ex.shown is None and "0.0406665" not in ex.readout.panel.object
+
+    run(main)
+
+
+def test_a_page_without_cached_roots_shows_its_selected_root_while_it_renders(monkeypatch):
+    """A page whose roots the cache does not hold (its own URL): when a browser opens its
+    websocket, the selected n's lowest root is solved alone and shown, readout included, before
+    the page has rendered (Panel's onload); the whole spectrum follows once it has."""
+
+    async def main():
+        engine = GatedEngine()
+        ex, onload = explorer(engine, {"n": "3"}, monkeypatch)
+        ex.attached()
+        await settle()
+        assert engine.calls == [(3, 1, FOREGROUND)]
+        engine.release()
+        for _ in range(200):
+            await asyncio.sleep(0.01)
+            if ex.shown is not None:
+                break
+        assert ex.shown.partial and ex.shown.ns == (3,)
+        assert not ex.jobs.is_connected                       # the page has not rendered yet
+        assert abs(ex.selected_mode().abs_nd - 0.2354) < 1e-4  # Table 2, both fluids, n = 3
+        assert "0.2354" in ex.readout.panel.object
+        onload[0]()
+        for _ in range(300):
+            await asyncio.sleep(0.01)
+            if not ex.shown.partial and not ex.jobs.running("spectrum"):
+                break
+        assert ex.shown.ns == (0, 1, 2, 3) and ex.shown.count == 3
+        assert set(ex.spectra["both"]) == {0, 1, 2, 3}
+        # a session that ends before its first root arrives gives it up
+        engine2 = GatedEngine()
+        ex2, _ = explorer(engine2, {"eta2": "0.004"}, monkeypatch)
+        ex2.attached()
+        await settle()
+        ex2._destroyed(None)
+        await settle()
+        assert engine2.cancelled == 1
+        engine2.release()
+        await settle()
+        assert ex2.shown is None
 
     run(main)
 
