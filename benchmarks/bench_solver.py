@@ -65,18 +65,22 @@ def main():
             t_spec, (sets, polished) = best(lambda p=params, t=tol: spectrum(p, t), 3)
             rows.append((f"elastic spectrum n=0..10 x 3, {name}, {what} ({polished} mpmath)", t_spec,
                          all(s.certified for s in sets), 0.3))
-    # a slider: a3 dragged in 0.2 % steps, each root warm-started from the previous one
+    # a slider: a3 dragged in 0.2 % steps, each root warm-started from the previous one; the
+    # median step of a drag, best of 3 drags (as every time here, the best of several runs)
     for case, vessel, n in (("both", "rigid", 2), ("both", "elastic", 2), ("outer", "rigid", 5)):
-        prev = find_modes(PAPER, case, vessel, n, 1, high_precision=False)
-        times, ok = [], True
-        for k in range(30):
-            p = PAPER.replace(a3=PAPER.a3 * (1 - 0.002 * (k + 1)))
-            t = time.perf_counter()
-            prev = find_modes(p, case, vessel, n, 1, guesses=prev.guesses(), high_precision=False)
-            times.append(time.perf_counter() - t)
-            ok &= prev.certified
+        medians, ok = [], True
+        for _ in range(3):
+            prev = find_modes(PAPER, case, vessel, n, 1, high_precision=False)
+            times = []
+            for k in range(30):
+                p = PAPER.replace(a3=PAPER.a3 * (1 - 0.002 * (k + 1)))
+                t = time.perf_counter()
+                prev = find_modes(p, case, vessel, n, 1, guesses=prev.guesses(), high_precision=False)
+                times.append(time.perf_counter() - t)
+                ok &= prev.certified
+            medians.append(float(np.median(times)))
         rows.append((f"one warm-started root ({case}/{vessel} n={n}), median of 30 steps",
-                     float(np.median(times)), ok, 0.001))
+                     min(medians), ok, 0.001))
     stack = system.build_stack(PAPER, "both", "elastic")
     z1 = np.array([0.03j])
     t1, _ = best(lambda: system.log_det(stack, 2, z1), 50)
