@@ -58,8 +58,9 @@ def configuration(params: Parameters, case: str, vessel: str) -> tuple:
 
 
 def description(params: Parameters, case: str, vessel: str) -> dict:
-    """The configuration for an export: the paper's parameters, case and vessel, or the stack."""
+    """The configuration for an export (JSON-safe): the paper's parameters, case and vessel, or the
+    stack."""
     if case in CASES:
-        return {"parameters": params.as_dict(), "case": case, "vessel": vessel}
+        return {"parameters": params.as_json(), "case": case, "vessel": vessel}
     s = configuration(params, case, vessel)[0]
     return {"stack": s.as_dict(), "stack_name": s.name, "nu_reference": s.nu, "length_scale": s.length}

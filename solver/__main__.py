@@ -81,7 +81,7 @@ def configuration(args):
     else:
         p = parse_sets(args.preset, args.set)
         st = stack_mod.paper(p, args.case, args.vessel)
-        info = {"parameters": p.as_dict(), "case": args.case, "vessel": args.vessel, "preset": args.preset}
+        info = {"parameters": p.as_json(), "case": args.case, "vessel": args.vessel, "preset": args.preset}
     info.update(nu_reference=st.nu, nu_source=st.nu_source(), length_scale=st.length)
     return st, info
 
@@ -129,7 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--n", default="0-10", help="2, 0-10 or 1,3,5")
     m.add_argument("--count", type=int, default=1, help="roots per n (lowest |omega| first)")
     m.add_argument("--precision", type=int, default=None,
-                   help="polish every root with an mpmath determinant at this many digits")
+                   help="polish every root with an mpmath determinant at this many digits and "
+                   "more, until two runs agree; the digits reported are those they share (about "
+                   "10 fewer than asked)")
     m.add_argument("--tol", type=float, default=1e-11,
                    help="relative error wanted (default 1e-11); a root whose double-precision error "
                    "estimate exceeds it is polished in mpmath (a plot needs ~1e-6)")
@@ -499,7 +501,7 @@ def cmd_sweep(args) -> int:
     if args.json:
         print(json.dumps({
             "name": args.name, "case": args.case, "vessel": args.vessel, "index": args.index,
-            "parameters": p.as_dict(), "timing_s": elapsed,
+            "parameters": p.as_json(), "timing_s": elapsed,
             "curves": {str(n): [{"value": pt.value, "error": pt.error, "certified": pt.certified,
                                  **(pt.mode.as_dict() if pt.mode is not None else {})} for pt in pts]
                        for n, pts in curves.items()}}, indent=1, default=str))
@@ -580,7 +582,7 @@ def cmd_map(args) -> int:
     values = result.values(args.quantity)
     if args.json:
         print(json.dumps({"x_name": xn, "y_name": yn, "x": list(xs), "y": list(ys), "case": args.case,
-                          "vessel": args.vessel, "n": args.n, "index": args.index, "parameters": p.as_dict(),
+                          "vessel": args.vessel, "n": args.n, "index": args.index, "parameters": p.as_json(),
                           "quantity": args.quantity,
                           "values": [[None if not np.isfinite(v) else v for v in row] for row in values],
                           "errors": {f"{i},{j}": e for (i, j), e in result.errors.items()},

@@ -18,7 +18,7 @@ import numpy as np
 
 from .modes import Mode
 from .params import ParameterError, Parameters
-from .sweep import SweepPoint, current_value, follow_step, sweep_values
+from .sweep import SweepPoint, current_value, follow_step, sweep_values, unit_of
 
 #: what a map shows of a root: key -> (label, unit, value of a Mode)
 QUANTITIES: dict[str, tuple[str, str, Callable[[Mode], float]]] = {
@@ -72,10 +72,15 @@ class ParameterMap:
                 "certified": self.certified, **self.values_of}
 
     def to_csv(self) -> str:
-        """One line per grid point: x, y, omega, Omega, every quantity, certified, error."""
+        """One line per grid point: x, y, omega, Omega, every quantity, certified, error; each
+        column's SI unit in its header (``gap [m]``, ``omega_re [rad/s]``; none: dimensionless)."""
         out = io.StringIO()
-        cols = [self.x_name, self.y_name, "omega_re", "omega_im", "omega_nd_re", "omega_nd_im",
-                *QUANTITIES, "certified", "error"]
+
+        def header(name: str, unit: str) -> str:
+            return f"{name} [{unit}]" if unit else name
+        cols = [header(self.x_name, unit_of(self.x_name)), header(self.y_name, unit_of(self.y_name)),
+                "omega_re [rad/s]", "omega_im [rad/s]", "omega_nd_re", "omega_nd_im",
+                *(header(q, QUANTITIES[q][1]) for q in QUANTITIES), "certified", "error"]
         out.write(",".join(cols) + "\n")
         for i, yv in enumerate(self.y):
             for j, xv in enumerate(self.x):

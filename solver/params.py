@@ -84,6 +84,11 @@ class Parameters:
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
 
+    def as_json(self) -> dict[str, float | str]:
+        """:meth:`as_dict` for a JSON file: an infinite speed of sound (incompressible) as
+        ``"inf"``, as a stack's layers write it (strict JSON has no Infinity)."""
+        return {k: "inf" if math.isinf(v) else v for k, v in asdict(self).items()}
+
     @property
     def nu2(self) -> float:
         """Kinematic viscosity of the outer fluid, eta2/rho_f2 (m^2/s): the paper's scale nu."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .modes import Mode, find_modes
-from .params import ParameterError, Parameters
+from .params import UNITS, ParameterError, Parameters
 
 
 @dataclass
@@ -56,6 +56,11 @@ DERIVED: dict[str, tuple[Callable[[Parameters, float], Parameters], str, str]] =
     "E2/E1": (_modulus_ratio, "modulus ratio E2/E1 (E1 kept)", ""),
     "eta": (_viscosity, "viscosity of both fluids", "Pa s"),
 }
+
+
+def unit_of(name: str) -> str:
+    """The SI unit of a sweepable quantity (a parameter or a derived one; '' if dimensionless)."""
+    return DERIVED[name][2] if name in DERIVED else UNITS.get(name, "")
 
 
 def axis_values(lo: float, hi: float, points: int, log: bool, what: str = "range") -> np.ndarray:

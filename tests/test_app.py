@@ -517,7 +517,8 @@ def test_radial_profiles_with_interfaces_and_continuity(server, page):
     with page.expect_download() as info:
         page.get_by_text("Download profiles (CSV)").click()
     text = Path(info.value.path()).read_text()
-    assert text.splitlines()[0].startswith("r_um,layer,velocity_r")
+    # each column's unit in its header, the profile's theta and phase in columns of their own
+    assert text.splitlines()[0].startswith("r_um,layer,theta_deg,phase_omega_t_rad,velocity_r [m/s]")
     assert len(text.splitlines()) == 1 + 3 * 64
 
 
@@ -565,7 +566,7 @@ def test_a_map_of_two_parameters(server, page):
     with page.expect_download() as dl:
         page.get_by_text("Download map (CSV)").click()
     lines = Path(dl.value.path()).read_text().splitlines()
-    assert lines[0].startswith("gap,E2/E1,omega_re") and len(lines) == 1 + 12
+    assert lines[0].startswith("gap [m],E2/E1,omega_re [rad/s]") and len(lines) == 1 + 12
     assert all(line.split(",")[-2] == "True" for line in lines[1:])     # every point certified
 
 

@@ -187,3 +187,34 @@ def test_field_streamlines_contrast_with_the_colour_map_and_the_colour_bar_has_a
     assert view.colorbar in view.fig.below            # room for its title and labels at any width
     assert view.fig.sizing_mode == "scale_width"      # narrows with the window, keeps its aspect
     assert button_group_stylesheet() in view.member.stylesheets   # the chosen member is filled
+
+
+def test_field_download_is_the_field_as_drawn_and_says_its_precision(spectrum):
+    """The field view's NPZ: an overdamped mode's decay view at t/tau = 2 is the t = 0 field times
+    exp(-2), as the picture; the file says its time and that its values are single precision."""
+    import io
+    import math
+
+    import numpy as np
+
+    from app import tasks
+    from app.state import ExplorerState
+    from app.views.field import FieldView
+    from solver.fields import QUANTITIES, mode_shape
+
+    mode = spectrum[2].modes[0]
+    assert mode.kind == "overdamped"
+    state = ExplorerState()
+    view = FieldView(QUANTITIES, lambda: None, state)
+    data = tasks.field_data(PAPER, "both", "rigid", mode, "vorticity", 0.0, False, False, 40, None)
+    view.update(data, mode)
+    state.decay = 2.0
+    z = np.load(io.BytesIO(view._npz().getvalue()))
+    assert float(z["t_over_tau"]) == 2.0 and "float32" in str(z["precision"])
+    exact = mode_shape(PAPER, "both", "rigid", mode).grid("vorticity", 40, float(z["phase"])).values
+    inside = np.isfinite(exact)
+    assert np.array_equal(inside, np.isfinite(z["values"]))
+    scale = np.abs(exact[inside]).max()
+    assert np.abs(z["values"][inside] - exact[inside] * math.exp(-2.0)).max() < 1e-6 * scale
+    state.decay = 0.0
+    assert float(np.load(io.BytesIO(view._npz().getvalue()))["t_over_tau"]) == 0.0

@@ -15,6 +15,19 @@ def run(*args):
     return proc.returncode, proc.stdout, proc.stderr
 
 
+def test_json_of_incompressible_fluids_is_strict_json():
+    """c = inf (incompressible) was written as the bare word Infinity, which strict JSON readers
+    (JavaScript's JSON.parse, jq) refuse; it is "inf", as a stack's layers write it."""
+    code, out, _ = run("modes", "--n", "2", "--count", "1", "--set", "c1=inf", "--set", "c2=inf", "--json")
+    assert code == 0
+
+    def refuse(name):
+        raise ValueError(f"not strict JSON: {name}")
+    data = json.loads(out, parse_constant=refuse)
+    assert data["parameters"]["c1"] == data["parameters"]["c2"] == "inf"
+    assert data["parameters"]["eta2"] == 0.01
+
+
 def test_modes_json_contract():
     code, out, _ = run("modes", "--case", "both", "--vessel", "rigid", "--n", "2,3", "--count", "2",
                        "--set", "eta2=0.01", "--json")

@@ -47,7 +47,9 @@ def test_a_row_is_the_sweep_of_its_quantity(gap_ratio_map):
 def test_csv_and_arrays_carry_every_point(gap_ratio_map):
     text = gap_ratio_map.to_csv()
     lines = text.strip().splitlines()
-    assert len(lines) == 1 + 12 and lines[0].startswith("gap,E2/E1,omega_re")
+    assert len(lines) == 1 + 12
+    assert lines[0].startswith("gap [m],E2/E1,omega_re [rad/s],omega_im [rad/s],omega_nd_re")
+    assert "natural_frequency [Hz]" in lines[0] and "damping_ratio," in lines[0]
     arrays = gap_ratio_map.arrays()
     buf = io.BytesIO()
     np.savez(buf, **arrays)

@@ -219,13 +219,20 @@ class FieldView:
             self.arrow_src.data = {"x0": [], "y0": [], "x1": [], "y1": []}
 
     def _npz(self) -> io.BytesIO:
+        """The field as drawn: ``values`` at the picture's time (an overdamped mode's decay view:
+        times exp(-t/tau), ``t_over_tau``), in single precision (display data: ~7 digits;
+        ``python -m solver field`` writes double precision)."""
         buf = io.BytesIO()
         d = self._data or {}
+        t_over_tau = 0.0 if d.get("oscillates", True) else float(self.state.decay)
+        values = np.asarray(d.get("values", []), np.float32)
         np.savez_compressed(
             buf,
             x=d.get("x", []),
             y=d.get("y", []),
-            values=d.get("values", []),
+            values=values * np.float32(math.exp(-t_over_tau)),
+            precision="float32 display data (~7 significant digits); python -m solver field writes float64",
+            t_over_tau=t_over_tau,
             region=d.get("region", []),
             quantity=d.get("quantity", ""),
             phase=d.get("phase", 0.0),

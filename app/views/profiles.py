@@ -67,6 +67,7 @@ class ProfilesView:
         )
         self._key: Any = None
         self._data: dict | None = None
+        self._at: tuple[float, float | None] = (0.0, None)   # the drawn profile's θ and phase ωt (rad)
 
     def request(self) -> tuple[tuple[str, ...], float, float | None]:
         st = self.settings
@@ -100,6 +101,8 @@ class ProfilesView:
         self._data = data
         mode = ctx.mode
         quantities, theta, phase = req
+        # the CSV's θ and phase ωt (as drawn: an overdamped mode's real shape is at ωt = 0)
+        self._at = (theta, None if phase is None else (phase if mode.kind != "overdamped" else 0.0))
         figs = []
         x_range = None
         for k, q in enumerate(quantities):
@@ -145,13 +148,19 @@ class ProfilesView:
         buf = io.StringIO()
         d = self._data
         if d is not None:
-            cols = {"r_um": d["r"], "layer": [d["layers"][i] for i in d["layer"]]}
+            # each column's unit in its header; the profile's θ and phase ωt in columns of their own
+            theta, phase = self._at
+            cols = {"r_um": d["r"], "layer": [d["layers"][i] for i in d["layer"]],
+                    "theta_deg": math.degrees(theta)}
+            if phase is not None:
+                cols["phase_omega_t_rad"] = phase
             for q, v in d["values"].items():
                 v = np.asarray(v)
+                unit = f" [{d['units'][q]}]" if d["units"][q] else ""
                 if d["complex"]:
-                    cols[f"{q}_abs"], cols[f"{q}_phase_rad"] = np.abs(v), np.angle(v)
+                    cols[f"{q}_abs{unit}"], cols[f"{q}_phase [rad]"] = np.abs(v), np.angle(v)
                 else:
-                    cols[q] = np.real(v)
+                    cols[f"{q}{unit}"] = np.real(v)
             pd.DataFrame(cols).to_csv(buf, index=False)
         buf.seek(0)
         return buf

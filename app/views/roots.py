@@ -98,8 +98,4 @@ class RootsView:
         return buf
 
     def _json(self) -> io.StringIO:
-        meta = dict(self._meta)
-        meta["parameters"] = {
-            k: (str(v) if v == float("inf") else v) for k, v in meta.get("parameters", {}).items()
-        }
-        return io.StringIO(json.dumps({**meta, "modes": self._records}, indent=1))
+        return io.StringIO(json.dumps({**self._meta, "modes": self._records}, indent=1))

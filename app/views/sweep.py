@@ -18,8 +18,9 @@ from bokeh.models import ColumnDataSource, HoverTool, Line, Scatter, Title
 from bokeh.palettes import Category10_10
 from bokeh.plotting import figure
 
-from solver.params import DESCRIPTIONS, UNITS, names
+from solver.params import DESCRIPTIONS, names
 from solver.sweep import DERIVED, SweepPoint, axis_values, current_value, sweep_values
+from solver.sweep import unit_of as solver_unit_of
 
 from .. import tasks
 from ..engine import BACKGROUND, work_key
@@ -28,7 +29,6 @@ from ..widgets import checkbox
 from .common import FrequencyAxis, LiveHTML, add_glyph
 from .context import ModeContext, Services
 
-DERIVED_UNITS = {name: unit for name, (_, _, unit) in DERIVED.items()}
 #: the select's options: the paper's sweeps first, then the other derived quantities, then parameters
 CHOICES = {
     "gap a3 − a2, vessel thickness kept (Fig. 3)": "gap",
@@ -46,7 +46,8 @@ def quantity_label(name: str) -> str:
 
 
 def unit_of(name: str) -> str:
-    unit = DERIVED_UNITS.get(name, UNITS.get(name, ""))
+    """:func:`solver.sweep.unit_of` as displayed (Pa·s, kg/m³)."""
+    unit = solver_unit_of(name)
     return {"Pa s": "Pa·s", "kg/m^3": "kg/m³"}.get(unit, unit)
 
 
