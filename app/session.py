@@ -255,36 +255,44 @@ class Explorer:
         for key, m in zip(self._url_messages, messages):
             self.status.set(key, m, "error")
 
-    def attached(self) -> None:
+    def attached(self, rendered: bool = False) -> None:
         """A browser has opened the page's websocket: its first spectrum is requested, the roots the
         engine's cache holds drawn into the document the browser pulls next (:meth:`_show_cached`),
         else the selected n's solved at once (:meth:`_start_head`); its jobs wait for the page to
-        render (:meth:`_connected`)."""
+        render (:meth:`_connected`; ``rendered``: it has, and they start now)."""
         if self._started:
             return
         self._started = True
         self.request_spectrum(live=False)
+        if self.shown is None and not rendered:
+            self._start_head()
 
-    def _start_head(self, req: SpectrumRequest) -> None:
+    def _start_head(self) -> None:
         """A page opened with roots the engine's cache does not hold (its own URL, or the first
-        page of a configuration), before it has rendered: the first phase of ``req`` for the
-        selected n alone is computed at once (one solve) and shown with the readout while the
-        browser renders the page, instead of after it has rendered and the spectrum job has
-        solved every n.  The spectrum job (started on connection) finds that n in the cache and
-        draws the whole spectrum as before.  Nothing else is started before the page has rendered: the whole
+        page of a configuration): the selected n's lowest roots are computed at once, alone (one
+        solve, a few ms on a worker), and shown with the readout while the browser renders
+        the page, instead of after it has rendered and the spectrum job has solved every n.  The
+        spectrum job (started on connection) finds that n in the cache and draws the whole
+        spectrum as before.  Nothing else is started before the page has rendered: the whole
         first spectrum there competed with the browser for the 2 cores (session twenty)."""
         try:
             loop = asyncio.get_running_loop()
         except RuntimeError:   # not on an event loop (a page built in a script)
             return
-        n = self.state.n
-        head = replace(_first_phase(req)[0], ns=(n,), cases=(req.case,), partial=True)
+        p = self.params()
+        if p is None or self.jobs.closed:
+            return
+        st = self.state
+        first, _ = _first_phase(SpectrumRequest(p, st.configuration, st.vessel, (st.n,),
+                                                max(st.count, st.index + 1), (st.configuration,), False,
+                                                index=st.index))
+        head = replace(first, partial=True)
 
         async def solve() -> None:
             t0 = time.perf_counter()
             try:
-                ms = await self.engine.modes(head.params, head.case, head.vessel, n, head.count, FOREGROUND,
-                                             self._guesses.get((head.case, head.vessel, n)))
+                ms = await self.engine.modes(p, head.case, head.vessel, st.n, head.count, FOREGROUND,
+                                             self._guesses.get((head.case, head.vessel, st.n)))
             except Exception:  # noqa: BLE001 - the spectrum job solves it again and reports it
                 return
             trace(f"selected n's roots at the page's opening: {1e3 * (time.perf_counter() - t0):.0f} ms")
@@ -307,8 +315,8 @@ class Explorer:
     def _connected(self) -> None:
         """The browser has connected (Panel's onload): start the jobs asked for so far."""
         trace("session connected")
+        self.attached(rendered=True)   # a page served without the websocket hook (app.spare)
         self.jobs.connected()
-        self.attached()   # a page served without the websocket hook (app.spare)
         if self._url_dirty:
             self.update_url()
         self._url_settled = True
@@ -362,8 +370,6 @@ class Explorer:
             return
         if self.shown is None and not live:
             self._show_cached(req)
-            if self.shown is None and not self.jobs.is_connected and not self.jobs.closed:
-                self._start_head(req)
         self._live_in_flight = live
         self.jobs.run("spectrum", self._spectrum_work, req)
         gen = self.jobs.current("spectrum")
